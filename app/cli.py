@@ -1,0 +1,275 @@
+"""Thin command line (laspy/rasterio style): parse, call the library, turn OctonavError into one line + exit 2."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any, NoReturn
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from app.config import PipelineConfig
+from app.errors import NoRoute, OctonavError
+from app.timing import BuildContext
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="octonav: indoor point cloud -> enriched octree -> multi-storey navigation.")
+db_app = typer.Typer(no_args_is_help=True, help="The embedded PostgreSQL+PostGIS cluster (./.pgdata).")
+app.add_typer(db_app, name="db")
+
+out = Console()
+err = Console(stderr=True)
+
+EXIT_BAD_INPUT = 2
+EXIT_NO_ROUTE = 3
+
+
+def fail(error: OctonavError) -> NoReturn:
+    """Print one clear line on stderr and exit with the documented status."""
+    message = str(error).replace("\n", " ")
+    print(f"octonav: error: {message}", file=sys.stderr)
+    raise typer.Exit(EXIT_NO_ROUTE if isinstance(error, NoRoute) else EXIT_BAD_INPUT)
+
+
+@contextmanager
+def user_errors() -> Iterator[None]:
+    try:
+        yield
+    except OctonavError as error:
+        fail(error)
+
+
+@contextmanager
+def stage_progress(stages: tuple[str, ...]) -> Iterator[BuildContext]:
+    """A BuildContext whose stage starts drive a rich progress bar on a terminal; silent otherwise."""
+    if not err.is_terminal:
+        yield BuildContext(stage_order=stages)
+        return
+    with Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(), TimeElapsedColumn(),
+                  console=err, transient=True) as progress:
+        task = progress.add_task("start", total=len(stages))
+
+        def on_stage(name: str, fraction: float) -> None:
+            progress.update(task, description=name, completed=fraction * len(stages))
+
+        yield BuildContext(stage_order=stages, on_stage=on_stage)
+
+
+def resolve_db(url: str | None) -> str | None:
+    """``--db auto`` means the configured database (DATABASE_URL or the embedded cluster)."""
+    if url is None:
+        return None
+    from app.db.settings import database_url
+
+    return database_url(None if url == "auto" else url)
+
+
+def load_config(leaf_size: float | None, config_file: Path | None) -> PipelineConfig:
+    config = PipelineConfig()
+    if config_file is not None:
+        try:
+            config = PipelineConfig.from_dict(json.loads(config_file.read_text()))
+        except (OSError, json.JSONDecodeError) as error:
+            from app.errors import InvalidConfig
+
+            raise InvalidConfig(f"cannot read config {config_file}: {error}") from error
+    return config.with_leaf_size(leaf_size) if leaf_size is not None else config
+
+
+LeafSize = Annotated[float | None, typer.Option("--leaf-size", help="octree leaf edge in m (default 0.05)")]
+ConfigFile = Annotated[Path | None, typer.Option("--config", help="JSON file with PipelineConfig overrides")]
+DbUrl = Annotated[str | None, typer.Option("--db", help="database URL, or 'auto' for DATABASE_URL/embedded")]
+
+
+@app.command()
+def process(
+    input_path: Annotated[Path, typer.Argument(help="LAS/LAZ point cloud")],
+    out_dir: Annotated[Path, typer.Option("--out", help="output directory")],
+    trajectory: Annotated[Path | None, typer.Option(help="trajectory .traj.las (default: beside input)")] = None,
+    leaf_size: LeafSize = None,
+    config_file: ConfigFile = None,
+    db: DbUrl = None,
+) -> None:
+    """Label every point and write labelled.laz + summary.json (and the database rows with --db)."""
+    from app import pipeline
+
+    with user_errors():
+        config = load_config(leaf_size, config_file)
+        with stage_progress(pipeline.STAGES) as ctx:
+            result = pipeline.process(input_path, out_dir, trajectory_path=trajectory, config=config,
+                                      database_url=resolve_db(db), ctx=ctx)
+    print_summary(result.summary)
+    out.print(f"outputs: {out_dir / 'labelled.laz'}  {out_dir / 'summary.json'}")
+
+
+@app.command()
+def ingest(
+    input_path: Annotated[Path, typer.Argument(help="LAS/LAZ point cloud")],
+    name: Annotated[str | None, typer.Option(help="building name (default: file stem)")] = None,
+    org: Annotated[str, typer.Option(help="organisation owning the building")] = "default",
+    trajectory: Annotated[Path | None, typer.Option(help="trajectory .traj.las")] = None,
+    leaf_size: LeafSize = None,
+    db: DbUrl = "auto",
+) -> None:
+    """Process a point cloud into the database and print the building id."""
+    from app import pipeline
+
+    with user_errors():
+        config = load_config(leaf_size, None)
+        url = resolve_db(db)
+        with stage_progress(pipeline.STAGES) as ctx:
+            result = pipeline.process(input_path, None, trajectory_path=trajectory, config=config,
+                                      database_url=url, name=name, organisation=org, ctx=ctx)
+    print(result.building_id)
+
+
+@app.command()
+def info(building_id: Annotated[int, typer.Argument()], db: DbUrl = "auto") -> None:
+    """Print a stored building's row and counts as JSON."""
+    from app.db import repository
+
+    with user_errors():
+        details = repository.building_info(resolve_db(db), building_id)
+    out.print_json(json.dumps(details, default=str))
+
+
+def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
+    """``"1,2,3"`` -> (1.0, 2.0, 3.0), or InvalidConfig naming the option."""
+    from app.errors import InvalidConfig
+
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise InvalidConfig(f"{what} needs {count} comma-separated numbers, got {text!r}")
+    return values
+
+
+@app.command()
+def synth(
+    out_path: Annotated[Path, typer.Argument(help="OUT.laz (also writes OUT.truth.npz, OUT.traj.las)")],
+    suite: Annotated[str | None, typer.Option(help="start from a named building of the synthetic suite")] = None,
+    storeys: Annotated[int | None, typer.Option(help="number of storeys (1-4)")] = None,
+    directions: Annotated[str | None, typer.Option(help="ascent per flight, e.g. +x,-y")] = None,
+    landing: Annotated[bool | None, typer.Option("--landing/--no-landing", help="U-turn landings")] = None,
+    open_risers: Annotated[bool | None, typer.Option("--open-risers/--closed-risers")] = None,
+    dropped_ceiling: Annotated[bool | None, typer.Option("--dropped-ceiling/--no-dropped-ceiling")] = None,
+    furniture: Annotated[float | None, typer.Option(help="furniture density 0..1")] = None,
+    rotation: Annotated[float | None, typer.Option(help="rotation about z in degrees")] = None,
+    offset: Annotated[str | None, typer.Option(help="world offset X,Y,Z in m")] = None,
+    noise: Annotated[float | None, typer.Option(help="Gaussian noise sigma in m")] = None,
+    density: Annotated[float | None, typer.Option(help="points per m^2 of visible surface")] = None,
+    points: Annotated[int | None, typer.Option(help="approximate number of points (sets the density)")] = None,
+    trajectory: Annotated[bool | None, typer.Option("--trajectory/--no-trajectory")] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed")] = None,
+) -> None:
+    """Generate a synthetic multi-storey building with ground truth (OUT.laz, OUT.truth.npz, OUT.traj.las)."""
+    from app import synth as synthetic
+    from app.errors import InvalidConfig
+
+    with user_errors():
+        if suite is not None and suite not in synthetic.SUITE:
+            raise InvalidConfig(f"unknown suite building {suite!r}; choose from {', '.join(synthetic.SUITE)}")
+        spec = synthetic.SUITE[suite] if suite else synthetic.BuildingSpec()
+        changes: dict[str, Any] = {
+            "storeys": storeys, "landing": landing, "open_risers": open_risers,
+            "dropped_ceiling": dropped_ceiling, "furniture_density": furniture, "rotation_deg": rotation,
+            "noise_m": noise, "density_per_m2": density, "write_trajectory": trajectory, "seed": seed,
+            "offset_m": parse_floats(offset, 3, "--offset") if offset else None,
+        }
+        if directions is not None:
+            changes["stair_directions"] = tuple(d.strip() for d in directions.split(",") if d.strip())
+        elif storeys is not None:
+            cycle = spec.stair_directions or ("+x",)
+            changes["stair_directions"] = tuple(cycle[i % len(cycle)] for i in range(storeys - 1))
+        spec = spec.replace(**{k: v for k, v in changes.items() if v is not None})
+        if points is not None:
+            spec = spec.replace(density_per_m2=points / synthetic.visible_area_m2(spec))
+        paths = synthetic.write_scan(synthetic.generate(spec), out_path)
+    for path in paths:
+        out.print(str(path))
+
+
+@app.command()
+def evaluate(
+    out_dir: Annotated[Path, typer.Argument(help="directory written by 'octonav process'")],
+    truth: Annotated[Path, typer.Option(help="OUT.truth.npz written by 'octonav synth'")],
+) -> None:
+    """Compare labelled.laz with ground truth: per-class P/R/F1, storeys and stair flights found."""
+    from app import evaluate as evaluation
+
+    with user_errors():
+        report = evaluation.evaluate_dir(out_dir, truth)
+    evaluation.print_report(report, out)
+
+
+@app.command()
+def demo(
+    work_dir: Annotated[Path, typer.Option("--dir", help="where the demo writes its files")] = Path("demo-out"),
+) -> None:
+    """Generate a synthetic building, process it into files and the database, print the result."""
+    from app import demo as demo_module
+
+    with user_errors():
+        demo_module.run(work_dir, out)
+
+
+@db_app.command("start")
+def db_start() -> None:
+    """Start (or reuse) the embedded cluster and print its URL."""
+    from app.db import embedded
+
+    with user_errors():
+        print(embedded.ensure_cluster())
+
+
+@db_app.command("stop")
+def db_stop() -> None:
+    """Stop the embedded cluster."""
+    from app.db import embedded
+
+    with user_errors():
+        embedded.stop_cluster()
+
+
+@db_app.command("url")
+def db_url() -> None:
+    """Print the database URL octonav uses (DATABASE_URL or the embedded cluster)."""
+    from app.db.settings import database_url
+
+    with user_errors():
+        print(database_url())
+
+
+def print_summary(summary: dict[str, Any], console: Console | None = None) -> None:
+    """Storeys, stairs and stage timings as rich tables."""
+    from rich.table import Table
+
+    console = console or out
+    storeys = Table(title="storeys")
+    for column in ("number", "floor_z", "ceiling_z", "landing", "area_m2"):
+        storeys.add_column(column)
+    for s in summary["storeys"]:
+        storeys.add_row(*(str(s[c]) for c in ("number", "floor_z", "ceiling_z", "landing", "area_m2")))
+    console.print(storeys)
+    stairs = Table(title="stair flights")
+    for column in ("id", "direction", "bottom_storey", "top_storey", "riser_m", "tread_m", "width_m"):
+        stairs.add_column(column)
+    for s in summary["stairs"]:
+        stairs.add_row(*(str(s[c]) for c in ("id", "direction", "bottom_storey", "top_storey", "riser_m",
+                                             "tread_m", "width_m")))
+    console.print(stairs)
+    timings = " ".join(f"{k}={v:.2f}s" for k, v in summary["timings_s"].items())
+    console.print(f"points: {summary['input']['point_count']}  classes: {summary['class_point_counts']}")
+    console.print(f"timings: {timings}")
+
+
+if __name__ == "__main__":
+    app()

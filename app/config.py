@@ -1,0 +1,316 @@
+"""The one frozen pipeline configuration (Recast ``rcConfig`` style).
+
+Every field carries its unit and limit in its docstring. World-to-cell conversions happen once, in the
+``*_cells`` helpers, never scattered through the stages. Stages receive only the fields they need.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from app.constants import MAX_OCTREE_DEPTH, MAX_RISER_M, MIN_STAIR_WIDTH_M, MIN_TREAD_M
+from app.errors import InvalidConfig
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """Reading and validating LAS/LAZ input."""
+
+    max_extent_m: float = 2000.0
+    """Largest allowed extent of the cloud along any axis. [Units: m] [Limit: > 0]"""
+    max_points: int = 500_000_000
+    """Largest point count a header may claim. [Units: points] [Limit: >= 1]"""
+    min_z_extent_m: float = 0.5
+    """Smallest z extent; flatter clouds are degenerate (no storey fits). [Units: m] [Limit: > 0]"""
+    chunk_points: int = 2_000_000
+    """Points decoded per chunk, bounds reader memory. [Units: points] [Limit: >= 1]"""
+    laz_memory_limit_bytes: int = 8 * 1024**3
+    """Address-space limit of the sandboxed LAZ decoder process. [Units: bytes] [Limit: >= 256 MiB]"""
+    laz_time_limit_s: float = 600.0
+    """Wall-clock limit of the sandboxed LAZ decoder process. [Units: s] [Limit: > 0]"""
+
+
+@dataclass(frozen=True)
+class OctreeConfig:
+    """The linear octree of full and empty space."""
+
+    leaf_size_m: float = 0.05
+    """Edge of a deepest-level leaf; the thesis found about 5 cm best. [Units: m] [Limit: 0.005 .. 1]"""
+    min_points_per_leaf: int = 1
+    """Leaves with fewer points are treated as empty (denoising). [Units: points] [Limit: >= 1]"""
+    max_depth: int = MAX_OCTREE_DEPTH
+    """Deepest level allowed; codes are 3 bits per level in an int64. [Units: levels] [Limit: 1 .. 21]"""
+
+
+@dataclass(frozen=True)
+class AlignConfig:
+    """Automatic Manhattan alignment."""
+
+    enabled: bool = True
+    """Estimate and remove the building's rotation about z. [Units: -]"""
+    voxel_size_m: float = 0.40
+    """Voxel edge of the coarse pass that estimates wall normals; well above the noise, so a wall voxel is a
+    flat patch (0.1 m voxels give estimates 5 degrees off at 2 cm noise, 0.4 m ones 0.03). [Units: m]
+    [Limit: > 0]"""
+    max_normal_z: float = 0.2
+    """|n_z| below which a voxel normal counts as a vertical surface. [Units: -] [Limit: 0 .. 1]"""
+    bin_deg: float = 0.5
+    """Azimuth histogram bin (mod 90 degrees). [Units: degrees] [Limit: > 0]"""
+    peak_window_deg: float = 3.0
+    """Half-width around the histogram peak whose azimuths give the estimate (their weighted median).
+    [Units: degrees] [Limit: > 0, < 45]"""
+    max_points: int = 1_000_000
+    """Points used for the estimate; larger clouds are subsampled with a regular stride. [Units: points]
+    [Limit: >= 1]"""
+
+
+@dataclass(frozen=True)
+class NormalConfig:
+    """Per-leaf plane fitting (covariance of a leaf and its face neighbours)."""
+
+    horizontal_tolerance_deg: float = 20.0
+    """A normal within this angle of vertical makes a horizontal surface. [Units: degrees] [Limit: 0 .. 45]"""
+    vertical_tolerance_deg: float = 20.0
+    """A normal within this angle of horizontal makes a vertical surface. [Units: degrees] [Limit: 0 .. 45]"""
+    min_points: int = 3
+    """Fewer points (leaf + neighbours) leave the orientation unknown. [Units: points] [Limit: >= 3]"""
+
+
+@dataclass(frozen=True)
+class StoreyConfig:
+    """Storeys, floors and ceilings from the z histogram of full leaves."""
+
+    peak_percentile: float = 95.0
+    """Minimum peak height as a percentile of the non-zero histogram bins. [Units: %] [Limit: 0 .. 100]"""
+    max_slab_thickness_m: float = 0.6
+    """Floor/ceiling peak pairs closer than this are one slab. [Units: m] [Limit: > 0]"""
+    min_storey_height_m: float = 2.0
+    """Smallest floor-to-floor distance of two real storeys. [Units: m] [Limit: > 0]"""
+    trajectory_height_min_m: float = 1.2
+    """Scanner height above its floor, lower bound. [Units: m] [Limit: > 0]"""
+    trajectory_height_max_m: float = 1.8
+    """Scanner height above its floor, upper bound. [Units: m] [Limit: > trajectory_height_min_m]"""
+    min_headroom_m: float = 1.8
+    """Free height above a floor cell for it to count as walkable area. [Units: m] [Limit: > 0]"""
+    min_floor_area_m2: float = 4.0
+    """Walkable area a peak needs to be a floor; smaller ones are tables or landings. [Units: m^2]"""
+    min_storey_area_fraction: float = 0.25
+    """A floor with less area than this fraction of the largest floor is a landing. [Units: -]"""
+    floor_tolerance_m: float = 0.1
+    """Largest half-width of the z band of leaves that make up one floor or ceiling level (noise spreads a
+    surface over a few leaf rows). [Units: m] [Limit: > 0]"""
+    min_trajectory_points: int = 3
+    """Trajectory samples at scanner height above a level needed to accept it as a floor. [Units: samples]
+    [Limit: >= 1]"""
+    min_landing_area_m2: float = 1.5
+    """Walkable area of an intermediate landing between flights (a stair tread is far smaller). [Units: m^2]
+    [Limit: > 0]"""
+    min_landing_height_m: float = 1.0
+    """A landing lies at least this far above the storey below and below the storey above; lower platforms
+    are furniture (table tops). [Units: m] [Limit: > 0]"""
+    min_ceiling_area_m2: float = 4.0
+    """Area with free space beneath that a level needs to be a ceiling. [Units: m^2] [Limit: > 0]"""
+    column_size_m: float = 0.1
+    """xy size of the columns in which headroom above a level and the surface a trajectory sample walked on
+    are looked up; two leaves or more, so sparse scans with about one point per leaf still show the surface
+    above. [Units: m] [Limit: >= leaf size]"""
+    surface_clearance_m: float = 0.25
+    """Free space a floor leaf needs above it (a ceiling leaf below it); wall feet, furniture legs and the
+    first riser have none. [Units: m] [Limit: > 0]"""
+
+
+@dataclass(frozen=True)
+class WallConfig:
+    """Walls from 1D histograms, verified by Canny + probabilistic Hough on vertical leaves."""
+
+    max_wall_thickness_m: float = 0.5
+    """Two histogram peaks closer than this are the two faces of one wall. [Units: m] [Limit: > 0]"""
+    min_wall_length_m: float = 1.0
+    """Shortest Hough segment accepted as wall evidence. [Units: m] [Limit: > 0]"""
+    line_distance_m: float = 0.15
+    """A vertical leaf this close to a verified line may be wall. [Units: m] [Limit: > 0]"""
+    min_height_fraction: float = 0.75
+    """Share of the storey height a column of leaves must cover to be wall rather than furniture.
+    [Units: -] [Limit: 0 .. 1]"""
+    ceiling_contact_m: float = 0.15
+    """Band under the ceiling that a wall column's leaves must reach into (half filled, with neighbours);
+    tall lockers stop below it. [Units: m] [Limit: > 0]"""
+    max_opening_m: float = 2.0
+    """Widest door or window opening bridged by a lintel along a wall. [Units: m] [Limit: >= 0]"""
+    max_pillar_side_m: float = 1.0
+    """Largest footprint side of a free-standing floor-to-ceiling column counted as a pillar.
+    [Units: m] [Limit: >= 0]"""
+    obstacle_offset_m: float = 0.7
+    """A peak this close to a main wall, seen in no other storey, is furniture against that wall.
+    [Units: m] [Limit: >= 0]"""
+    hough_angle_tolerance_deg: float = 2.0
+    """Largest deviation from the x or y axis of a Hough line (Manhattan frame). [Units: degrees]
+    [Limit: 0 .. 10]"""
+    hough_seed: int = 0
+    """Seed of the probabilistic Hough transform, for reproducible lines. [Units: -]"""
+
+
+@dataclass(frozen=True)
+class StairConfig:
+    """Stair flights from matched filters on 2D histograms and a regression of heights."""
+
+    max_riser_m: float = MAX_RISER_M
+    """Largest riser of a stair (Bouwbesluit 2012). [Units: m] [Limit: > 0]"""
+    min_tread_m: float = MIN_TREAD_M
+    """Smallest tread depth of a stair (Bouwbesluit 2012). [Units: m] [Limit: > 0]"""
+    min_pitch_deg: float = 20.0
+    """Flattest accepted flight. [Units: degrees] [Limit: 0 .. 90]"""
+    max_pitch_deg: float = 45.0
+    """Steepest accepted flight. [Units: degrees] [Limit: 0 .. 90]"""
+    min_width_m: float = MIN_STAIR_WIDTH_M
+    """Narrowest accepted flight. [Units: m] [Limit: > 0]"""
+    min_abs_correlation: float = 0.9
+    """Pearson |r| of height against run distance. [Units: -] [Limit: 0 .. 1]"""
+    max_tread_m: float = 0.40
+    """Longest tread the step filters and the step-profile fit look for. [Units: m] [Limit: > min_tread_m]"""
+    min_steps: int = 3
+    """Fewest risers of a flight (Bansal et al.: three make the pattern robust). [Units: -] [Limit: >= 2]"""
+    max_cross_slope_deg: float = 6.0
+    """Largest tilt of a flight across its run direction. [Units: degrees] [Limit: 0 .. 45]"""
+    slope_window_m: float = 0.15
+    """Gaussian sigma of the local plane fit that gives the slope of every cell. [Units: m] [Limit: > 0]"""
+    region_threshold: float = 0.5
+    """Smoothed combined filter response a cell needs to join a candidate region. [Units: -] [Limit: 0..1]"""
+    min_line_fill: float = 0.5
+    """A bounding-box row or column of a region with a smaller share of region cells than this times the
+    fullest one is pruned (Manhattan assumption). [Units: -] [Limit: 0 .. 1]"""
+    dimension_tolerance_m: float = 0.02
+    """Slack on the riser, tread and width limits for leaf quantisation and noise. [Units: m] [Limit: >= 0]"""
+    surface_margin_m: float = 0.08
+    """Leaves up to half a riser plus this above the fitted stair surface are stair; higher ones (railings)
+    are not. [Units: m] [Limit: >= 0]"""
+    depth_below_nosing_m: float = 0.5
+    """Leaves down to this far below the pitch line through the nosings are the flight's structure (risers,
+    strings, waist). [Units: m] [Limit: >= 0]"""
+    max_landing_area_m2: float = 12.0
+    """Largest flat platform at a flight end taken as its landing. [Units: m^2] [Limit: > 0]"""
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """The navigation graph on walkable space (floors from the octree cut, stairs at leaf resolution)."""
+
+    surface_band_m: float = 0.1
+    """Half-height of the band around a storey floor (or a landing) whose floor and stair leaves are its
+    walking surface. [Units: m] [Limit: > 0]"""
+    support_window_m: float = 0.45
+    """Side of the window over which holes in the scanned surface are tolerated; wide enough that a sparse
+    scan (a point per leaf) still fills it evenly. [Units: m] [Limit: >= leaf size]"""
+    support_fraction: float = 0.5
+    """Share of the window's columns that must hold surface leaves for a cell without any to be standable;
+    above 4/9, so a clean edge does not grow into the void beside it. [Units: -] [Limit: 0 .. 1]"""
+    body_bottom_m: float = 0.1
+    """Occupied space lower than this above the surface (sills, cables, scan noise) is stepped over, not an
+    obstacle. [Units: m] [Limit: >= 0]"""
+    body_top_m: float = 2.0
+    """Top of the body's height range: a cell with less headroom counts as an obstacle for the clearance.
+    [Units: m] [Limit: > body_bottom_m]"""
+    headroom_cap_m: float = 2.5
+    """Headroom is measured up to this height. [Units: m] [Limit: >= body_top_m]"""
+    min_headroom_m: float = 1.0
+    """Cells with less headroom (under tables) get no node. [Units: m] [Limit: > body_bottom_m]"""
+    min_region_m2: float = 0.5
+    """Standable regions smaller than this (scan gaps under furniture) get no nodes. [Units: m^2]
+    [Limit: >= 0]"""
+    max_step_m: float = 0.25
+    """Largest height difference between neighbouring cells joined by an edge (actors filter lower).
+    [Units: m] [Limit: > 0]"""
+    cut_multiple: int = 8
+    """The floor graph is cut at the first leaf row above the body's lowest height whose index is divisible
+    by this (thesis 3.3.1: the empty leaves there are large and tile the floor). [Units: leaves]
+    [Limit: power of two >= 1]"""
+    max_node_size_m: float = 1.6
+    """Largest footprint of a floor node; larger cut leaves are split. [Units: m] [Limit: >= leaf size]"""
+    clearance_cap_m: float = 0.5
+    """Nodes at least this far from every obstacle need no finer clearance (above every profile's half
+    width). [Units: m] [Limit: > 0]"""
+    clearance_tolerance_m: float = 0.16
+    """Largest spread of the clearance over a node's footprint nearer to obstacles (0.16: up to four leaves
+    along a wall). [Units: m] [Limit: >= 0]"""
+    headroom_tolerance_m: float = 0.1
+    """Largest spread of the headroom over a node's footprint. [Units: m] [Limit: >= 0]"""
+    join_height_m: float = 0.5
+    """A stair cell this close in height to a floor (and vice versa) is open space in that floor's clearance,
+    so the foot and head of a flight keep their width. [Units: m] [Limit: >= 0]"""
+    stair_margin_m: float = 1.0
+    """How far a flight's clearance raster reaches onto the floors beyond its ends. [Units: m] [Limit: >= 0]"""
+    stair_end_tolerance_m: float = 0.1
+    """A flight's nodes reach this far beyond its detected first and last riser, so a footprint a leaf
+    short still meets the floor. [Units: m] [Limit: >= 0]"""
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Everything the processing pipeline needs, grouped by stage."""
+
+    ingest: IngestConfig = field(default_factory=IngestConfig)
+    octree: OctreeConfig = field(default_factory=OctreeConfig)
+    align: AlignConfig = field(default_factory=AlignConfig)
+    normals: NormalConfig = field(default_factory=NormalConfig)
+    storeys: StoreyConfig = field(default_factory=StoreyConfig)
+    walls: WallConfig = field(default_factory=WallConfig)
+    stairs: StairConfig = field(default_factory=StairConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+
+    def __post_init__(self) -> None:
+        validate_config(self)
+
+    def with_leaf_size(self, leaf_size_m: float) -> PipelineConfig:
+        """Return a copy with another octree leaf size."""
+        return dataclasses.replace(self, octree=dataclasses.replace(self.octree, leaf_size_m=leaf_size_m))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (written to ``summary.json`` as the config used)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PipelineConfig:
+        """Build from a (possibly partial) nested dict; unknown keys are an :class:`InvalidConfig`."""
+        groups = {f.name: f.type for f in dataclasses.fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for name, values in data.items():
+            if name not in groups:
+                raise InvalidConfig(f"unknown config group {name!r}; expected one of {sorted(groups)}")
+            group_cls = type(getattr(cls(), name))
+            known = {f.name for f in dataclasses.fields(group_cls)}
+            unknown = set(values) - known
+            if unknown:
+                raise InvalidConfig(f"unknown {name} parameter(s) {sorted(unknown)}")
+            kwargs[name] = group_cls(**values)
+        return cls(**kwargs)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise InvalidConfig(message)
+
+
+def validate_config(cfg: PipelineConfig) -> None:
+    """Check every documented limit; raise :class:`InvalidConfig` with the offending field."""
+    o, i = cfg.octree, cfg.ingest
+    _require(math.isfinite(o.leaf_size_m) and 0.005 <= o.leaf_size_m <= 1.0,
+             f"octree.leaf_size_m must be within 0.005..1 m, got {o.leaf_size_m}")
+    _require(o.min_points_per_leaf >= 1, "octree.min_points_per_leaf must be >= 1")
+    _require(1 <= o.max_depth <= MAX_OCTREE_DEPTH, f"octree.max_depth must be within 1..{MAX_OCTREE_DEPTH}")
+    _require(i.max_extent_m > 0 and math.isfinite(i.max_extent_m), "ingest.max_extent_m must be > 0")
+    _require(i.max_points >= 1, "ingest.max_points must be >= 1")
+    _require(i.chunk_points >= 1, "ingest.chunk_points must be >= 1")
+    _require(i.laz_memory_limit_bytes >= 256 * 1024**2, "ingest.laz_memory_limit_bytes must be >= 256 MiB")
+    s = cfg.storeys
+    _require(0 < s.trajectory_height_min_m < s.trajectory_height_max_m,
+             "storeys.trajectory_height_min_m must be > 0 and below trajectory_height_max_m")
+    _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
+    st = cfg.stairs
+    _require(0 <= st.min_pitch_deg < st.max_pitch_deg <= 90, "stairs pitch limits must satisfy 0<=min<max<=90")

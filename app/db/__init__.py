@@ -1,0 +1,1 @@
+"""Storage: PostgreSQL + PostGIS (embedded by default), Alembic migrations, bulk COPY and repositories."""

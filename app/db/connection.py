@@ -1,0 +1,29 @@
+"""Engines and transactions: the one place that opens database connections."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from functools import lru_cache
+
+from sqlalchemy import Connection, Engine, create_engine
+from sqlalchemy.exc import OperationalError
+
+from app.db.settings import sqlalchemy_url
+from app.errors import DatabaseUnavailable
+
+
+@lru_cache(maxsize=8)
+def engine_for(url: str) -> Engine:
+    """The (cached) SQLAlchemy engine of ``url``, on psycopg 3."""
+    return create_engine(sqlalchemy_url(url), pool_pre_ping=True)
+
+
+@contextmanager
+def transaction(url: str) -> Iterator[Connection]:
+    """One transaction on ``url``; a connection failure becomes :class:`DatabaseUnavailable`."""
+    try:
+        with engine_for(url).begin() as connection:
+            yield connection
+    except OperationalError as exc:
+        raise DatabaseUnavailable(f"database unavailable: {exc.orig}") from exc

@@ -1,0 +1,436 @@
+"""The embedded default: a private PostgreSQL + PostGIS cluster in ``./.pgdata``.
+
+When ``DATABASE_URL`` is not set, octonav runs its own cluster so that ``make demo`` and ``make test`` need
+nothing but the Debian packages ``postgresql-15`` and ``postgresql-15-postgis-3``. Layout of the data dir::
+
+    .pgdata/            owned by the cluster owner, mode 0700
+      octonav.json      port, user, password, database (the URL is built from it)
+      lock              flock() taken while a process starts or stops the cluster
+      cluster/          the PostgreSQL data directory (initdb), incl. server.log and octonav.conf
+
+The server listens on 127.0.0.1 only, on a free port chosen at first start (and again whenever the recorded
+one is taken), with a random password, and without a Unix socket (socket paths are length-limited and
+another user's socket directory may not be writable).
+
+PostgreSQL refuses to run as root, so when invoked as root every server binary runs as the ``postgres``
+user (``runuser``), which then owns the data dir. That user must be able to traverse the data dir's parents;
+when it cannot reach the default ``.pgdata`` (a clone under ``/root``, say), the cluster lives in
+``/var/tmp/octonav-pgdata-<hash>`` and ``.pgdata`` is a symlink to it.
+
+Command line: ``python -m app.db.embedded start|stop|status|url|destroy``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import pwd
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import psycopg
+
+from app.errors import DatabaseUnavailable
+
+PG_MAJOR = 15
+DATABASE_NAME = "octonav"
+SUPERUSER = "postgres"
+DATA_DIR_ENV = "OCTONAV_PGDATA"
+"""Environment variable overriding the data dir (relative paths are relative to the current directory)."""
+BINDIR_ENV = "OCTONAV_PG_BINDIR"
+"""Environment variable naming the directory holding initdb, pg_ctl and postgres."""
+PG_LIB_DIR = Path("/usr/lib/postgresql")
+"""Where Debian installs one ``<major>/bin`` per PostgreSQL version."""
+APT_HINT = f"sudo apt-get install -y postgresql-{PG_MAJOR} postgresql-{PG_MAJOR}-postgis-3"
+START_TIMEOUT_S = 60
+
+# Server settings for a private development cluster. synchronous_commit=off keeps crash safety (only the
+# last commits may be lost) but makes small transactions cheap; wal_level=minimal lets COPY skip WAL for
+# tables created in the same transaction.
+_SERVER_SETTINGS = {
+    "listen_addresses": "'127.0.0.1'",
+    "unix_socket_directories": "''",
+    "synchronous_commit": "off",
+    "wal_level": "minimal",
+    "max_wal_senders": "0",
+    "max_wal_size": "'2GB'",
+}
+
+
+def project_root() -> Path:
+    """The source checkout holding this package (editable install), else the current directory."""
+    checkout = Path(__file__).resolve().parents[2]
+    return checkout if (checkout / "pyproject.toml").is_file() else Path.cwd()
+
+
+def _running_as_root() -> bool:
+    return os.geteuid() == 0
+
+
+def _owner_prefix() -> list[str]:
+    """Command prefix that runs a server binary as the cluster owner."""
+    if not _running_as_root():
+        return []
+    try:
+        pwd.getpwnam(SUPERUSER)
+    except KeyError:
+        raise DatabaseUnavailable(
+            f"running as root but there is no '{SUPERUSER}' user to own the embedded cluster; "
+            f"install it with `{APT_HINT}` or set DATABASE_URL"
+        ) from None
+    if shutil.which("runuser"):
+        return ["runuser", "-u", SUPERUSER, "--"]
+    return ["setpriv", f"--reuid={SUPERUSER}", f"--regid={SUPERUSER}", "--init-groups", "--"]
+
+
+def _owner_can_reach(directory: Path) -> bool:
+    """Whether the cluster owner can traverse ``directory`` (or its nearest existing ancestor)."""
+    if not _running_as_root():
+        return True
+    while not directory.exists() and directory != directory.parent:
+        directory = directory.parent
+    return subprocess.run([*_owner_prefix(), "test", "-x", str(directory)], cwd="/").returncode == 0
+
+
+def data_dir(path: str | os.PathLike[str] | None = None) -> Path:
+    """Resolve the data dir: ``path`` > ``$OCTONAV_PGDATA`` > ``<project root>/.pgdata`` (real path).
+
+    Raises
+    ------
+    DatabaseUnavailable
+        If running as root and the ``postgres`` user cannot reach an explicitly chosen directory.
+    """
+    chosen = path if path is not None else os.environ.get(DATA_DIR_ENV)
+    if chosen is not None:
+        target = Path(chosen).expanduser().absolute()
+        if not _owner_can_reach(target.parent):
+            raise DatabaseUnavailable(
+                f"the '{SUPERUSER}' user cannot reach {target.parent} (a parent lacks o+x); choose a "
+                f"data dir outside it with {DATA_DIR_ENV}=/var/tmp/octonav-pgdata or set DATABASE_URL"
+            )
+        return target.resolve()
+    default = project_root() / ".pgdata"
+    if default.is_symlink() or _owner_can_reach(default.parent):
+        return default.resolve()
+    digest = hashlib.sha1(str(default).encode()).hexdigest()[:12]
+    fallback = Path("/var/tmp") / f"octonav-pgdata-{digest}"
+    fallback.mkdir(mode=0o700, exist_ok=True)
+    default.symlink_to(fallback, target_is_directory=True)
+    return fallback
+
+
+def find_bindir() -> Path:
+    """Directory holding ``initdb``, ``pg_ctl`` and ``postgres`` (PostgreSQL 15 preferred).
+
+    Raises
+    ------
+    DatabaseUnavailable
+        If no PostgreSQL server binaries are installed.
+    """
+    candidates = [Path(os.environ[BINDIR_ENV])] if os.environ.get(BINDIR_ENV) else []
+    candidates.append(PG_LIB_DIR / str(PG_MAJOR) / "bin")
+    versions = [path for path in PG_LIB_DIR.glob("*/bin") if path.parent.name.isdigit()]
+    candidates += sorted(versions, key=lambda path: int(path.parent.name), reverse=True)
+    if on_path := shutil.which("initdb"):
+        candidates.append(Path(on_path).resolve().parent)
+    for bindir in candidates:
+        if all((bindir / tool).is_file() for tool in ("initdb", "pg_ctl", "postgres")):
+            return bindir
+    raise DatabaseUnavailable(
+        f"PostgreSQL server binaries (initdb, pg_ctl) not found in /usr/lib/postgresql/*/bin or PATH; "
+        f"install them with `{APT_HINT}` (or point {BINDIR_ENV} at them, or set DATABASE_URL)"
+    )
+
+
+def _check_postgis(bindir: Path) -> None:
+    pg_config = bindir / "pg_config"
+    if not pg_config.is_file():
+        return  # cannot locate the share dir; CREATE EXTENSION will say what is missing
+    sharedir = subprocess.run([str(pg_config), "--sharedir"], capture_output=True, text=True).stdout.strip()
+    if sharedir and not (Path(sharedir) / "extension" / "postgis.control").is_file():
+        raise DatabaseUnavailable(
+            f"PostGIS is not installed for the PostgreSQL in {bindir} (no {sharedir}/extension/"
+            f"postgis.control); install it with `{APT_HINT}` or set DATABASE_URL"
+        )
+
+
+def _run_owner(args: list[str], *, check: bool = True) -> subprocess.CompletedProcess[str]:
+    # cwd=/ because the owner may not be allowed into the caller's working directory
+    done = subprocess.run([*_owner_prefix(), *args], cwd="/", capture_output=True, text=True)
+    if check and done.returncode != 0:
+        raise DatabaseUnavailable(
+            f"{Path(args[0]).name} failed (exit {done.returncode}): {(done.stderr or done.stdout).strip()}"
+        )
+    return done
+
+
+def _give_to_owner(path: Path) -> None:
+    if _running_as_root():
+        entry = pwd.getpwnam(SUPERUSER)
+        os.chown(path, entry.pw_uid, entry.pw_gid)
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def _port_is_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+@contextlib.contextmanager
+def _locked(root: Path) -> Iterator[None]:
+    """Serialise start/stop between processes (pytest and ``make db`` may race)."""
+    with open(root / "lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _read_state(root: Path) -> dict[str, object]:
+    return dict(json.loads((root / "octonav.json").read_text()))
+
+
+def _write_state(root: Path, state: dict[str, object]) -> None:
+    path = root / "octonav.json"
+    path.touch(mode=0o600)
+    path.write_text(json.dumps(state, indent=2) + "\n")
+    _give_to_owner(path)
+
+
+def _write_server_conf(cluster: Path, port: int) -> None:
+    settings = {**_SERVER_SETTINGS, "port": str(port)}
+    conf = cluster / "octonav.conf"
+    conf.write_text("".join(f"{name} = {value}\n" for name, value in settings.items()))
+    _give_to_owner(conf)
+
+
+def _initdb(root: Path, bindir: Path) -> None:
+    password = secrets.token_urlsafe(24)
+    pwfile = root / "initdb.pw"
+    pwfile.touch(mode=0o600)
+    pwfile.write_text(password + "\n")
+    _give_to_owner(pwfile)
+    try:
+        _run_owner(
+            [
+                str(bindir / "initdb"),
+                "-D",
+                str(root / "cluster"),
+                "-U",
+                SUPERUSER,
+                "-A",
+                "scram-sha-256",
+                f"--pwfile={pwfile}",
+                "-E",
+                "UTF8",
+                "--no-locale",
+                "--no-sync",
+            ]
+        )
+    finally:
+        pwfile.unlink()
+    with open(root / "cluster" / "postgresql.conf", "a") as conf:
+        conf.write("\ninclude_if_exists = 'octonav.conf'\n")
+    port = _free_port()
+    _write_server_conf(root / "cluster", port)
+    _write_state(root, {"port": port, "user": SUPERUSER, "password": password, "database": DATABASE_NAME})
+
+
+def _url(state: dict[str, object], database: str) -> str:
+    return f"postgresql://{state['user']}:{state['password']}@127.0.0.1:{state['port']}/{database}"
+
+
+def _proc_stat(pid: int) -> tuple[str, str, int] | None:
+    """(command name, state letter, parent pid) of a process, None if there is none."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    name_end = stat.rindex(")")
+    state, parent = stat[name_end + 2 :].split()[:2]
+    return stat[stat.index("(") + 1 : name_end], state, int(parent)
+
+
+def _postmaster_pid(root: Path) -> int | None:
+    try:
+        return int((root / "cluster" / "postmaster.pid").read_text().split()[0])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _is_running(root: Path) -> bool:
+    """Whether the postmaster of ``postmaster.pid`` is a live postgres process.
+
+    ``pg_ctl status`` only asks whether the pid exists, which is also true of a zombie (a container whose
+    init does not reap) and of an unrelated process that got the pid after a reboot.
+    """
+    pid = _postmaster_pid(root)
+    stat = None if pid is None else _proc_stat(pid)
+    return stat is not None and stat[1] != "Z" and stat[0].startswith("postgres")
+
+
+def _clear_stale_pid(root: Path) -> None:
+    """Remove a ``postmaster.pid`` whose pid is a zombie or another program (the server refuses to start).
+
+    A vanished pid is left to the server, which then also checks that no orphaned backend still uses the
+    old shared memory. Orphans of a zombie postmaster are still its children: wait for them to exit.
+    """
+    pid = _postmaster_pid(root)
+    if pid is None or _proc_stat(pid) is None:
+        return
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline and any(
+        stat is not None and stat[2] == pid
+        for stat in (_proc_stat(int(entry)) for entry in os.listdir("/proc") if entry.isdigit())
+    ):
+        time.sleep(0.1)
+    (root / "cluster" / "postmaster.pid").unlink(missing_ok=True)
+
+
+def _start(root: Path, bindir: Path) -> None:
+    state = _read_state(root)
+    if not _port_is_free(int(str(state["port"]))):
+        state["port"] = _free_port()
+        _write_server_conf(root / "cluster", int(str(state["port"])))
+        _write_state(root, state)
+    log = root / "cluster" / "server.log"
+    done = _run_owner(
+        [
+            str(bindir / "pg_ctl"),
+            "start",
+            "-D",
+            str(root / "cluster"),
+            "-l",
+            str(log),
+            "-w",
+            "-t",
+            str(START_TIMEOUT_S),
+            "-s",
+        ],
+        check=False,
+    )
+    if done.returncode != 0:
+        tail = log.read_text(errors="replace").splitlines()[-5:] if log.exists() else []
+        raise DatabaseUnavailable(
+            f"the embedded PostgreSQL in {root} did not start: {done.stderr.strip()} {' | '.join(tail)}"
+        )
+
+
+def _create_database(state: dict[str, object]) -> None:
+    try:
+        with psycopg.connect(_url(state, "postgres"), autocommit=True, connect_timeout=10) as conn:
+            exists = conn.execute("SELECT 1 FROM pg_database WHERE datname = %s", (DATABASE_NAME,)).fetchone()
+            if not exists:
+                conn.execute(f'CREATE DATABASE "{DATABASE_NAME}"')
+        with psycopg.connect(_url(state, DATABASE_NAME), autocommit=True, connect_timeout=10) as conn:
+            conn.execute("CREATE EXTENSION IF NOT EXISTS postgis")
+    except psycopg.Error as exc:
+        raise DatabaseUnavailable(f"embedded cluster is running but not usable: {exc}") from exc
+
+
+def ensure_cluster(path: str | os.PathLike[str] | None = None) -> str:
+    """Start (creating it first if needed) the embedded cluster and return its ``postgresql://`` URL.
+
+    Idempotent: a running cluster is reused; a stopped one, or one left with a stale ``postmaster.pid`` after
+    a crash, is started again. The database ``octonav`` with the ``postgis`` extension exists afterwards.
+
+    Raises
+    ------
+    DatabaseUnavailable
+        If the PostgreSQL or PostGIS packages are missing or the server cannot start.
+    """
+    bindir = find_bindir()
+    _check_postgis(bindir)
+    root = data_dir(path)
+    root.mkdir(mode=0o700, parents=True, exist_ok=True)
+    _give_to_owner(root)
+    with _locked(root):
+        if not (root / "cluster" / "PG_VERSION").is_file():
+            _initdb(root, bindir)
+        if not _is_running(root):
+            _clear_stale_pid(root)
+            _start(root, bindir)
+        state = _read_state(root)
+    _create_database(state)
+    return _url(state, DATABASE_NAME)
+
+
+def cluster_url(path: str | os.PathLike[str] | None = None) -> str | None:
+    """URL of the embedded cluster if it is running, else None (never starts it)."""
+    root = data_dir(path)
+    if not (root / "octonav.json").is_file() or not _is_running(root):
+        return None
+    return _url(_read_state(root), DATABASE_NAME)
+
+
+def stop_cluster(path: str | os.PathLike[str] | None = None) -> bool:
+    """Stop the embedded cluster (fast shutdown); return whether it was running."""
+    root = data_dir(path)
+    if not (root / "cluster" / "PG_VERSION").is_file():
+        return False
+    bindir = find_bindir()
+    with _locked(root):
+        if not _is_running(root):
+            return False
+        _run_owner([str(bindir / "pg_ctl"), "stop", "-D", str(root / "cluster"), "-m", "fast", "-w", "-s"])
+    return True
+
+
+def destroy_cluster(path: str | os.PathLike[str] | None = None) -> None:
+    """Stop the cluster and delete its data dir (and the ``.pgdata`` symlink pointing at it)."""
+    stop_cluster(path)
+    root = data_dir(path)
+    shutil.rmtree(root, ignore_errors=True)
+    link = project_root() / ".pgdata"
+    if path is None and os.environ.get(DATA_DIR_ENV) is None and link.is_symlink():
+        link.unlink()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.db.embedded start|stop|status|url|destroy``; prints one line."""
+    args = sys.argv[1:] if argv is None else argv
+    command = args[0] if args else "start"
+    try:
+        if command == "start":
+            print(ensure_cluster())
+        elif command == "url":
+            url = cluster_url()
+            print(url or "embedded cluster is not running", file=sys.stdout if url else sys.stderr)
+            return 0 if url else 1
+        elif command == "status":
+            print("running" if cluster_url() else "stopped")
+        elif command == "stop":
+            print("stopped" if stop_cluster() else "was not running")
+        elif command == "destroy":
+            destroy_cluster()
+            print("removed")
+        else:
+            print(f"unknown command {command!r}; use start, stop, status, url or destroy", file=sys.stderr)
+            return 2
+    except DatabaseUnavailable as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

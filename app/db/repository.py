@@ -1,0 +1,300 @@
+"""Repository functions: the only place with SQL for buildings and their leaves, storeys and stairs.
+
+Every function takes a libpq or SQLAlchemy URL (see :mod:`app.db.settings`); engines are cached per URL.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from psycopg import sql
+from sqlalchemy import Connection, bindparam, delete, func, insert, select
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+from app.db import tables
+from app.db.connection import transaction
+from app.db.copy import CopyColumn, copy_binary, leaf_batches
+from app.db.graph_repository import copy_graph
+from app.errors import NotFound
+from app.graph.types import NavGraph
+from app.octree.types import Octree
+
+_STOREY_COLUMNS = ("number", "floor_z", "ceiling_z", "landing", "area_m2")
+_STAIR_COLUMNS = (
+    "id",
+    "bottom_z",
+    "top_z",
+    "bottom_storey",
+    "top_storey",
+    "direction",
+    "riser_m",
+    "tread_m",
+    "width_m",
+)
+
+
+def _json_default(value: Any) -> Any:
+    """numpy scalars and arrays in summaries become plain JSON numbers and lists."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _jsonable(value: Mapping[str, Any] | None) -> Any:
+    return None if value is None else json.loads(json.dumps(value, default=_json_default))
+
+
+def _plain(row: Mapping[str, Any], columns: Sequence[str]) -> dict[str, Any]:
+    """The known ``columns`` of ``row`` with numpy scalars unwrapped (other keys are ignored)."""
+    return {
+        name: _json_default(row[name]) if isinstance(row[name], np.generic) else row[name]
+        for name in columns
+        if name in row
+    }
+
+
+def _expect_shape(name: str, array: np.ndarray | None, shape: tuple[int, ...]) -> None:
+    if array is not None and np.shape(array) != shape:
+        raise ValueError(f"{name} must have shape {shape} (one row per full leaf), got {np.shape(array)}")
+
+
+def _replace_leaves(connection: Connection, building_id: int, batches: list[list[CopyColumn]]) -> None:
+    """Swap in a freshly loaded and indexed partition ``octonav.leaves_<building_id>``.
+
+    The new partition is a plain table created in this transaction: COPY into it writes no WAL (with
+    ``wal_level=minimal``), its indexes are built once after loading instead of row by row, and replacing
+    the old version is a DROP instead of a DELETE of millions of rows. Index and constraint names carry a
+    token because the old partition keeps its names until it is dropped. Only the final DROP and ATTACH
+    lock the parent table, and only until the commit right after. ``leaves`` has no foreign key (validating
+    it costs more than the whole COPY); a trigger on ``buildings`` drops the partition instead.
+    """
+    partition = f"leaves_{building_id}"
+    staging = f"{partition}_new"
+    token = secrets.token_hex(4)
+    psycopg_connection = connection.connection.driver_connection
+    assert psycopg_connection is not None
+    with psycopg_connection.cursor() as cursor:
+
+        def run(template: str, *names: str) -> None:
+            cursor.execute(sql.SQL(template).format(*(sql.Identifier(name) for name in names)))
+
+        # the CHECK matches the partition bound, so ATTACH needs no validation scan
+        cursor.execute(
+            sql.SQL(
+                "CREATE TABLE octonav.{} (LIKE octonav.leaves INCLUDING DEFAULTS, CONSTRAINT {} CHECK "
+                "(building_id = {}))"
+            ).format(
+                sql.Identifier(staging),
+                sql.Identifier(f"{partition}_{token}_check"),
+                sql.Literal(building_id),
+            )
+        )
+        copy_binary(cursor, staging, batches)
+        cursor.execute("SET LOCAL maintenance_work_mem = '256MB'")
+        run(
+            "ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY (building_id, level, code)",
+            staging,
+            f"{partition}_{token}_pkey",
+        )
+        run(
+            "CREATE INDEX {} ON octonav.{} USING brin (geom brin_geometry_inclusion_ops_3d) "
+            "WITH (pages_per_range = 32)",
+            f"{partition}_{token}_geom_idx",
+            staging,
+        )
+        run("CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied", f"{partition}_{token}_geom_gist",
+            staging)
+        # building_id statistics tell the planner the partition is all one building, so it picks the box
+        # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
+        run("ANALYZE octonav.{} (building_id)", staging)
+        run("DROP TABLE IF EXISTS octonav.{}", partition)
+        run("ALTER TABLE octonav.{} RENAME TO {}", staging, partition)
+        cursor.execute(
+            sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
+                sql.Identifier(partition), sql.Literal(building_id)
+            )
+        )
+
+
+def _footprint_wkt(footprint: Any) -> str | None:
+    """WKT of a stair footprint given as WKT or as an (n, 2) ring of local x, y [m]."""
+    if footprint is None or isinstance(footprint, str):
+        return footprint
+    ring = np.asarray(footprint, dtype=np.float64)
+    if ring.ndim != 2 or ring.shape[1] < 2 or ring.shape[0] < 3:
+        raise ValueError(f"stair footprint must be WKT or an (n >= 3, 2) ring, got shape {ring.shape}")
+    ring = ring[:, :2]
+    if not np.array_equal(ring[0], ring[-1]):
+        ring = np.vstack([ring, ring[:1]])
+    return "POLYGON((" + ",".join(f"{x!r} {y!r}" for x, y in ring.tolist()) + "))"
+
+
+def save_building(
+    url: str,
+    *,
+    name: str,
+    organisation: str,
+    source_sha256: str,
+    point_count: int,
+    origin_xyz: Sequence[float],
+    rotation_deg: float,
+    octree: Octree,
+    leaf_class: np.ndarray | None = None,
+    leaf_storey: np.ndarray | None = None,
+    leaf_normals: np.ndarray | None = None,
+    storeys: list[dict[str, Any]] | None = None,
+    stairs: list[dict[str, Any]] | None = None,
+    summary: dict[str, Any] | None = None,
+    srid: int | None = None,
+    georeference: dict[str, Any] | None = None,
+    graph: NavGraph | None = None,
+) -> int:
+    """Store one processed building and its leaves, storeys, stairs and graph in ONE transaction.
+
+    The building is upserted by ``(organisation, source_sha256)``, so saving the same file again replaces
+    its rows instead of adding a second building. Leaves are bulk-loaded with binary COPY.
+
+    Parameters
+    ----------
+    leaf_class, leaf_storey : (n_full,) integer, optional
+        Class code and storey of each full leaf (default 1 = unclassified; storey ``-1`` = none -> NULL).
+    leaf_normals : (n_full, 3) float, optional
+        Unit normal of each full leaf; rows with a NaN are stored as NULL.
+    storeys : list of dict
+        Keys ``number``, ``floor_z`` and optionally ``ceiling_z``, ``landing``, ``area_m2`` (local frame).
+    stairs : list of dict
+        Keys ``id``, ``bottom_z``, ``top_z`` and optionally ``footprint`` (WKT or (n, 2) ring),
+        ``bottom_storey``, ``top_storey``, ``direction``, ``riser_m``, ``tread_m``, ``width_m``.
+        Other keys of storey and stair dicts are ignored (they live in ``summary``).
+    graph : NavGraph, optional
+        The navigation graph; its nodes, edges and clearance rasters replace the building's old ones.
+
+    Returns
+    -------
+    int
+        The building id.
+
+    Raises
+    ------
+    ValueError
+        If a per-leaf array does not have one row per full leaf.
+    DatabaseUnavailable
+        If the database cannot be reached. Any failure leaves the database as it was.
+    """
+    n_full = len(octree.full)
+    _expect_shape("leaf_class", leaf_class, (n_full,))
+    _expect_shape("leaf_storey", leaf_storey, (n_full,))
+    _expect_shape("leaf_normals", leaf_normals, (n_full, 3))
+    frame = octree.frame
+    values = {
+        "name": name,
+        "organisation": organisation,
+        "source_sha256": source_sha256,
+        "status": "ready",
+        "point_count": int(point_count),
+        "origin_x": float(origin_xyz[0]),
+        "origin_y": float(origin_xyz[1]),
+        "origin_z": float(origin_xyz[2]),
+        "rotation_deg": float(rotation_deg),
+        "leaf_size_m": float(frame.leaf_size_m),
+        "depth": int(frame.depth),
+        "root_x": float(frame.origin[0]),
+        "root_y": float(frame.origin[1]),
+        "root_z": float(frame.origin[2]),
+        "srid": srid,
+        "georeference": _jsonable(georeference),
+        "summary": _jsonable(summary),
+    }
+    insert_building = pg_insert(tables.buildings).values(values)
+    upsert = insert_building.on_conflict_do_update(
+        constraint="buildings_organisation_source_key",
+        set_={**{key: insert_building.excluded[key] for key in values}, "updated_at": func.now()},
+    ).returning(tables.buildings.c.id)
+    with transaction(url) as connection:
+        building_id = int(connection.execute(upsert).scalar_one())
+        for child in (tables.storeys, tables.stairs):
+            connection.execute(delete(child).where(child.c.building_id == building_id))
+        _replace_leaves(
+            connection,
+            building_id,
+            leaf_batches(
+                building_id, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
+            ),
+        )
+        if storeys:
+            # every row names every column: a multi-row insert takes its columns from the first row
+            defaults = {"ceiling_z": None, "landing": False, "area_m2": None}
+            rows = [{**defaults, **_plain(storey, _STOREY_COLUMNS), "position": position,
+                     "building_id": building_id} for position, storey in enumerate(storeys)]
+            connection.execute(insert(tables.storeys), rows)
+        if stairs:
+            statement = insert(tables.stairs).values(
+                footprint=func.ST_GeomFromText(bindparam("footprint_wkt"), 0)
+            )
+            rows = [
+                {
+                    **dict.fromkeys(_STAIR_COLUMNS),
+                    **_plain(stair, _STAIR_COLUMNS),
+                    "building_id": building_id,
+                    "footprint_wkt": _footprint_wkt(stair.get("footprint")),
+                }
+                for stair in stairs
+            ]
+            connection.execute(statement, rows)
+        if graph is not None:
+            copy_graph(connection, building_id, graph)
+    return building_id
+
+
+def building_info(url: str, building_id: int) -> dict[str, Any]:
+    """The building row plus ``full_leaf_count``, ``empty_leaf_count``, ``storey_count``, ``stair_count``.
+
+    Raises
+    ------
+    NotFound
+        If no building has this id.
+    """
+    leaves, storeys, stairs = tables.leaves, tables.storeys, tables.stairs
+    counts = {
+        "full_leaf_count": select(func.count()).where(leaves.c.building_id == building_id, leaves.c.occupied),
+        "empty_leaf_count": select(func.count()).where(
+            leaves.c.building_id == building_id, ~leaves.c.occupied
+        ),
+        "storey_count": select(func.count()).where(storeys.c.building_id == building_id),
+        "stair_count": select(func.count()).where(stairs.c.building_id == building_id),
+    }
+    query = select(
+        tables.buildings, *(subquery.scalar_subquery().label(key) for key, subquery in counts.items())
+    ).where(tables.buildings.c.id == building_id)
+    with transaction(url) as connection:
+        row = connection.execute(query).mappings().first()
+    if row is None:
+        raise NotFound(f"no building with id {building_id}")
+    return dict(row)
+
+
+def delete_building(url: str, building_id: int) -> None:
+    """Delete a building with its storeys, stairs and leaf partition.
+
+    Raises
+    ------
+    NotFound
+        If no building has this id.
+    """
+    with transaction(url) as connection:
+        deleted = connection.execute(delete(tables.buildings).where(tables.buildings.c.id == building_id))
+        if deleted.rowcount == 0:
+            raise NotFound(f"no building with id {building_id}")
+
+
+def count_rows(url: str) -> dict[str, int]:
+    """Row count of every octonav table (for tests and health checks)."""
+    with transaction(url) as connection:
+        return {
+            table.name: int(connection.execute(select(func.count()).select_from(table)).scalar_one())
+            for table in tables.metadata.sorted_tables
+        }

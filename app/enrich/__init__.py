@@ -1,0 +1,1 @@
+"""Semantic enrichment of the octree: normals, storeys, walls, stairs, obstacles."""

@@ -1,0 +1,301 @@
+"""The navigation graph of one building: layers, clearance, nodes and edges (thesis 3.3).
+
+Steps: (1) one layer per storey floor, stair flight and landing with its standable cells and headroom
+(:mod:`app.graph.walkable`); (2) clearance per layer, with the layers each one meets
+(:mod:`app.graph.clearance`); (3) floor nodes from the octree cut (:mod:`app.graph.cut`), stair nodes one per
+standable cell; (4) edges between nodes whose footprints share an xy face, within a layer and between
+layers, when the step between their surfaces is at most ``max_step_m`` (so storeys connect through their
+flights). Edge lengths are 3D centre distances.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+
+from app.config import GraphConfig
+from app.errors import InvalidConfig
+from app.graph.clearance import layer_clearances
+from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer, subdivide
+from app.graph.stairs import FlightLike, LandingLike, flight_layer, landing_layer
+from app.graph.types import (
+    EDGE_FLOOR,
+    EDGE_STAIR,
+    EDGE_TRANSITION,
+    NODE_FLOOR,
+    NODE_STAIR,
+    ClearanceRaster,
+    NavGraph,
+)
+from app.graph.walkable import Layer, drop_pockets, leaf_columns
+from app.octree.types import Octree
+
+_FACE_OFFSETS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
+
+
+class StoreyLike(Protocol):
+    """What the graph reads of a storey (``app.enrich.storeys.Storey`` satisfies it)."""
+
+    number: int
+    floor_z_m: float
+    landing: bool
+
+
+def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
+    """Raise :class:`InvalidConfig` for a field outside its documented limit."""
+    checks = [
+        (
+            cfg.surface_band_m > 0 and cfg.max_step_m > 0 and cfg.clearance_cap_m > 0,
+            "surface_band_m, max_step_m and clearance_cap_m must be > 0",
+        ),
+        (0 <= cfg.support_fraction <= 1, "support_fraction must be within 0 .. 1"),
+        (
+            0 <= cfg.body_bottom_m < cfg.min_headroom_m
+            and cfg.body_bottom_m < cfg.body_top_m <= cfg.headroom_cap_m,
+            "need 0 <= body_bottom_m < min_headroom_m and body_bottom_m < body_top_m <= headroom_cap_m",
+        ),
+        (
+            cfg.cut_multiple >= 1 and cfg.cut_multiple & (cfg.cut_multiple - 1) == 0,
+            "cut_multiple must be a power of two >= 1",
+        ),
+        (
+            cfg.max_node_size_m >= leaf_size_m and cfg.support_window_m >= leaf_size_m,
+            "max_node_size_m and support_window_m must be at least the leaf size",
+        ),
+        (
+            min(
+                cfg.clearance_tolerance_m,
+                cfg.headroom_tolerance_m,
+                cfg.join_height_m,
+                cfg.stair_margin_m,
+                cfg.stair_end_tolerance_m,
+            )
+            >= 0,
+            "tolerances and margins must be >= 0",
+        ),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise InvalidConfig(f"graph.{message}")
+
+
+def _layers(
+    octree: Octree,
+    leaf_class: np.ndarray,
+    storeys: Sequence[StoreyLike],
+    flights: Sequence[FlightLike],
+    landings: Sequence[LandingLike],
+    block_cells: int,
+    cfg: GraphConfig,
+) -> tuple[list[Layer], list[np.ndarray]]:
+    columns = leaf_columns(octree.frame, octree.full, leaf_class)
+    layers, joinable = [], []
+    for storey in storeys:
+        # a landing the stair stage measured is a stair layer; one only the storey stage saw is a floor
+        if storey.landing and any(abs(storey.floor_z_m - land.z_m) <= cfg.max_step_m for land in landings):
+            continue
+        layer = floor_layer(
+            columns,
+            storey=int(storey.number),
+            floor_z_m=float(storey.floor_z_m),
+            block_cells=block_cells,
+            cfg=cfg,
+        )
+        if layer is not None:
+            layers.append(layer)
+            joinable.append(np.ones(layer.shape, dtype=bool))
+    for layer, join in [flight_layer(f, columns, cfg) for f in flights] + [
+        landing_layer(land, columns, cfg) for land in landings
+    ]:
+        layers.append(layer)
+        joinable.append(join)
+    return layers, joinable
+
+
+def _adjacent_pairs(label: np.ndarray) -> np.ndarray:
+    """(p, 2) labels of xy face-adjacent cells with different labels (both >= 0), with repeats."""
+    pairs = []
+    for a, b in ((label[:-1, :], label[1:, :]), (label[:, :-1], label[:, 1:])):
+        hit = (a >= 0) & (b >= 0) & (a != b)
+        pairs.append(np.stack([a[hit], b[hit]], axis=1))
+    return np.concatenate(pairs)
+
+
+def _cross_pairs(label_a: np.ndarray, layer_a: Layer, label_b: np.ndarray, layer_b: Layer) -> np.ndarray:
+    """(p, 2) node pairs of layer ``a``'s cells and layer ``b``'s cells at the same or a face-adjacent xy."""
+    cells = np.argwhere(label_a >= 0)
+    shift = np.asarray(layer_a.origin_cell) - np.asarray(layer_b.origin_cell)
+    pairs = []
+    for offset in _FACE_OFFSETS:
+        at = cells + shift + offset
+        inside = (at >= 0).all(axis=1) & (at[:, 0] < label_b.shape[0]) & (at[:, 1] < label_b.shape[1])
+        other = label_b[at[inside, 0], at[inside, 1]]
+        mine = label_a[cells[inside, 0], cells[inside, 1]]
+        pairs.append(np.stack([mine, other], axis=1)[other >= 0])
+    return np.concatenate(pairs)
+
+
+def _paint(shape: tuple[int, int], corner: np.ndarray, size: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(nx, ny) int64 raster of node ids (-1 where no node), each node covering its square footprint."""
+    label = np.full(shape, -1, dtype=np.int64)
+    for side in np.unique(size).tolist():
+        pick = size == side
+        ar = np.arange(side)
+        c = corner[pick]
+        label[c[:, 0, None, None] + ar[None, :, None], c[:, 1, None, None] + ar[None, None, :]] = ids[
+            pick, None, None
+        ]
+    return label
+
+
+def build_graph(
+    octree: Octree,
+    leaf_class: np.ndarray,
+    storeys: Sequence[StoreyLike],
+    flights: Sequence[FlightLike] = (),
+    landings: Sequence[LandingLike] = (),
+    *,
+    cfg: GraphConfig,
+) -> NavGraph:
+    """Navigation graph of the walkable space of an enriched octree.
+
+    Parameters
+    ----------
+    octree : Octree
+    leaf_class : (n_full,) uint8
+        ``LeafClass`` code of every full leaf.
+    storeys : sequence of Storey
+        Storey floors (and landings the storey stage found), local frame.
+    flights, landings : sequences of StairFlight and StairLanding
+        From the stair stage, local frame.
+    cfg : GraphConfig
+
+    Returns
+    -------
+    NavGraph
+
+    Raises
+    ------
+    InvalidConfig
+        If ``cfg`` is outside its limits or a flight has an unknown direction.
+    ValueError
+        If ``leaf_class`` does not have one entry per full leaf.
+    """
+    frame, leaf = octree.frame, octree.frame.leaf_size_m
+    check_graph_config(cfg, leaf)
+    if np.shape(leaf_class) != (len(octree.full),):
+        raise ValueError(f"leaf_class must have shape ({len(octree.full)},), got {np.shape(leaf_class)}")
+    block_cells = 2 ** int(math.floor(math.log2(cfg.max_node_size_m / leaf) + 1e-9))
+    layers, joinable = _layers(octree, leaf_class, storeys, flights, landings, block_cells, cfg)
+    min_cells = math.ceil(cfg.min_region_m2 / leaf**2)
+    standables = [drop_pockets(layer.standable(cfg.min_headroom_m), min_cells=min_cells) for layer in layers]
+    clearances = layer_clearances(
+        layers,
+        standables,
+        joinable,
+        cell_m=leaf,
+        body_top_m=cfg.body_top_m,
+        join_height_m=cfg.join_height_m,
+        passage_below_m=cfg.clearance_cap_m,
+    )
+    boxes = empty_boxes(octree.empty, frame.depth) if any(x.kind == NODE_FLOOR for x in layers) else None
+
+    parts: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("xyz", "size", "clear", "head", "layer", "kind", "storey")
+    }
+    labels, rasters, n_nodes = [], [], 0
+    for index, (layer, standable, (clearance, middles)) in enumerate(
+        zip(layers, standables, clearances, strict=True)
+    ):
+        if layer.kind == NODE_FLOOR:
+            assert boxes is not None
+            k_cut = cut_row(
+                float(layer.ref_z_m.flat[0]),
+                frame,
+                body_bottom_m=cfg.body_bottom_m,
+                multiple=cfg.cut_multiple,
+            )
+            corner, size = cut_blocks(boxes, k_cut, layer.origin_cell, layer.shape, block_cells)
+            nodes = subdivide(corner, size, standable, clearance, layer.headroom_m, middles, cfg)
+            corner, size, clear, head = nodes.corner, nodes.size, nodes.clearance_m, nodes.headroom_m
+        else:
+            corner = np.argwhere(standable).astype(np.int64)
+            size = np.ones(corner.shape[0], dtype=np.int64)
+            clear, head = clearance[standable], layer.headroom_m[standable]
+        n = corner.shape[0]
+        labels.append(_paint(layer.shape, corner, size, np.arange(n_nodes, n_nodes + n)))
+        n_nodes += n
+        centre_cells = np.asarray(layer.origin_cell) + corner + size[:, None] / 2.0
+        surface = (layer.ref_z_m if layer.kind == NODE_FLOOR else layer.surface_z_m)[
+            corner[:, 0], corner[:, 1]
+        ]
+        parts["xyz"].append(
+            np.column_stack([frame.origin[:2] + centre_cells * leaf, surface.astype(np.float64)])
+        )
+        parts["size"].append(size * leaf)
+        parts["clear"].append(clear)
+        parts["head"].append(head)
+        parts["layer"].append(np.full(n, index))
+        parts["kind"].append(np.full(n, layer.kind))
+        parts["storey"].append(np.full(n, layer.storey))
+        rasters.append(
+            ClearanceRaster(
+                storey=layer.storey,
+                kind=layer.kind,
+                origin_xy_m=frame.origin[:2] + np.asarray(layer.origin_cell) * leaf,
+                cell_m=leaf,
+                clearance_m=clearance,
+                surface_z_m=np.where(standable, layer.surface_z_m, np.nan).astype(np.float32),
+                headroom_m=np.where(standable, layer.headroom_m, 0).astype(np.float32),
+            )
+        )
+
+    def cat(key: str, dtype: type) -> np.ndarray:
+        return np.concatenate(parts[key]).astype(dtype) if parts[key] else np.zeros(0, dtype=dtype)
+
+    xyz = cat("xyz", np.float64).reshape(-1, 3)
+    kind, clear, head = cat("kind", np.int8), cat("clear", np.float32), cat("head", np.float32)
+    pairs = [np.zeros((0, 2), dtype=np.int64)]
+    for a, layer in enumerate(layers):
+        pairs.append(_adjacent_pairs(labels[a]))
+        if layer.kind == NODE_STAIR:
+            pairs += [
+                _cross_pairs(labels[a], layer, labels[b], other)
+                for b, other in enumerate(layers)
+                if b != a and (other.kind == NODE_FLOOR or b > a)
+            ]
+    src, dst = _unique_edges(np.concatenate(pairs), n_nodes)
+    step = np.abs(xyz[src, 2] - xyz[dst, 2])
+    keep = step <= cfg.max_step_m
+    src, dst, step = src[keep], dst[keep], step[keep]
+    edge_kind = np.where(
+        kind[src] != kind[dst], EDGE_TRANSITION, np.where(kind[src] == NODE_STAIR, EDGE_STAIR, EDGE_FLOOR)
+    ).astype(np.int8)
+    return NavGraph(
+        node_xyz=xyz,
+        node_storey=cat("storey", np.int16),
+        node_kind=kind,
+        node_size_m=cat("size", np.float32),
+        node_clearance_m=clear,
+        node_headroom_m=head,
+        node_layer=cat("layer", np.int16),
+        edge_src=src,
+        edge_dst=dst,
+        edge_length_m=np.linalg.norm(xyz[src] - xyz[dst], axis=1).astype(np.float32),
+        edge_kind=edge_kind,
+        edge_step_m=step.astype(np.float32),
+        edge_clearance_m=np.minimum(clear[src], clear[dst]),
+        edge_headroom_m=np.minimum(head[src], head[dst]),
+        clearance_rasters=tuple(rasters),
+        leaf_size_m=float(leaf),
+    )
+
+
+def _unique_edges(pairs: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected node pairs once each, as (src, dst) with src < dst, sorted."""
+    lo, hi = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
+    keys = np.unique(lo * max(n_nodes, 1) + hi)
+    return keys // max(n_nodes, 1), keys % max(n_nodes, 1)

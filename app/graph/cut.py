@@ -1,0 +1,231 @@
+"""Floor nodes from the octree cut (thesis 3.3.1).
+
+The octree is cut at the first leaf row above the body's lowest height whose index divides by
+``cut_multiple`` (8 in the thesis): there the empty leaves are as large as the free space allows and tile the
+floor. Each cut leaf (split to at most ``max_node_size_m``) is one node when its whole footprint is standable
+and its headroom and clearance are nearly uniform; otherwise it is split into its four xy quadrants, down to
+leaf size (thesis Fig. 3.20), so open space gets few large nodes and only surroundings of obstacles are
+detailed. One pass per block size, vectorised over the blocks of that size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.config import GraphConfig
+from app.graph.types import NODE_FLOOR
+from app.graph.walkable import Layer, LeafColumns, measure_layer
+from app.octree.morton import decode
+from app.octree.types import EmptyLeaves, OctreeFrame
+
+
+@dataclass(frozen=True)
+class EmptyBoxes:
+    """Empty leaves as deepest-level cell boxes: ``[ijk, ijk + size)``."""
+
+    ijk: np.ndarray
+    """(m, 3) int32, minimum cell."""
+    size: np.ndarray
+    """(m,) int64, edge in cells."""
+    top: np.ndarray
+    """(m,) int32, first row above the box."""
+
+
+def empty_boxes(empty: EmptyLeaves, depth: int) -> EmptyBoxes:
+    """Decode the empty leaves once for all cuts."""
+    size = np.left_shift(1, depth - empty.levels.astype(np.int64))
+    ijk = decode(empty.codes) * size[:, None].astype(np.int32)
+    return EmptyBoxes(ijk=ijk, size=size, top=ijk[:, 2] + size.astype(np.int32))
+
+
+def cut_row(floor_z_m: float, frame: OctreeFrame, *, body_bottom_m: float, multiple: int) -> int:
+    """Deepest-level row of the cut above a floor: the first row starting ``body_bottom_m`` or more above the
+    floor whose index divides by ``multiple``.
+
+    Examples
+    --------
+    >>> f = OctreeFrame(origin=np.zeros(3), leaf_size_m=0.05, depth=8)
+    >>> cut_row(1.0, f, body_bottom_m=0.1, multiple=8)     # row 22 starts at 1.1 m; 24 is the next multiple
+    24
+    """
+    first = math.ceil((floor_z_m + body_bottom_m - frame.origin[2]) / frame.leaf_size_m - 1e-9)
+    return -(-first // multiple) * multiple
+
+
+def cut_blocks(
+    boxes: EmptyBoxes, k_cut: int, origin_cell: tuple[int, int], shape: tuple[int, int], max_cells: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cut leaves inside a window, split to at most ``max_cells``.
+
+    Returns
+    -------
+    corner : (b, 2) int64
+        Window-local (ix, iy) of each block's minimum cell.
+    size : (b,) int64
+        Block edge [cells] (a power of two).
+    """
+    rows = np.flatnonzero((boxes.ijk[:, 2] <= k_cut) & (boxes.top > k_cut))
+    size = boxes.size[rows]
+    corner = boxes.ijk[rows, :2].astype(np.int64) - np.asarray(origin_cell, dtype=np.int64)
+    hit = (
+        (corner[:, 0] < shape[0])
+        & (corner[:, 0] + size > 0)
+        & (corner[:, 1] < shape[1])
+        & (corner[:, 1] + size > 0)
+    )
+    corner, size = corner[hit], size[hit]
+    big = size > max_cells
+    if big.any():
+        per_side = size[big] // max_cells
+        counts = per_side**2
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        rank = np.arange(int(counts.sum())) - first
+        side = np.repeat(per_side, counts)
+        split = np.repeat(corner[big], counts, axis=0) + max_cells * np.stack(
+            [rank // side, rank % side], axis=1
+        )
+        corner = np.concatenate([corner[~big], split])
+        size = np.concatenate([size[~big], np.full(split.shape[0], max_cells, dtype=np.int64)])
+    inside = (corner >= 0).all(axis=1) & (corner[:, 0] < shape[0]) & (corner[:, 1] < shape[1])
+    return corner[inside], size[inside]
+
+
+def floor_layer(
+    columns: LeafColumns, *, storey: int, floor_z_m: float, block_cells: int, cfg: GraphConfig
+) -> Layer | None:
+    """The layer of one storey floor, on a window around its surface leaves aligned to ``block_cells``.
+
+    Returns None when the storey has no surface leaves at all.
+    """
+    frame = columns.frame
+    band = columns.select(
+        (0, 0),
+        (2**frame.depth, 2**frame.depth),
+        floor_z_m - cfg.surface_band_m,
+        floor_z_m + cfg.surface_band_m,
+    )
+    near = band[columns.is_surface[band]]
+    if near.size == 0:
+        return None
+    ij = columns.full.ijk[near, :2]
+    lo = (ij.min(axis=0).astype(np.int64) // block_cells) * block_cells
+    hi = -(-(ij.max(axis=0).astype(np.int64) + 1) // block_cells) * block_cells
+    shape = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))
+    window = max(1, round(cfg.support_window_m / columns.frame.leaf_size_m))
+    return measure_layer(
+        columns,
+        kind=NODE_FLOOR,
+        storey=storey,
+        origin_cell=(int(lo[0]), int(lo[1])),
+        own=np.ones(shape, dtype=bool),
+        ref_z_m=np.full(shape, floor_z_m, dtype=np.float32),
+        band_m=cfg.surface_band_m,
+        flat=True,
+        body_bottom_m=cfg.body_bottom_m,
+        headroom_cap_m=cfg.headroom_cap_m,
+        support_window_cells=window + 1 - window % 2,
+        support_fraction=cfg.support_fraction,
+    )
+
+
+def _block_reduce(values: np.ndarray, block: int, reduce: np.ufunc) -> np.ndarray:
+    nx, ny = values.shape
+    return reduce.reduce(
+        reduce.reduce(values.reshape(nx // block, block, ny // block, block), axis=3), axis=1
+    )
+
+
+@dataclass(frozen=True)
+class FloorNodes:
+    """Floor nodes of one layer: window-local blocks with their footprint minima."""
+
+    corner: np.ndarray
+    """(n, 2) int64, window-local minimum cell."""
+    size: np.ndarray
+    """(n,) int64, edge [cells]."""
+    clearance_m: np.ndarray
+    """(n,) float32."""
+    headroom_m: np.ndarray
+    """(n,) float32."""
+
+
+def subdivide(
+    corner: np.ndarray,
+    size: np.ndarray,
+    standable: np.ndarray,
+    clearance_m: np.ndarray,
+    headroom_m: np.ndarray,
+    passage: np.ndarray,
+    cfg: GraphConfig,
+) -> FloorNodes:
+    """Keep, split or drop cut blocks until every kept block is uniformly walkable (thesis Fig. 3.20).
+
+    A block is kept when all its cells are standable, its headroom spread is within
+    ``headroom_tolerance_m`` and either its clearance is at least ``clearance_cap_m`` everywhere or it
+    spreads by at most ``clearance_tolerance_m`` and it holds no middle cell of a narrow passage: the middle
+    line of a door or a gap stays at leaf resolution, so its full width is open to the widest actor that
+    fits.
+
+    Parameters
+    ----------
+    corner : (b, 2) int64 and size : (b,) int64
+        Cut blocks (:func:`cut_blocks`), each aligned to its size; the rasters' shape divides by the largest.
+    standable : (nx, ny) bool
+    clearance_m, headroom_m : (nx, ny) float32
+    passage : (nx, ny) bool
+        Middle cells of narrow passages (:func:`app.graph.clearance.passage_middles`).
+
+    Returns
+    -------
+    FloorNodes
+    """
+    big = np.float32(np.inf)
+    layers = {
+        1: (
+            standable,
+            standable,
+            np.where(standable, clearance_m, big),
+            clearance_m,
+            np.where(standable, headroom_m, big),
+            headroom_m,
+            passage,
+        )
+    }
+    top = int(size.max()) if size.size else 1
+    block = 1
+    while block < top:  # block statistics per power-of-two size, each from the one below
+        block *= 2
+        any_w, all_w, c_lo, c_hi, h_lo, h_hi, in_passage = layers[block // 2]
+        layers[block] = (
+            _block_reduce(any_w, 2, np.logical_or),
+            _block_reduce(all_w, 2, np.logical_and),
+            _block_reduce(c_lo, 2, np.minimum),
+            _block_reduce(c_hi, 2, np.maximum),
+            _block_reduce(h_lo, 2, np.minimum),
+            _block_reduce(h_hi, 2, np.maximum),
+            _block_reduce(in_passage, 2, np.logical_or),
+        )
+    kept: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    pending = np.zeros((0, 2), dtype=np.int64)
+    for block in sorted(layers, reverse=True):
+        at = np.concatenate([pending, corner[size == block]])
+        any_w, all_w, c_lo, c_hi, h_lo, h_hi, in_passage = (
+            a[at[:, 0] // block, at[:, 1] // block] for a in layers[block]
+        )
+        uniform = all_w & (h_hi - h_lo <= cfg.headroom_tolerance_m)
+        uniform &= (c_lo >= cfg.clearance_cap_m) | ((c_hi - c_lo <= cfg.clearance_tolerance_m) & ~in_passage)
+        keep = all_w if block == 1 else uniform
+        kept.append((at[keep], np.full(int(keep.sum()), block), c_lo[keep], h_lo[keep]))
+        half = block // 2
+        parents = at[any_w & ~keep] if block > 1 else at[:0]
+        pending = (parents[:, None, :] + half * np.array([[0, 0], [0, 1], [1, 0], [1, 1]])).reshape(-1, 2)
+    corners, sizes, clear, head = (np.concatenate(parts) for parts in zip(*kept, strict=True))
+    return FloorNodes(
+        corner=corners.astype(np.int64),
+        size=sizes.astype(np.int64),
+        clearance_m=clear.astype(np.float32),
+        headroom_m=head.astype(np.float32),
+    )

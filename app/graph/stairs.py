@@ -1,0 +1,141 @@
+"""Layers of stair flights and landings (thesis 3.3.2, in any of the four ascent directions).
+
+The thesis floats a leaf-resolution graph "close above the average step height"; here each flight's
+surface is found per xy cell among the stair and floor leaves near its pitch line (the straight line from
+the bottom floor at the first riser to the top floor at the last riser), so risers, open treads and landings
+all give the height a foot stands at. A flight's cells reach ``stair_end_tolerance_m`` beyond its detected
+ends so that a footprint a leaf short still meets the floors; its clearance window reaches ``stair_margin_m``
+further onto those floors, but not past its sides.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+
+from app.config import GraphConfig
+from app.errors import InvalidConfig
+from app.graph.types import NODE_STAIR
+from app.graph.walkable import Layer, LeafColumns, measure_layer
+
+ASCENT = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1)}
+"""Direction of ascent -> (run axis, sign)."""
+
+
+class FlightLike(Protocol):
+    """What the graph reads of a stair flight (``app.enrich.stairs.StairFlight`` satisfies it)."""
+
+    footprint_m: tuple[float, float, float, float]
+    bottom_z_m: float
+    top_z_m: float
+    bottom_storey: int
+    direction: str
+    riser_m: float
+
+
+class LandingLike(Protocol):
+    """What the graph reads of a landing (``app.enrich.stairs.StairLanding`` satisfies it)."""
+
+    footprint_m: tuple[float, float, float, float]
+    z_m: float
+    storey: int
+
+
+def footprint_cells(footprint_m: tuple[float, float, float, float], columns: LeafColumns) -> np.ndarray:
+    """Deepest-level cell box ``[[i0, i1), [j0, j1)]`` ((2, 2) int64) of cells whose centre is inside."""
+    frame = columns.frame
+    lo = np.array(footprint_m[:2], dtype=np.float64) - frame.origin[:2]
+    hi = np.array(footprint_m[2:], dtype=np.float64) - frame.origin[:2]
+    first = np.ceil(lo / frame.leaf_size_m - 0.5).astype(np.int64)
+    stop = np.floor(hi / frame.leaf_size_m - 0.5).astype(np.int64) + 1
+    return np.stack([first, np.maximum(stop, first)], axis=1)
+
+
+def _support_window(cfg: GraphConfig, leaf_size_m: float) -> int:
+    cells = max(1, round(cfg.support_window_m / leaf_size_m))
+    return cells + 1 - cells % 2  # odd, so the window is centred on its cell
+
+
+def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
+    """The layer of one straight flight and where other layers may count as open space in its clearance.
+
+    Returns
+    -------
+    layer : Layer
+    joinable : (nx, ny) bool
+        Cells beyond the run ends (the floors the flight starts and ends on).
+
+    Raises
+    ------
+    InvalidConfig
+        If the flight's direction is not one of ``+x``, ``-x``, ``+y``, ``-y``.
+    """
+    if flight.direction not in ASCENT:
+        raise InvalidConfig(f"stair direction must be one of {sorted(ASCENT)}, got {flight.direction!r}")
+    axis, sign = ASCENT[flight.direction]
+    leaf = columns.frame.leaf_size_m
+    box = footprint_cells(flight.footprint_m, columns)
+    margin = math.ceil(cfg.stair_margin_m / leaf)
+    tolerance = math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9)
+    window = box.copy()
+    window[axis] += (-margin, margin)
+    shape = tuple(int(v) for v in window[:, 1] - window[:, 0])
+    # run coordinate of each cell in cells from the bottom end, along the ascent
+    run_index = np.arange(shape[axis]) + window[axis, 0]
+    start, stop = (box[axis, 0], box[axis, 1]) if sign > 0 else (box[axis, 1], box[axis, 0])
+    run_cells = max(abs(stop - start), 1)
+    s_cells = (run_index + 0.5 - start) * sign
+    in_run = (s_cells >= -tolerance) & (s_cells <= run_cells + tolerance)
+    beyond = (s_cells < 0) | (s_cells > run_cells)
+    ramp = flight.bottom_z_m + (flight.top_z_m - flight.bottom_z_m) * np.clip(s_cells / run_cells, 0.0, 1.0)
+
+    def along_run(values: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(values[:, None] if axis == 0 else values[None, :], shape)
+
+    own = along_run(in_run).copy()
+    layer = measure_layer(
+        columns,
+        kind=NODE_STAIR,
+        storey=int(flight.bottom_storey),
+        origin_cell=(int(window[0, 0]), int(window[1, 0])),
+        own=own,
+        ref_z_m=along_run(ramp.astype(np.float32)).copy(),
+        band_m=abs(flight.riser_m) + cfg.surface_band_m,
+        flat=False,
+        body_bottom_m=cfg.body_bottom_m,
+        headroom_cap_m=cfg.headroom_cap_m,
+        support_window_cells=_support_window(cfg, leaf),
+        support_fraction=cfg.support_fraction,
+    )
+    return layer, along_run(beyond).copy()
+
+
+def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
+    """The layer of one flat landing; its clearance takes in the flights it meets on every side."""
+    leaf = columns.frame.leaf_size_m
+    box = footprint_cells(landing.footprint_m, columns)
+    margin = math.ceil(cfg.stair_margin_m / leaf)
+    tolerance = math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9)
+    window = box + np.array([-margin, margin])
+    shape = tuple(int(v) for v in window[:, 1] - window[:, 0])
+    own = np.zeros(shape, dtype=bool)
+    own[
+        margin - tolerance : shape[0] - margin + tolerance, margin - tolerance : shape[1] - margin + tolerance
+    ] = True
+    layer = measure_layer(
+        columns,
+        kind=NODE_STAIR,
+        storey=int(landing.storey),
+        origin_cell=(int(window[0, 0]), int(window[1, 0])),
+        own=own,
+        ref_z_m=np.full(shape, landing.z_m, dtype=np.float32),
+        band_m=cfg.surface_band_m,
+        flat=False,
+        body_bottom_m=cfg.body_bottom_m,
+        headroom_cap_m=cfg.headroom_cap_m,
+        support_window_cells=_support_window(cfg, leaf),
+        support_fraction=cfg.support_fraction,
+    )
+    return layer, np.ones(shape, dtype=bool)

@@ -1,0 +1,274 @@
+"""Standable cells and their headroom, per layer, from columns of full leaves (thesis 3.3.1 "checking space
+vertically", vectorised at leaf resolution).
+
+A *layer* is one walking surface seen from above on a leaf-size xy raster: a storey floor, a stair flight or
+a landing. Per cell:
+
+* the surface: floor or stair leaves within a band around the height the layer expects there (the storey
+  floor; a flight's pitch line). Scans have holes, so a cell is *supported* when enough of the columns in a
+  small window around it hold surface leaves (a fraction below one half keeps a clean edge where it is);
+* the headroom: from the surface up to the bottom of the lowest occupied leaf above ``body_bottom_m``
+  (anything: wall, table top, lintel, the soffit of a flight overhead), capped. This is the same test as the
+  thesis's walk over the leaves above a cut leaf, done for all columns at once on the full leaves; empty
+  leaves are the complement and need not be visited.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from app.constants import LeafClass
+from app.octree.types import FullLeaves, OctreeFrame
+
+
+@dataclass(frozen=True)
+class LeafColumns:
+    """The full leaves as seen by the column queries."""
+
+    full: FullLeaves
+    is_surface: np.ndarray
+    """(n,) bool, floor or stair leaf: something a walker can stand on."""
+    frame: OctreeFrame
+
+    def select(
+        self, lo_ij: tuple[int, int], shape: tuple[int, int], z_lo_m: float, z_hi_m: float
+    ) -> np.ndarray:
+        """Indices of the leaves in the xy window ``lo_ij + [0, shape)`` whose centre lies in ``[z_lo_m,
+        z_hi_m]`` (int64; the z test runs first, on the int32 rows, as it discards most leaves)."""
+        leaf, oz = self.frame.leaf_size_m, self.frame.origin[2]
+        ijk = self.full.ijk
+        k = ijk[:, 2]
+        rows = np.flatnonzero(
+            (k >= math.ceil((z_lo_m - oz) / leaf - 0.5)) & (k <= math.floor((z_hi_m - oz) / leaf - 0.5))
+        )
+        i, j = ijk[rows, 0] - lo_ij[0], ijk[rows, 1] - lo_ij[1]
+        return rows[(i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])]
+
+    def centre_z_m(self, idx: np.ndarray) -> np.ndarray:
+        """(m,) float64, local-frame z of the leaf centres [m]."""
+        return self.frame.origin[2] + (self.full.ijk[idx, 2] + 0.5) * self.frame.leaf_size_m
+
+    def mean_m(self, idx: np.ndarray, axes: slice | int) -> np.ndarray:
+        """Local-frame mean of the leaves' point coordinates along ``axes`` [m] (finer than the leaf grid)."""
+        counts = np.maximum(self.full.counts[idx], 1)
+        sums = self.full.sum_xyz[idx, axes]
+        return self.frame.origin[axes] + sums / (counts if sums.ndim == 1 else counts[:, None])
+
+
+def leaf_columns(frame: OctreeFrame, full: FullLeaves, leaf_class: np.ndarray) -> LeafColumns:
+    """Prepare the full leaves and their classes (``LeafClass`` codes, (n,)) for :func:`measure_layer`."""
+    is_surface = (leaf_class == LeafClass.FLOOR) | (leaf_class == LeafClass.STAIR)
+    return LeafColumns(full=full, is_surface=is_surface, frame=frame)
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One walking surface on a leaf-resolution raster window (arrays (nx, ny), indexed [ix, iy])."""
+
+    kind: int
+    """``NODE_FLOOR`` or ``NODE_STAIR``."""
+    storey: int
+    origin_cell: tuple[int, int]
+    """Deepest-level (i, j) of window cell [0, 0]."""
+    own: np.ndarray
+    """bool, cells this layer may place nodes on (a flight: its footprint, not the floors beyond)."""
+    ref_z_m: np.ndarray
+    """float32, the height the layer expects its surface at (flights: clipped pitch line) [m]."""
+    surface_z_m: np.ndarray
+    """float32, walking surface [m]."""
+    supported: np.ndarray
+    """bool, enough surface leaves around the cell to stand on."""
+    headroom_m: np.ndarray
+    """float32, free height above the surface, capped, with scan gaps in obstacles filled
+    (:func:`fill_obstacle_holes`) [m]; 0 where not supported."""
+    obstacle_offset: np.ndarray
+    """(nx, ny, 2) float32, mean x, y of the points of the leaf that bounds the headroom (where a wall face
+    or a table edge lies within its cell), relative to the cell centre [cells]; NaN where nothing bounds
+    it."""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.own.shape[0]), int(self.own.shape[1]))
+
+    def standable(self, min_headroom_m: float) -> np.ndarray:
+        """(nx, ny) bool, cells of the layer an actor of ``min_headroom_m`` can stand on."""
+        return self.own & self.supported & (self.headroom_m >= min_headroom_m)
+
+
+def tolerate_holes(has_surface: np.ndarray, *, window_cells: int, fraction: float) -> np.ndarray:
+    """Standable support: cells with surface leaves, cells whose ``window_cells`` window holds at least
+    ``fraction`` surface columns, and remaining gaps with at least six supported neighbours.
+
+    Parameters
+    ----------
+    has_surface : (nx, ny) bool
+    window_cells : int
+        Odd window side [cells]; 1 disables the window test.
+    fraction : float
+        Required share of surface columns in the window; outside the raster counts as no surface. Above
+        4/9, a cell beside a clean edge (four of nine columns of a 9-cell window) does not grow the edge.
+
+    Returns
+    -------
+    (nx, ny) bool
+
+    Examples
+    --------
+    >>> floor = np.ones((5, 5), bool); floor[2, 2] = False   # a one-cell scan gap
+    >>> bool(tolerate_holes(floor, window_cells=3, fraction=0.45)[2, 2])
+    True
+    """
+    supported = has_surface.copy()
+    if window_cells > 1:
+        share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
+        supported |= share >= fraction - 1e-6
+    neighbours = ndimage.uniform_filter(supported.astype(np.float32), size=3, mode="constant") * 9
+    return supported | (neighbours >= 6 - 1e-4)
+
+
+def fill_obstacle_holes(headroom_m: np.ndarray) -> np.ndarray:
+    """Headroom lowered to the third highest of each 3 x 3 neighbourhood where that is lower.
+
+    A sparse scan leaves leaf-size gaps in a table top or a lintel; a column with seven or more lower
+    neighbours is such a gap. Edges stay where they are: a cell beside a wall, a door jamb or in a room
+    corner has at most five lower neighbours.
+
+    Examples
+    --------
+    >>> table = np.full((5, 5), 0.7, np.float32); table[2, 2] = 2.5   # a scan gap in a table top
+    >>> round(float(fill_obstacle_holes(table)[2, 2]), 2)
+    0.7
+    """
+    third_highest = ndimage.rank_filter(headroom_m, rank=-3, size=3, mode="nearest")
+    return np.minimum(headroom_m, third_highest).astype(np.float32)
+
+
+def drop_pockets(standable: np.ndarray, *, min_cells: int) -> np.ndarray:
+    """``standable`` without its 4-connected regions of fewer than ``min_cells`` cells (scan gaps under
+    furniture, islands no actor fits on).
+
+    Examples
+    --------
+    >>> cells = np.zeros((6, 6), bool); cells[:, :3] = True; cells[4, 5] = True
+    >>> int(drop_pockets(cells, min_cells=4).sum())
+    18
+    """
+    labels, _ = ndimage.label(standable)
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    return sizes[labels] >= min_cells
+
+
+def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``values`` with every unknown cell taken from the nearest known one (unchanged if none is known)."""
+    if known.all() or not known.any():
+        return values
+    _, (ix, iy) = ndimage.distance_transform_edt(~known, return_indices=True)
+    return values[ix, iy]
+
+
+def measure_layer(
+    columns: LeafColumns,
+    *,
+    kind: int,
+    storey: int,
+    origin_cell: tuple[int, int],
+    own: np.ndarray,
+    ref_z_m: np.ndarray,
+    band_m: float,
+    flat: bool,
+    body_bottom_m: float,
+    headroom_cap_m: float,
+    support_window_cells: int,
+    support_fraction: float,
+) -> Layer:
+    """Surface, support and headroom of every cell of one layer's window.
+
+    Parameters
+    ----------
+    columns : LeafColumns
+    kind, storey : int
+        Copied into the layer.
+    origin_cell : (int, int)
+        Deepest-level (i, j) of window cell [0, 0].
+    own : (nx, ny) bool
+        Cells the layer may place nodes on.
+    ref_z_m : (nx, ny) float
+        Expected surface height; surface leaves count when their centre is within ``band_m`` of it.
+    band_m : float
+        Half-height of the surface band [m].
+    flat : bool
+        The surface is ``ref_z_m`` itself (storey floors); otherwise the mean height of the highest leaf of
+        any class in the band, holes filled from the nearest measured cell (stairs). Support always needs
+        floor or stair leaves.
+    body_bottom_m, headroom_cap_m : float
+        Occupancy lower than ``body_bottom_m`` above the surface is ignored; headroom is capped [m].
+    support_window_cells, support_fraction
+        See :func:`tolerate_holes`.
+
+    Returns
+    -------
+    Layer
+    """
+    nx, ny = own.shape
+    ref = np.asarray(ref_z_m, dtype=np.float32)
+    leaf = columns.frame.leaf_size_m
+    idx = columns.select(
+        origin_cell,
+        (nx, ny),
+        float(ref.min()) - band_m - leaf,
+        float(ref.max()) + band_m + headroom_cap_m + leaf,
+    )
+    ij = columns.full.ijk[idx, :2]
+    cell = (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1])
+    z = columns.centre_z_m(idx)
+    near_ref = np.abs(z - ref.ravel()[cell]) <= band_m
+    in_band = columns.is_surface[idx] & near_ref
+
+    has_surface = np.zeros(nx * ny, dtype=bool)
+    has_surface[cell[in_band]] = True
+    if flat:
+        surface = ref.ravel().copy()
+    else:
+        # Any leaf near the expected surface can be trodden on: the wall stage may claim a riser that lines up
+        # with a slab edge, which must not turn the step above it into an obstacle.
+        highest = np.full(nx * ny, -np.inf)
+        np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
+        has_top = np.isfinite(highest).reshape(nx, ny)
+        surface = (
+            _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
+            .ravel()
+            .astype(np.float32)
+        )
+
+    # Headroom: the lowest occupied leaf clearly above the surface bounds the free column.
+    above = np.flatnonzero(z > surface[cell] + body_bottom_m)
+    bottom = z[above] - 0.5 * leaf
+    lowest = np.full(nx * ny, np.inf)
+    np.minimum.at(lowest, cell[above], bottom)
+    headroom = np.clip(lowest - surface, 0.0, headroom_cap_m).astype(np.float32)
+    bounding = above[bottom == lowest[cell[above]]]
+    obstacle = np.full((nx * ny, 2), np.nan, dtype=np.float32)
+    centres = columns.frame.origin[:2] + (ij[bounding] + 0.5) * leaf
+    obstacle[cell[bounding]] = (columns.mean_m(idx[bounding], slice(0, 2)) - centres) / leaf
+
+    has_surface = has_surface.reshape(nx, ny)
+    supported = (
+        tolerate_holes(has_surface, window_cells=support_window_cells, fraction=support_fraction) & own
+    )
+    headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
+    return Layer(
+        kind=kind,
+        storey=storey,
+        origin_cell=(int(origin_cell[0]), int(origin_cell[1])),
+        own=own,
+        ref_z_m=ref,
+        surface_z_m=surface.reshape(nx, ny).astype(np.float32),
+        supported=supported,
+        headroom_m=headroom,
+        obstacle_offset=obstacle.reshape(nx, ny, 2),
+    )

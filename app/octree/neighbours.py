@@ -1,0 +1,152 @@
+"""Face neighbours of octree leaves across levels (Vörös 2000), vectorised with ``searchsorted``.
+
+Leaves of a linear octree are disjoint ranges of deepest-level codes. For each leaf and face direction the
+same-size node across the face is one dilated-integer step away (:func:`app.octree.morton.step`); the leaf
+whose range holds that node's first code is the equal-or-larger neighbour when it is at most as deep.
+Smaller neighbours need no range scan: a smaller leaf touching a face of a larger one finds the larger one
+as *its* equal-or-larger neighbour in the opposite direction, so reversing those edges yields them all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.constants import MAX_OCTREE_DEPTH
+from app.octree.morton import BITS_PER_LEVEL, deepest_range, sort_codes, step
+from app.octree.types import Octree
+
+FACE_DIRECTIONS = ((0, -1), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1))
+"""(axis, sign) of face directions 0..5: -x, +x, -y, +y, -z, +z. The opposite of ``d`` is ``d ^ 1``."""
+
+
+@dataclass(frozen=True)
+class FaceEdges:
+    """Directed face contacts between leaves, sorted by ``src``, then ``direction``, then ``dst``.
+
+    Each touching pair appears twice, once from each side with opposite directions.
+    """
+
+    src: np.ndarray
+    """(e,) int64, index of the leaf whose face is shared."""
+    dst: np.ndarray
+    """(e,) int64, index of the neighbour across that face."""
+    direction: np.ndarray
+    """(e,) int8, face of ``src`` (0..5, see ``FACE_DIRECTIONS``)."""
+
+    def __len__(self) -> int:
+        return int(self.src.shape[0])
+
+
+def concatenated_leaves(octree: Octree) -> tuple[np.ndarray, np.ndarray]:
+    """Codes (int64) and levels (int8) of full leaves followed by empty leaves: the index space of edges."""
+    depth = octree.frame.depth
+    codes = np.concatenate([octree.full.codes, octree.empty.codes])
+    levels = np.concatenate([np.full(len(octree.full), depth, dtype=np.int8), octree.empty.levels])
+    return codes, levels
+
+
+def face_neighbours(codes: np.ndarray, levels: np.ndarray, depth: int) -> FaceEdges:
+    """All face contacts between disjoint leaves of possibly different levels.
+
+    Parameters
+    ----------
+    codes : (n,) int64
+        Leaf codes, each at its own level.
+    levels : (n,) integer
+        Level of each leaf (0 .. depth). Leaves must not overlap; they need not tile the root cube (then
+        only contacts between the given leaves are found).
+    depth : int
+        Deepest level of the octree.
+
+    Returns
+    -------
+    FaceEdges
+        For every leaf and face: the one equal-or-larger leaf across it, or all smaller leaves touching it.
+
+    Examples
+    --------
+    Level-1 octant 0 beside the eight level-2 children of octant 1 (+x): it touches the four with x = 2.
+
+    >>> codes = np.array([0] + list(range(8, 16)))
+    >>> levels = np.array([1] + [2] * 8)
+    >>> edges = face_neighbours(codes, levels, depth=2)
+    >>> edges.dst[(edges.src == 0)].tolist(), edges.direction[edges.src == 0].tolist()
+    ([1, 3, 5, 7], [1, 1, 1, 1])
+    """
+    codes = np.asarray(codes, dtype=np.int64)
+    levels = np.asarray(levels, dtype=np.int64)
+    start, stop = deepest_range(codes, levels, depth)
+    sorted_start, order = sort_codes(start, depth)
+    sorted_stop, sorted_levels = stop[order], levels[order]
+    shift = BITS_PER_LEVEL * (depth - levels)
+    index_bits = max(int(codes.shape[0] - 1).bit_length(), 1)
+    parts = []
+    for direction, (axis, sign) in enumerate(FACE_DIRECTIONS):
+        across, inside = step(codes, levels, axis, sign)
+        src = np.flatnonzero(inside)
+        # Sorted queries make searchsorted walk the leaf array forwards (measured 15x faster than random).
+        across_start, query_order = sort_codes(across[src] << shift[src], depth)
+        src = src[query_order]
+        position = np.searchsorted(sorted_start, across_start, side="right") - 1
+        src_levels = levels[src]
+        # The containing leaf is a neighbour only if it covers the whole same-size node across the face.
+        contains = position >= 0
+        contains &= (sorted_stop[position] > across_start) & (sorted_levels[position] <= src_levels)
+        src, position = src[contains], position[contains]
+        dst = order[position]
+        parts.append(_edge_keys(src, direction, dst, index_bits))
+        larger = sorted_levels[position] < src_levels[contains]
+        parts.append(_edge_keys(dst[larger], direction ^ 1, src[larger], index_bits))
+    return _edges_from_keys(np.concatenate(parts), index_bits)
+
+
+def _edge_keys(src: np.ndarray, direction: int, dst: np.ndarray, index_bits: int) -> np.ndarray:
+    """One int64 per edge ordered like (src, direction, dst), so one value sort orders the edge list."""
+    return (((src << 3) | direction) << index_bits) | dst
+
+
+def _edges_from_keys(keys: np.ndarray, index_bits: int) -> FaceEdges:
+    # A value sort of packed keys is several times faster than a lexsort of three arrays; 2 * index_bits + 3
+    # <= 63 holds up to 2**30 leaves, far beyond what fits in memory next to a point cloud.
+    keys.sort()
+    index_mask = (1 << index_bits) - 1
+    return FaceEdges(
+        src=keys >> (index_bits + 3),
+        dst=keys & index_mask,
+        direction=((keys >> index_bits) & 7).astype(np.int8),
+    )
+
+
+def full_face_neighbours(full_codes: np.ndarray) -> np.ndarray:
+    """Same-level face neighbours among full leaves (the six cells sharing a face with each leaf).
+
+    Parameters
+    ----------
+    full_codes : (n,) int64
+        Strictly increasing codes, all at one level (``FullLeaves.codes``).
+
+    Returns
+    -------
+    (n, 6) int64
+        Index into ``full_codes`` of the neighbour in each direction of ``FACE_DIRECTIONS``, -1 where that
+        cell is not a full leaf (or lies outside the root cube).
+
+    Examples
+    --------
+    >>> full_face_neighbours(np.array([0, 1, 2])).tolist()
+    [[-1, 1, -1, 2, -1, -1], [0, -1, -1, -1, -1, -1], [-1, -1, 0, -1, -1, -1]]
+    """
+    full_codes = np.asarray(full_codes, dtype=np.int64)
+    neighbours = np.full((full_codes.shape[0], 6), -1, dtype=np.int64)
+    if full_codes.size == 0:
+        return neighbours
+    # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
+    # the root cube lands on a code beyond the cube's range, which no leaf has.
+    for direction, (axis, sign) in enumerate(FACE_DIRECTIONS):
+        across, inside = step(full_codes, MAX_OCTREE_DEPTH, axis, sign)
+        position = np.minimum(np.searchsorted(full_codes, across), full_codes.shape[0] - 1)
+        hit = inside & (full_codes[position] == across)
+        neighbours[hit, direction] = position[hit]
+    return neighbours

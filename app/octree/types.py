@@ -1,0 +1,72 @@
+"""Array containers of the linear octree (shapes and dtypes are part of the contract)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class OctreeFrame:
+    """Where the root cube sits in the local (aligned) frame.
+
+    Integer cell ``(i, j, k)`` at the deepest level covers
+    ``origin + leaf_size_m * [i, i+1) x [j, j+1) x [k, k+1)``. Root cube side = ``leaf_size_m * 2**depth``.
+    """
+
+    origin: np.ndarray
+    """(3,) float64, local-frame coordinates of the root cube's minimum corner [m]."""
+    leaf_size_m: float
+    depth: int
+
+    @property
+    def root_side_m(self) -> float:
+        return self.leaf_size_m * float(2**self.depth)
+
+
+@dataclass(frozen=True)
+class FullLeaves:
+    """Occupied leaves, all at the deepest level ``frame.depth``, sorted by Morton code.
+
+    Sums are of local-frame coordinates in metres relative to ``frame.origin`` so the covariance of any union
+    of leaves follows without a second pass over the points.
+    """
+
+    codes: np.ndarray
+    """(n,) int64, Morton codes at level ``depth``, strictly increasing."""
+    ijk: np.ndarray
+    """(n, 3) int32, integer cell coordinates at level ``depth``."""
+    counts: np.ndarray
+    """(n,) int64, points per leaf (>= min_points_per_leaf)."""
+    sum_xyz: np.ndarray
+    """(n, 3) float64, sums of x, y, z [m]."""
+    sum_outer: np.ndarray
+    """(n, 6) float64, sums of xx, xy, xz, yy, yz, zz [m^2]."""
+
+    def __len__(self) -> int:
+        return int(self.codes.shape[0])
+
+
+@dataclass(frozen=True)
+class EmptyLeaves:
+    """Maximal empty octants: the complement of the full leaves inside the root cube."""
+
+    codes: np.ndarray
+    """(m,) int64, Morton codes at their own level."""
+    levels: np.ndarray
+    """(m,) int8, level of each leaf (0 = root cube, depth = leaf size)."""
+
+    def __len__(self) -> int:
+        return int(self.codes.shape[0])
+
+
+@dataclass(frozen=True)
+class Octree:
+    """Full and empty leaves of one building plus the point-to-leaf index."""
+
+    frame: OctreeFrame
+    full: FullLeaves
+    empty: EmptyLeaves
+    point_leaf: np.ndarray
+    """(n_points,) int64, index into ``full`` of each input point's leaf; -1 for points in denoised leaves."""

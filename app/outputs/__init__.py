@@ -1,0 +1,1 @@
+"""Outputs of a processing run in input coordinates (summary.json; labelled.laz is written by app.io)."""

@@ -1,0 +1,96 @@
+"""``summary.json``: storeys, stairs, counts, stage timings and the config used, in input coordinates."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+import app
+from app.config import PipelineConfig
+from app.constants import CLASS_NAMES
+
+if TYPE_CHECKING:
+    from app.io.las import PointCloud
+    from app.octree.types import Octree
+    from app.pipeline import Enrichment, LocalFrame
+
+#: unit vectors of the local-frame ascent directions
+_DIRECTIONS = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+
+
+def _round(values: Any, digits: int = 3) -> Any:
+    return np.round(np.asarray(values, dtype=np.float64), digits).tolist()
+
+
+def stair_records(enrichment: Enrichment, frame: LocalFrame) -> list[dict[str, Any]]:
+    """Stair flights with footprint polygon, heights and ascent azimuth in input coordinates."""
+    z0 = float(frame.origin[2])
+    records = []
+    for index, flight in enumerate(enrichment.stairs.flights):
+        x0, y0, x1, y1 = flight.footprint_m
+        corners = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0], [x0, y0, 0.0]])
+        ring = frame.to_input(corners)[:, :2]
+        dx, dy = _DIRECTIONS[flight.direction]
+        azimuth = math.degrees(math.atan2(dy, dx) + frame.rotation_rad) % 360.0
+        records.append({
+            "id": index,
+            "footprint": _round(ring),
+            "bottom_z": round(flight.bottom_z_m + z0, 3),
+            "top_z": round(flight.top_z_m + z0, 3),
+            "bottom_storey": int(flight.bottom_storey),
+            "top_storey": int(flight.top_storey),
+            "direction": flight.direction,
+            "ascent_azimuth_deg": round(azimuth, 2),
+            "riser_m": round(flight.riser_m, 3),
+            "tread_m": round(flight.tread_m, 3),
+            "width_m": round(flight.width_m, 3),
+            "pitch_deg": round(flight.pitch_deg, 2),
+            "leaves": int(flight.n_leaves),
+        })
+    return records
+
+
+def build_summary(*, input_path: Path, cloud: PointCloud, trajectory_path: Path | None, frame: LocalFrame,
+                  octree: Octree, enrichment: Enrichment, config: PipelineConfig,
+                  timings_s: dict[str, float]) -> dict[str, Any]:
+    """Assemble the JSON-able summary of one run (see ARCHITECTURE.md "CLI contract")."""
+    z0 = float(frame.origin[2])
+    header = cloud.header
+    leaf_counts = np.bincount(enrichment.leaf_class, weights=octree.full.counts, minlength=256)
+    return {
+        "octonav_version": app.__version__,
+        "input": {
+            "path": str(input_path),
+            "sha256": cloud.sha256,
+            "point_count": int(cloud.xyz.shape[0]),
+            "las_version": f"{header.version[0]}.{header.version[1]}",
+            "point_format": int(header.point_format),
+            "crs": header.crs,
+        },
+        "trajectory": str(trajectory_path) if trajectory_path else None,
+        "frame": {
+            "origin": _round(frame.origin),
+            "rotation_deg": round(math.degrees(frame.rotation_rad), 3),
+            "leaf_size_m": octree.frame.leaf_size_m,
+            "depth": octree.frame.depth,
+            "octree_origin_local": _round(octree.frame.origin, 4),
+        },
+        "octree": {"full_leaves": len(octree.full), "empty_leaves": len(octree.empty)},
+        "storeys": [
+            {
+                "number": int(s.number),
+                "floor_z": round(s.floor_z_m + z0, 3),
+                "ceiling_z": round(s.ceiling_z_m + z0, 3),
+                "landing": bool(s.landing),
+                "area_m2": round(float(s.area_m2), 1),
+            }
+            for s in enrichment.storeys.storeys
+        ],
+        "stairs": stair_records(enrichment, frame),
+        "class_point_counts": {name: int(leaf_counts[code]) for code, name in CLASS_NAMES.items()},
+        "timings_s": dict(timings_s),
+        "config": config.to_dict(),
+    }

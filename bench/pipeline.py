@@ -1,0 +1,73 @@
+"""Whole ``octonav process`` on a large synthetic building against the read-and-sort floor.
+
+The floor is what any tool must pay: read the file and sort its leaf-size cell keys. Both are measured in the
+same run on the same file; the target is ``process <= 3 x floor``. Per-stage timings come from the pipeline's
+BuildContext. Writes ``bench/results/pipeline.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from app import pipeline
+from app.config import PipelineConfig
+from app.io.las import read_point_cloud
+from app.octree import morton
+from app.synth import generate, large_spec, write_scan
+from app.timing import BuildContext
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def read_and_sort_floor(path: Path, config: PipelineConfig) -> float:
+    """Seconds to read ``path`` and sort its cell keys at the configured leaf size."""
+    start = time.perf_counter()
+    xyz = read_point_cloud(path, config.ingest).xyz
+    ijk = ((xyz - xyz.min(axis=0)) / config.octree.leaf_size_m).astype(np.int32)
+    np.sort(morton.encode(ijk))
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--points", type=int, default=5_000_000)
+    args = parser.parse_args()
+    console = Console()
+    config = PipelineConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        scan_path = Path(tmp) / "large.laz"
+        write_scan(generate(large_spec(args.points)), scan_path)
+        floor_s = read_and_sort_floor(scan_path, config)
+        ctx = BuildContext(stage_order=pipeline.STAGES)
+        start = time.perf_counter()
+        result = pipeline.process(scan_path, Path(tmp) / "out", config=config, ctx=ctx)
+        total_s = time.perf_counter() - start
+    n = result.summary["input"]["point_count"]
+    enrichment_s = sum(ctx.timings_s[s] for s in ("align", "normals", "storeys", "walls", "stairs", "obstacles"))
+    table = Table(title=f"octonav process, {n:,} points")
+    table.add_column("stage")
+    table.add_column("s", justify="right")
+    table.add_column("points/s", justify="right")
+    for stage, seconds in ctx.timings_s.items():
+        table.add_row(stage, f"{seconds:.3f}", f"{n / seconds:,.0f}" if seconds else "-")
+    table.add_row("[bold]enrichment (align..obstacles)", f"{enrichment_s:.3f}", f"{n / enrichment_s:,.0f}")
+    table.add_row("[bold]process total", f"{total_s:.3f}", f"{n / total_s:,.0f}")
+    table.add_row("[bold]floor: read + sort cell keys", f"{floor_s:.3f}", f"{n / floor_s:,.0f}")
+    console.print(table)
+    console.print(f"process / floor = {total_s / floor_s:.2f} (target <= 3)")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "pipeline.json").write_text(json.dumps({
+        "points": n, "stages_s": ctx.timings_s, "enrichment_s": enrichment_s, "process_s": total_s,
+        "floor_s": floor_s, "ratio": total_s / floor_s}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

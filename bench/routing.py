@@ -1,0 +1,181 @@
+"""Route queries on a larger synthetic building: latency, length against the true-geometry reference, and the
+octree-cut floor graph against a uniform leaf-size grid of the same walkable cells.
+
+Runs ``octonav process`` once, then routes a few hundred random person pairs in process (p50/p95 latency,
+target p95 <= 20 ms), compares a subset with the reference path-finder of ``tests/reference_grid.py``
+(length ratio distribution, target <= 1.05) and repeats both on a uniform graph with one node per walkable
+leaf cell. Writes ``bench/results/routing.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app import pipeline
+from app.errors import NoRoute
+from app.graph.types import EDGE_FLOOR, EDGE_STAIR, EDGE_TRANSITION, NODE_FLOOR, NavGraph, load_npz
+from app.profiles import load_profile
+from app.routing import Router
+from app.synth import BuildingSpec, generate, write_scan
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "tests"))
+from reference_grid import ReferenceGrid, path_length_m  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def uniform_graph(graph: NavGraph, max_step_m: float) -> NavGraph:
+    """One node per walkable raster cell of every layer, face-adjacent edges within and between layers."""
+    xyz, layer_of, index, clearance, headroom = [], [], [], [], []
+    start = 0
+    for k, raster in enumerate(graph.clearance_rasters):
+        ok = np.isfinite(raster.surface_z_m)
+        ix, iy = np.nonzero(ok)
+        ids = np.full(raster.shape, -1, np.int64)
+        ids[ix, iy] = start + np.arange(len(ix))
+        start += len(ix)
+        index.append(ids)
+        centre = raster.origin_xy_m + (np.column_stack([ix, iy]) + 0.5) * raster.cell_m
+        xyz.append(np.column_stack([centre, raster.surface_z_m[ix, iy]]))
+        layer_of.append(np.full(len(ix), k, np.int16))
+        clearance.append(raster.clearance_m[ix, iy])
+        headroom.append(raster.headroom_m[ix, iy])
+    node_xyz = np.concatenate(xyz)
+    node_layer = np.concatenate(layer_of)
+    kinds = np.array([r.kind for r in graph.clearance_rasters], np.int8)[node_layer]
+    storeys = np.array([r.storey for r in graph.clearance_rasters], np.int16)[node_layer]
+    cell = graph.leaf_size_m
+    src, dst = [], []
+    for a, ra in enumerate(graph.clearance_rasters):
+        for b, rb in enumerate(graph.clearance_rasters):
+            if b < a:
+                continue
+            shift = np.round((rb.origin_xy_m - ra.origin_xy_m) / cell).astype(int)
+            for dx, dy in ((0, 0), (1, 0), (0, 1), (-1, 0), (0, -1)) if b > a else ((1, 0), (0, 1)):
+                # cell (i, j) of a and cell (i + dx - shift, j + dy - shift) of b
+                ia, ja = np.nonzero(index[a] >= 0)
+                ib, jb = ia + dx - shift[0], ja + dy - shift[1]
+                ok = (ib >= 0) & (jb >= 0) & (ib < rb.shape[0]) & (jb < rb.shape[1])
+                u = index[a][ia[ok], ja[ok]]
+                v = index[b][ib[ok], jb[ok]]
+                keep = v >= 0
+                src.append(u[keep])
+                dst.append(v[keep])
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    step = np.abs(node_xyz[src, 2] - node_xyz[dst, 2])
+    near = step <= max_step_m
+    src, dst, step = np.minimum(src, dst)[near], np.maximum(src, dst)[near], step[near]
+    node_clearance, node_headroom = np.concatenate(clearance), np.concatenate(headroom)
+    edge_kind = np.where(kinds[src] != kinds[dst], EDGE_TRANSITION,
+                         np.where(kinds[src] == NODE_FLOOR, EDGE_FLOOR, EDGE_STAIR)).astype(np.int8)
+    return NavGraph(node_xyz=node_xyz, node_storey=storeys, node_kind=kinds,
+                    node_size_m=np.full(len(node_xyz), cell, np.float32), node_clearance_m=node_clearance,
+                    node_headroom_m=node_headroom, node_layer=node_layer, edge_src=src, edge_dst=dst,
+                    edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
+                    edge_kind=edge_kind, edge_step_m=step.astype(np.float32),
+                    edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
+                    edge_headroom_m=np.minimum(node_headroom[src], node_headroom[dst]),
+                    clearance_rasters=graph.clearance_rasters, leaf_size_m=graph.leaf_size_m)
+
+
+def time_queries(router: Router, pairs_local: np.ndarray, profile_name: str) -> dict[str, float]:
+    profile = load_profile(profile_name)
+    start = time.perf_counter()
+    router.profile_graph(profile)
+    filter_s = time.perf_counter() - start
+    times, failed = [], 0
+    for a, b in pairs_local:
+        t0 = time.perf_counter()
+        try:
+            router.route(a, b, profile)
+        except NoRoute:
+            failed += 1
+        times.append(time.perf_counter() - t0)
+    ms = np.array(times) * 1e3
+    return {"pairs": len(ms), "no_route": failed, "p50_ms": round(float(np.percentile(ms, 50)), 2),
+            "p95_ms": round(float(np.percentile(ms, 95)), 2), "max_ms": round(float(ms.max()), 2),
+            "profile_filter_s": round(filter_s, 3)}
+
+
+def length_ratios(routers: dict[str, Router], grid: ReferenceGrid, sources: np.ndarray, targets: np.ndarray,
+                  frame: pipeline.LocalFrame, model: object) -> dict[str, list[float]]:
+    profile = grid.profile
+    ratios: dict[str, list[float]] = {name: [] for name in routers}
+    to_graph = lambda p: frame.to_local(model.to_world(p))  # noqa: E731
+    for source in sources:
+        references = grid.shortest(source, targets, profile.radius_m)
+        for target, reference in zip(targets, references, strict=True):
+            if reference is None:
+                continue
+            a, b = to_graph(np.stack([source, target]))
+            for name, router in routers.items():
+                try:
+                    route = router.route(a, b, profile)
+                except NoRoute:
+                    ratios[name].append(float("inf"))
+                    continue
+                ratios[name].append(route.length_m / path_length_m(reference))
+    return ratios
+
+
+def summary(values: list[float]) -> dict[str, float]:
+    v = np.array(values)
+    finite = v[np.isfinite(v)]
+    spread = {f"p{q}": round(float(np.percentile(finite, q)), 4) for q in (0, 50, 90, 100)} if len(finite) else {}
+    return {"n": len(v), "no_route": int(np.sum(~np.isfinite(v))), **spread,
+            "share_le_1.05": round(float(np.mean(v <= 1.05)), 3) if len(v) else None}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--pairs", type=int, default=300)
+    parser.add_argument("--ratio-sources", type=int, default=6)
+    parser.add_argument("--ratio-targets", type=int, default=8)
+    parser.add_argument("--density", type=float, default=400.0)
+    args = parser.parse_args()
+    spec = BuildingSpec(storeys=3, stair_directions=("+x", "-y"), footprint_m=(32.0, 14.0),
+                        furniture_density=0.6, density_per_m2=args.density, seed=21)
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        scan = generate(spec)
+        laz = write_scan(scan, Path(tmp) / "bench.laz")[0]
+        result = pipeline.process(laz, Path(tmp) / "out")
+        graph_path = Path(tmp) / "out" / "graph.npz"
+        if not graph_path.is_file():
+            raise SystemExit("octonav process wrote no graph.npz; wire the graph stage first")
+        graph = load_npz(graph_path)
+    model, frame = scan.model, result.frame
+    uniform = uniform_graph(graph, max_step_m=load_profile("person").max_step_m)
+    routers = {"octree_cut": Router(graph), "uniform_grid": Router(uniform)}
+    grid = ReferenceGrid(model, load_profile("person"))
+    r = load_profile("person").radius_m + 0.02
+    points = np.concatenate([grid.free_points(rng, args.pairs, r, s) for s in range(spec.storeys)])
+    pick = rng.choice(len(points), size=(args.pairs, 2))
+    pairs_local = frame.to_local(model.to_world(points[pick.ravel()])).reshape(args.pairs, 2, 3)
+    floor = graph.node_kind == NODE_FLOOR
+    report = {
+        "building": {"storeys": spec.storeys, "footprint_m": spec.footprint_m, "points": len(scan.points)},
+        "nodes": {"octree_cut_floor": int(floor.sum()), "uniform_grid_floor": int(np.sum(uniform.node_kind == 0)),
+                  "octree_cut_total": graph.n_nodes, "uniform_grid_total": uniform.n_nodes},
+        "latency": {name: time_queries(router, pairs_local, "person") for name, router in routers.items()},
+    }
+    report["nodes"]["floor_reduction"] = round(report["nodes"]["uniform_grid_floor"] / max(1, int(floor.sum())), 2)
+    sources = grid.free_points(rng, args.ratio_sources, r, 0)
+    targets = np.concatenate([grid.free_points(rng, args.ratio_targets // 2, r, s)
+                              for s in (0, spec.storeys - 1)])
+    ratios = length_ratios(routers, grid, sources, targets, frame, model)
+    report["length_ratio_vs_reference"] = {name: summary(v) for name, v in ratios.items()}
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "routing.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Standable cells, headroom and clearance: one behaviour per test, brute-force references."""
+
+from __future__ import annotations
+
+import numpy as np
+from graph_scenes import LEAF_M, scene
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from app.config import GraphConfig
+from app.constants import LeafClass
+from app.graph.clearance import clearance_m, passage_middles
+from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
+from app.graph.walkable import drop_pockets, fill_obstacle_holes, leaf_columns, tolerate_holes
+
+CFG = GraphConfig()
+
+
+def brute_clearance(free: np.ndarray, obstacles_xy: np.ndarray) -> np.ndarray:
+    """Distance [cells] from each free cell centre to the nearest obstacle point (cell units)."""
+    centres = np.argwhere(np.ones(free.shape, bool)).astype(float)
+    d = np.hypot(*(centres[:, None, :] - obstacles_xy[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    return np.where(free.ravel(), d, 0.0).reshape(free.shape)
+
+
+def border_and_blocked(free: np.ndarray) -> np.ndarray:
+    """Centres of the non-free cells and of the ring of cells just outside the raster."""
+    padded = np.pad(free, 1, constant_values=False)
+    return np.argwhere(~padded).astype(float) - 1.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(bool, st.tuples(st.integers(1, 9), st.integers(1, 9)), elements=st.booleans()))
+def test_clearance_equals_brute_force_distance_to_blocked_cell_centres(free):
+    expected = brute_clearance(free, border_and_blocked(free)) * LEAF_M
+    np.testing.assert_allclose(clearance_m(free, cell_m=LEAF_M), expected, atol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(bool, (7, 6), elements=st.booleans()), st.integers(0, 2**31))
+def test_clearance_to_obstacle_faces_is_bounded_by_brute_force(free, seed):
+    offset = np.random.default_rng(seed).uniform(-0.5, 0.5, free.shape + (2,))
+    blocked = np.argwhere(~free)
+    points = np.concatenate(
+        [blocked + offset[blocked[:, 0], blocked[:, 1]], border_and_blocked(np.ones_like(free))]
+    )
+    got = clearance_m(free, cell_m=1.0, obstacle_offset=offset)
+    nearest = brute_clearance(free, points)
+    assert (got >= nearest - 1e-6).all()  # never closer than the true nearest face
+    assert (got <= brute_clearance(free, border_and_blocked(free)) + np.sqrt(0.5) + 1e-6).all()
+
+
+def test_scan_holes_are_tolerated_but_edges_do_not_grow():
+    floor = np.zeros((20, 20), bool)
+    floor[:, :10] = True
+    floor[5, 5] = floor[6, 5] = False  # a two-leaf gap in the scan
+    supported = tolerate_holes(floor, window_cells=5, fraction=CFG.support_fraction)
+    assert supported[5, 5] and supported[6, 5]
+    assert supported[:, 9].all() and not supported[:, 10:].any()
+
+
+def test_gaps_in_a_table_top_are_filled_but_room_corners_stay_open():
+    headroom = np.full((12, 12), 2.5, np.float32)
+    headroom[:, 0] = 0.0
+    headroom[0, :] = 0.0  # two walls meeting in a corner
+    headroom[5:9, 5:9] = 0.7
+    headroom[6, 6] = 2.5  # a gap in the table top
+    filled = fill_obstacle_holes(headroom)
+    assert filled[6, 6] == np.float32(0.7)
+    assert filled[1, 1] == 2.5 and filled[4, 6] == 2.5 and (filled[1:, 1] == 2.5).all()
+
+
+def test_small_pockets_are_dropped():
+    cells = np.zeros((10, 10), bool)
+    cells[:, :6] = True
+    cells[2, 8] = cells[3, 8] = True
+    kept = drop_pockets(cells, min_cells=5)
+    assert kept[:, :6].all() and not kept[:, 6:].any()
+
+
+def test_passage_middles_mark_the_middle_of_a_door_only():
+    free = np.ones((30, 50), bool)
+    free[:, 25] = False
+    free[12:21, 25] = True  # a 9-cell door in a wall along x
+    middles = passage_middles(free, max_width_cells=20)
+    assert middles[16, 25] and middles[:, 25].sum() == 1
+    assert middles.sum() == 1  # rooms are wider than the threshold
+
+
+def test_floor_layer_supports_the_floor_and_measures_headroom_under_a_beam():
+    octree, leaf_class = scene(
+        [
+            ((0, 0, -0.05), (2, 2, 0), LeafClass.FLOOR),
+            ((0.5, 0, 1.2), (1.0, 2, 1.3), LeafClass.OBSTACLE),
+            ((0, 0, 2.6), (2, 2, 2.7), LeafClass.CEILING),
+        ],
+        depth=7,
+    )
+    layer = floor_layer(
+        leaf_columns(octree.frame, octree.full, leaf_class), storey=0, floor_z_m=0.0, block_cells=32, cfg=CFG
+    )
+    assert layer is not None
+    ij = ((np.array([[0.75, 1.0], [1.5, 1.0], [2.5, 1.0]]) - octree.frame.origin[:2]) / LEAF_M).astype(int)
+    ij -= np.array(layer.origin_cell)
+    headroom = layer.headroom_m[ij[:, 0], ij[:, 1]]
+    assert abs(headroom[0] - 1.2) <= LEAF_M and abs(headroom[1] - 2.5) < 1e-6
+    assert layer.supported[ij[0, 0], ij[0, 1]] and layer.supported[ij[1, 0], ij[1, 1]]
+    assert not layer.supported[ij[2, 0], ij[2, 1]]  # beyond the slab
+
+
+def test_cut_is_the_first_row_divisible_by_eight_above_the_body_bottom_and_tiles_the_window():
+    octree, leaf_class = scene([((0, 0, -0.05), (3, 3, 0), LeafClass.FLOOR)], depth=7)
+    k = cut_row(0.0, octree.frame, body_bottom_m=0.1, multiple=8)
+    assert (
+        k % 8 == 0 and (k - 8) * LEAF_M + octree.frame.origin[2] < 0.1 <= k * LEAF_M + octree.frame.origin[2]
+    )
+    corner, size = cut_blocks(empty_boxes(octree.empty, octree.frame.depth), k, (0, 0), (64, 64), 32)
+    covered = np.zeros((64, 64), int)
+    for (i, j), s in zip(corner.tolist(), size.tolist(), strict=True):
+        covered[i : i + s, j : j + s] += 1
+    assert (covered == 1).all()  # nothing is full at the cut: one tiling

@@ -1,0 +1,139 @@
+"""The whole chain on a small synthetic building: files, database rows, CLI and evaluation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import laspy
+import numpy as np
+import psycopg
+import pytest
+
+from app import pipeline
+from app.constants import STOREY_DIMENSION, LeafClass
+from app.evaluate import evaluate_dir
+from app.graph.types import load_npz
+from app.synth import SUITE, generate, write_scan
+
+#: two storeys, one flight along -y with a U-turn landing, rotated and georeferenced
+SPEC = SUITE["minus_y_landing"].replace(density_per_m2=250.0, rotation_deg=12.0,
+                                        offset_m=(85000.0, 445000.0, 3.0))
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, pipeline.ProcessResult]:
+    work = tmp_path_factory.mktemp("pipeline")
+    scan_path = work / "building.laz"
+    write_scan(generate(SPEC), scan_path)
+    result = pipeline.process(scan_path, work / "out")
+    return scan_path, work / "out", result
+
+
+def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True,
+                          env=env, timeout=300, check=False)
+
+
+def test_labelled_laz_keeps_every_point_in_input_order_with_labels(processed) -> None:
+    scan_path, out_dir, _ = processed
+    source, labelled = laspy.read(scan_path), laspy.read(out_dir / "labelled.laz")
+    assert len(labelled.points) == len(source.points)
+    for axis in "XYZ":  # same raw integers, same scale and offset: the input coordinates exactly
+        np.testing.assert_array_equal(np.asarray(labelled[axis]), np.asarray(source[axis]))
+    np.testing.assert_array_equal(labelled.header.scales, source.header.scales)
+    codes = set(np.unique(np.asarray(labelled.classification)).tolist())
+    assert {LeafClass.FLOOR, LeafClass.CEILING, LeafClass.WALL, LeafClass.STAIR, LeafClass.OBSTACLE} <= codes
+    assert codes <= {int(c) for c in LeafClass}
+    storey = np.asarray(labelled[STOREY_DIMENSION])
+    assert storey.dtype == np.int16 and set(np.unique(storey).tolist()) <= {-1, 0, 1}
+
+
+def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(processed) -> None:
+    _, out_dir, _ = processed
+    summary = json.loads((out_dir / "summary.json").read_text())
+    storeys = [s for s in summary["storeys"] if not s["landing"]]
+    offset_z, slab = SPEC.offset_m[2], SPEC.storey_height_m
+    assert [round(s["floor_z"] - offset_z, 1) for s in storeys] == pytest.approx([0.0, slab], abs=0.06)
+    assert any(s["landing"] for s in summary["storeys"])  # the U-turn platform
+    assert summary["frame"]["rotation_deg"] == pytest.approx(SPEC.rotation_deg, abs=0.5)
+    stairs = summary["stairs"]
+    assert min(s["bottom_storey"] for s in stairs) == 0 and max(s["top_storey"] for s in stairs) == 1
+    for stair in stairs:
+        ring = np.array(stair["footprint"])
+        assert ring.shape == (5, 2)
+        assert np.all(np.abs(ring - np.array(SPEC.offset_m[:2])) < max(SPEC.footprint_m) * 1.5)
+        assert 0.15 <= stair["riser_m"] <= 0.21 and stair["tread_m"] >= 0.185
+    assert set(summary["timings_s"]) == set(pipeline.STAGES)
+    assert summary["config"]["octree"]["leaf_size_m"] == 0.05
+
+
+def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
+    _, out_dir, result = processed
+    graph = load_npz(out_dir / pipeline.GRAPH_FILE)
+    assert len(graph.node_xyz) == len(result.graph.node_xyz) > 100
+    assert set(np.unique(graph.node_storey).tolist()) >= {0, 1}
+    assert np.any(graph.node_kind == 1)  # stair nodes
+
+
+def test_evaluate_scores_the_run_against_the_truth(processed) -> None:
+    scan_path, out_dir, _ = processed
+    report = evaluate_dir(out_dir, scan_path.with_suffix(".truth.npz"))
+    assert report.storeys_found == report.storeys_true == 2 and report.storeys_false == 0
+    assert report.flights_detected == report.flights_true == 1
+    for name in ("floor", "ceiling", "wall"):
+        assert report.f1(name) >= 0.9, name
+    completed = run_cli("evaluate", str(out_dir), "--truth", str(scan_path.with_suffix(".truth.npz")))
+    assert completed.returncode == 0 and "stair flights: 1/1 detected" in completed.stdout
+
+
+@pytest.mark.db
+def test_process_into_the_database_stores_labels_storeys_stairs_and_graph(processed, clean_db) -> None:
+    scan_path, _, _ = processed
+    result = pipeline.process(scan_path, None, database_url=clean_db, name="synthetic two storeys")
+    with psycopg.connect(clean_db) as connection:
+        counts = dict(connection.execute(
+            "SELECT class, count(*) FROM octonav.leaves WHERE building_id = %s AND occupied GROUP BY class",
+            (result.building_id,)).fetchall())
+        empty = connection.execute("SELECT count(*) FROM octonav.leaves WHERE building_id = %s AND NOT occupied",
+                                   (result.building_id,)).fetchone()[0]
+        storeys = connection.execute("SELECT number, landing FROM octonav.storeys WHERE building_id = %s "
+                                     "ORDER BY position", (result.building_id,)).fetchall()
+        stairs = connection.execute("SELECT bottom_storey, top_storey FROM octonav.stairs WHERE building_id = %s",
+                                    (result.building_id,)).fetchall()
+        nodes = connection.execute("SELECT count(*) FROM octonav.graph_nodes WHERE building_id = %s",
+                                   (result.building_id,)).fetchone()[0]
+        # the leaves inside a 1 m box on the storey-0 floor, found with the 3D box operator
+        x0, y0 = result.octree.frame.origin[:2] + 2.0
+        z0 = result.enrichment.storeys.storeys[0].floor_z_m
+        boxed = connection.execute(
+            "SELECT class FROM octonav.leaves WHERE building_id = %s AND occupied AND "
+            "geom &&& ST_3DMakeBox(ST_MakePoint(%s, %s, %s), ST_MakePoint(%s, %s, %s))",
+            (result.building_id, x0, y0, z0 - 0.05, x0 + 1, y0 + 1, z0 + 0.05)).fetchall()
+    expected = np.bincount(result.enrichment.leaf_class, minlength=256)
+    assert counts == {code: int(expected[code]) for code in np.flatnonzero(expected)}
+    assert empty == len(result.octree.empty)
+    assert [tuple(s) for s in storeys if not s[1]] == [(0, False), (1, False)]
+    # a U-turn is two flights: storey 0 -> landing (numbered 0, the storey below) and landing -> storey 1
+    assert min(b for b, _ in stairs) == 0 and max(t for _, t in stairs) == 1
+    assert len(stairs) == len(result.enrichment.stairs.flights)
+    assert nodes == len(result.graph.node_xyz)
+    assert boxed and sum(c == LeafClass.FLOOR for (c,) in boxed) / len(boxed) > 0.8
+
+
+def test_cli_process_refuses_bad_input_and_writes_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "notes.las"
+    bad.write_text("this is not a point cloud\n")
+    completed = run_cli("process", str(bad), "--out", str(tmp_path / "out"))
+    assert completed.returncode == 2
+    assert completed.stderr.count("\n") == 1 and completed.stderr.startswith("octonav: error:")
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_process_refuses_a_bad_config_value(tmp_path: Path, processed) -> None:
+    scan_path, _, _ = processed
+    completed = run_cli("process", str(scan_path), "--out", str(tmp_path / "out"), "--leaf-size", "-1")
+    assert completed.returncode == 2 and "leaf_size_m" in completed.stderr
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,224 @@
+"""save_building / building_info / count_rows against the real PostGIS (binary COPY, one transaction)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import psycopg
+import pytest
+from sqlalchemy import text
+from sqlalchemy.exc import IntegrityError
+
+from app.db.connection import transaction
+from app.db.repository import building_info, count_rows, delete_building, save_building
+from app.errors import NotFound
+from app.octree.morton import decode, node_bounds
+from app.octree.types import EmptyLeaves, FullLeaves, Octree, OctreeFrame
+
+pytestmark = pytest.mark.db
+
+SHA_A, SHA_B = "a" * 64, "b" * 64
+
+
+def _save(url: str, octree: Octree, **overrides: object) -> int:
+    arguments: dict[str, object] = {
+        "name": "tiny",
+        "organisation": "acme",
+        "source_sha256": SHA_A,
+        "point_count": 9,
+        "origin_xyz": (100.0, 200.0, 3.0),
+        "rotation_deg": 12.5,
+        "octree": octree,
+    }
+    return save_building(url, **{**arguments, **overrides})  # type: ignore[arg-type]
+
+
+def _random_octree(seed: int, n_full: int = 300, n_empty: int = 300, depth: int = 6) -> Octree:
+    """Leaves at random codes and levels (they need not tile the cube: the database does not care)."""
+    rng = np.random.default_rng(seed)
+    codes = np.unique(rng.integers(0, 8**depth, size=n_full))
+    levels = rng.integers(1, depth, size=n_empty).astype(np.int8)
+    empty_codes = rng.integers(0, 8 ** levels.astype(np.int64))
+    keys = np.unique(np.stack([levels, empty_codes], axis=1), axis=0)  # primary key is (level, code)
+    frame = OctreeFrame(origin=rng.normal(size=3), leaf_size_m=0.25, depth=depth)
+    full = FullLeaves(
+        codes=codes,
+        ijk=decode(codes),
+        counts=rng.integers(1, 50, size=codes.size),
+        sum_xyz=np.zeros((codes.size, 3)),
+        sum_outer=np.zeros((codes.size, 6)),
+    )
+    return Octree(
+        frame,
+        full,
+        EmptyLeaves(codes=keys[:, 1], levels=keys[:, 0].astype(np.int8)),
+        np.zeros(0, dtype=np.int64),
+    )
+
+
+def _leaf_boxes(url: str, building_id: int) -> dict[tuple[int, int], tuple[float, ...]]:
+    with psycopg.connect(url) as conn:
+        rows = conn.execute(
+            "SELECT level, code, ST_XMin(b), ST_YMin(b), ST_ZMin(b), ST_XMax(b), ST_YMax(b), ST_ZMax(b) "
+            "FROM (SELECT level, code, Box3D(geom) AS b FROM octonav.leaves WHERE building_id = %s) AS t",
+            (building_id,),
+        ).fetchall()
+    return {(int(r[0]), int(r[1])): tuple(r[2:]) for r in rows}
+
+
+def test_save_writes_full_and_empty_leaves_with_their_boxes(clean_db: str, tiny_octree: Octree) -> None:
+    building_id = _save(
+        clean_db, tiny_octree, storeys=[{"number": 0, "floor_z": 0.5, "area_m2": np.float64(3)}]
+    )
+    info = building_info(clean_db, building_id)
+    assert (info["full_leaf_count"], info["empty_leaf_count"], info["storey_count"]) == (3, 19, 1)
+    assert (info["root_x"], info["root_y"], info["root_z"], info["depth"]) == (-1.0, 2.0, 0.5, 2)
+    boxes = _leaf_boxes(clean_db, building_id)
+    levels = np.concatenate([np.full(3, 2), tiny_octree.empty.levels])
+    codes = np.concatenate([tiny_octree.full.codes, tiny_octree.empty.codes])
+    mins, maxs = node_bounds(codes, levels, tiny_octree.frame)
+    expected = {
+        (int(lv), int(c)): tuple(np.concatenate([lo, hi]))
+        for lv, c, lo, hi in zip(levels, codes, mins, maxs, strict=True)
+    }
+    assert boxes == expected
+    # by hand: full leaf 9 = cell (3, 0, 0) of 0.5 m; empty octant 5 = level-1 cell (1, 0, 1) of 1 m
+    assert boxes[(2, 9)] == (0.5, 2.0, 0.5, 1.0, 2.5, 1.0)
+    assert boxes[(1, 5)] == (0.0, 2.0, 1.5, 1.0, 3.0, 2.5)
+    volume = sum(np.prod(np.subtract(b[3:], b[:3])) for b in boxes.values())
+    assert volume == pytest.approx(tiny_octree.frame.root_side_m**3)  # the hand-built leaves tile the cube
+
+
+def test_resaving_the_same_file_replaces_its_rows(clean_db: str, tiny_octree: Octree) -> None:
+    first = _save(clean_db, tiny_octree, stairs=[{"id": 1, "bottom_z": 0.0, "top_z": 3.0}])
+    fewer = dataclasses.replace(
+        tiny_octree, empty=EmptyLeaves(tiny_octree.empty.codes[:5], tiny_octree.empty.levels[:5])
+    )
+    second = _save(clean_db, fewer, name="renamed")
+    assert second == first
+    assert count_rows(clean_db) == {"buildings": 1, "leaves": 8, "storeys": 0, "stairs": 0}
+    assert building_info(clean_db, first)["name"] == "renamed"
+    other = _save(clean_db, tiny_octree, organisation="other")  # same file, another organisation
+    assert other != first and count_rows(clean_db)["leaves"] == 8 + 22
+
+
+def test_leaf_attributes_round_trip_with_nulls(clean_db: str, tiny_octree: Octree) -> None:
+    normals = np.array([[0.0, 0.0, 1.0], [np.nan, np.nan, np.nan], [1.0, 0.0, 0.0]])
+    building_id = _save(
+        clean_db,
+        tiny_octree,
+        leaf_class=np.array([64, 66, 68]),
+        leaf_storey=np.array([0, -1, 1]),
+        leaf_normals=normals,
+    )
+    with psycopg.connect(clean_db) as conn:
+        rows = conn.execute(
+            "SELECT code, occupied, point_count, class, storey, nx, ny, nz FROM octonav.leaves "
+            "WHERE building_id = %s AND level = 2 ORDER BY occupied DESC, code",
+            (building_id,),
+        ).fetchall()
+    assert rows[:3] == [
+        (0, True, 3, 64, 0, 0.0, 0.0, 1.0),
+        (7, True, 1, 66, None, None, None, None),
+        (9, True, 5, 68, 1, 1.0, 0.0, 0.0),
+    ]
+    assert all(row[1:5] == (False, 0, 1, None) and row[5] is None for row in rows[3:])
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_box_query_returns_exactly_the_intersecting_leaves(clean_db: str, seed: int) -> None:
+    octree = _random_octree(seed)
+    building_id = _save(clean_db, octree)
+    levels = np.concatenate([np.full(len(octree.full), octree.frame.depth), octree.empty.levels])
+    codes = np.concatenate([octree.full.codes, octree.empty.codes])
+    mins, maxs = node_bounds(codes, levels, octree.frame)
+    rng = np.random.default_rng(seed + 100)
+    side = octree.frame.root_side_m
+    with psycopg.connect(clean_db) as conn:
+        for _ in range(10):
+            # corners a third of a leaf off the grid: no leaf face coincides with the query box
+            lo = octree.frame.origin + (rng.integers(0, 48, size=3) + 1 / 3) * octree.frame.leaf_size_m
+            hi = lo + rng.uniform(0.1, side / 3, size=3)
+            found = conn.execute(
+                "SELECT level, code FROM octonav.leaves WHERE building_id = %s "
+                "AND geom &&& ST_3DMakeBox(ST_MakePoint(%s, %s, %s), ST_MakePoint(%s, %s, %s))",
+                (building_id, *lo.tolist(), *hi.tolist()),
+            ).fetchall()
+            hit = np.all((mins <= hi) & (maxs >= lo), axis=1)
+            assert {(int(a), int(b)) for a, b in found} == set(
+                zip(levels[hit].tolist(), codes[hit].tolist(), strict=True)
+            )
+
+
+def test_failure_inside_the_transaction_leaves_the_database_as_it_was(
+    clean_db: str, tiny_octree: Octree
+) -> None:
+    duplicate_stairs = [{"id": 0, "bottom_z": 0.0, "top_z": 3.0}, {"id": 0, "bottom_z": 3.0, "top_z": 6.0}]
+    with pytest.raises(IntegrityError):  # raised after the building and leaves were written
+        _save(clean_db, tiny_octree, stairs=duplicate_stairs)
+    assert set(count_rows(clean_db).values()) == {0}
+    building_id = _save(clean_db, tiny_octree)
+    with pytest.raises(IntegrityError):
+        _save(clean_db, _random_octree(4), stairs=duplicate_stairs, name="broken")
+    assert count_rows(clean_db) == {"buildings": 1, "leaves": 22, "storeys": 0, "stairs": 0}
+    assert building_info(clean_db, building_id)["name"] == "tiny"
+
+
+def test_per_leaf_arrays_of_the_wrong_length_are_rejected(clean_db: str, tiny_octree: Octree) -> None:
+    with pytest.raises(ValueError, match="leaf_class"):
+        _save(clean_db, tiny_octree, leaf_class=np.ones(2, dtype=np.int16))
+    with pytest.raises(ValueError, match="leaf_normals"):
+        _save(clean_db, tiny_octree, leaf_normals=np.ones((3, 2)))
+    assert set(count_rows(clean_db).values()) == {0}
+
+
+def test_stair_footprint_ring_is_stored_as_polygon(clean_db: str, tiny_octree: Octree) -> None:
+    stair = {
+        "id": 3,
+        "bottom_z": 0.0,
+        "top_z": 2.8,
+        "footprint": np.array([[0, 0], [1, 0], [1, 3], [0, 3]]),
+        "direction": "+y",
+        "riser_m": np.float64(0.175),
+        "bottom_storey": 0,
+        "top_storey": 1,
+        "extra": 1,
+    }
+    building_id = _save(clean_db, tiny_octree, stairs=[stair])
+    with psycopg.connect(clean_db) as conn:
+        row = conn.execute(
+            "SELECT ST_Area(footprint), ST_SRID(footprint), direction, riser_m, tread_m "
+            "FROM octonav.stairs WHERE building_id = %s AND id = 3",
+            (building_id,),
+        ).fetchone()
+    assert row == (3.0, 0, "+y", 0.175, None)
+
+
+def test_deleting_a_building_drops_its_rows_and_partition(clean_db: str, tiny_octree: Octree) -> None:
+    kept = _save(clean_db, tiny_octree)
+    dropped = _save(clean_db, tiny_octree, source_sha256=SHA_B, storeys=[{"number": 0, "floor_z": 0.0}])
+    delete_building(clean_db, dropped)
+    assert count_rows(clean_db) == {"buildings": 1, "leaves": 22, "storeys": 0, "stairs": 0}
+    with psycopg.connect(clean_db) as conn:
+        assert conn.execute(
+            "SELECT to_regclass(%s), to_regclass(%s)", (f"octonav.leaves_{dropped}", f"octonav.leaves_{kept}")
+        ).fetchone() == (None, f"octonav.leaves_{kept}")
+
+
+def test_unknown_building_is_not_found(clean_db: str) -> None:
+    with pytest.raises(NotFound, match="12345"):
+        building_info(clean_db, 12345)
+    with pytest.raises(NotFound, match="12345"):
+        delete_building(clean_db, 12345)
+
+
+def test_a_landing_shares_the_number_of_the_storey_below(clean_db: str, tiny_octree: Octree) -> None:
+    storeys = [{"number": 0, "floor_z": 0.0}, {"number": 0, "floor_z": 1.5, "landing": True},
+               {"number": 1, "floor_z": 3.0}]
+    building_id = _save(clean_db, tiny_octree, storeys=storeys)
+    with transaction(clean_db) as connection:
+        rows = connection.execute(text(
+            "SELECT position, number, landing FROM octonav.storeys WHERE building_id = :b ORDER BY position"),
+            {"b": building_id}).all()
+    assert [tuple(r) for r in rows] == [(0, 0, False), (1, 0, True), (2, 1, False)]

@@ -1,0 +1,235 @@
+"""Walls vs furniture on tiny hand-built voxel scenes (5 cm leaves, one storey 2.7 m clear)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.config import WallConfig
+from app.constants import LeafClass
+from app.enrich.normals import ORIENT_HORIZONTAL, ORIENT_OTHER, ORIENT_VERTICAL
+from app.enrich.storeys import Storey
+from app.enrich.walls import _main_walls, detect_walls
+
+LEAF_M = 0.05
+CEILING_K = 55  # floor leaves at k = 0, ceiling leaves at k = 55: clear height cells 1..54 = 2.7 m
+FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
+
+
+def shell(lo_m, hi_m, skip=("-z", "+z")):
+    """Surface cells of the box [lo_m, hi_m) and their orientation; ``skip`` faces are left out (occluded)."""
+    lo = np.floor(np.asarray(lo_m) / LEAF_M + 1e-9).astype(int)
+    hi = np.ceil(np.asarray(hi_m) / LEAF_M - 1e-9).astype(int) - 1
+    grid = np.stack(np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)], indexing="ij"),
+                    axis=-1).reshape(-1, 3)
+    at_lo, at_hi = grid == lo, grid == hi
+    on = at_lo | at_hi
+    keep = on.any(axis=1)
+    for f in skip:
+        axis = "xyz".index(f[1])
+        face = at_lo[:, axis] if f[0] == "-" else at_hi[:, axis]
+        # a skipped face's cells survive only where another kept face covers them
+        others = [g for g in FACES if g not in skip and g[1] != f[1]]
+        covered = np.zeros(len(grid), bool)
+        for g in others:
+            ax = "xyz".index(g[1])
+            covered |= at_lo[:, ax] if g[0] == "-" else at_hi[:, ax]
+        keep &= ~face | covered
+    grid, on = grid[keep], on[keep]
+    orient = np.full(len(grid), ORIENT_OTHER, np.int8)
+    single = on.sum(axis=1) == 1
+    orient[single & ~on[:, 2]] = ORIENT_VERTICAL
+    orient[single & on[:, 2]] = ORIENT_HORIZONTAL
+    return grid, orient
+
+
+def scene(parts, size_m=(8.0, 6.0), ceiling_k=CEILING_K):
+    """Leaves of floor + ceiling + parts: (ijk, orientation, leaf_storey, available, part index (-1 slab))."""
+    nx, ny = round(size_m[0] / LEAF_M), round(size_m[1] / LEAF_M)
+    # the floor is seen only where nothing stands on it, the ceiling where no wall reaches it
+    hidden = np.zeros((2, nx, ny), bool)
+    for cells, _ in parts:
+        inside = (cells[:, 0] < nx) & (cells[:, 1] < ny)
+        hidden[0, cells[inside, 0], cells[inside, 1]] = True
+        top = inside & (cells[:, 2] == ceiling_k - 1)
+        hidden[1, cells[top, 0], cells[top, 1]] = True
+    slabs = [np.stack([*np.nonzero(~hidden[h]), np.full((~hidden[h]).sum(), k)], axis=1)
+             for h, k in ((0, 0), (1, ceiling_k))]
+    cells = [np.concatenate(slabs)] + [p[0] for p in parts]
+    orient = [np.full(len(cells[0]), ORIENT_HORIZONTAL, np.int8)] + [p[1] for p in parts]
+    label = np.concatenate([np.full(len(c), i - 1) for i, c in enumerate(cells)])
+    ijk, first = np.unique(np.concatenate(cells), axis=0, return_index=True)
+    label = label[first]
+    return (ijk.astype(np.int32), np.concatenate(orient)[first], np.zeros(len(ijk), np.int16),
+            label >= 0, label)
+
+
+def room_walls(size_m=(8.0, 6.0), t=0.2, z1=2.75):
+    """Four enclosing walls, inner faces only visible (a scan from inside)."""
+    x, y = size_m
+    return [shell((0, 0, 0.05), (t, y, z1), skip=("-x", "-z", "+z")),
+            shell((x - t, 0, 0.05), (x, y, z1), skip=("+x", "-z", "+z")),
+            shell((0, 0, 0.05), (x, t, z1), skip=("-y", "-z", "+z")),
+            shell((0, y - t, 0.05), (x, y, z1), skip=("+y", "-z", "+z"))]
+
+
+STOREY = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=2.75, landing=False, area_m2=48.0),)
+
+
+def run(parts, storeys=STOREY, **kw):
+    ijk, orient, leaf_storey, available, label = scene(parts, **kw)
+    result = detect_walls(ijk, orient, leaf_storey, storeys, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    return result, ijk, orient, label
+
+
+def share_wall(result, label, part, orient=None, wanted=ORIENT_VERTICAL):
+    sel = (label == part) if orient is None else (label == part) & (orient == wanted)
+    return result.is_wall[sel].mean()
+
+
+def test_single_wall_two_faces_full_height_is_wall():
+    result, ijk, orient, label = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))])
+    assert share_wall(result, label, 0, orient) == 1.0
+    cand = result.candidates[0]
+    wall = cand[(cand["axis"] == 0) & cand["verified"]]
+    assert len(wall) == 1 and abs(wall["position_m"][0] - 3.1) < 0.1 and 0.15 < wall["thickness_m"][0] < 0.4
+    assert not result.is_wall[label == -1].any()  # floor and ceiling are not the wall stage's
+    assert len(result.lines[0]) >= 2
+
+
+def test_cupboard_against_wall_is_furniture_wall_behind_is_wall():
+    cupboard = shell((0.2, 2.0, 0.05), (0.8, 3.2, 1.85), skip=("-x", "-z"))
+    parts = room_walls()
+    occluded = (parts[0][0][:, 1] >= 40) & (parts[0][0][:, 1] < 64) & (parts[0][0][:, 2] <= 36)
+    parts[0] = (parts[0][0][~occluded], parts[0][1][~occluded])
+    result, ijk, orient, label = run(parts + [cupboard])
+    assert not result.is_wall[label == 4].any()
+    assert share_wall(result, label, 0, orient) > 0.98  # including the strip above the cupboard
+    above = (label == 0) & (ijk[:, 1] >= 40) & (ijk[:, 1] < 64)
+    assert above.sum() > 0 and result.is_wall[above].all()
+
+
+def test_tall_locker_under_dropped_ceiling_is_not_wall():
+    # 2.05 m locker, ceiling at 2.2 m: it covers 93 % of the height, only the gap to the ceiling tells
+    ceiling_k = 44
+    z1 = ceiling_k * LEAF_M
+    parts = [shell((0, 0, 0.05), (0.2, 6.0, z1), skip=("-x", "-z", "+z")),
+             shell((7.8, 0, 0.05), (8.0, 6.0, z1), skip=("+x", "-z", "+z")),
+             shell((2.0, 2.0, 0.05), (2.6, 3.2, 2.05), skip=("-z",))]
+    storeys = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=z1, landing=False, area_m2=48.0),)
+    result, ijk, orient, label = run(parts, storeys=storeys, ceiling_k=ceiling_k)
+    assert not result.is_wall[label == 2].any()
+    assert share_wall(result, label, 0, orient) == 1.0
+
+
+def test_stair_in_line_with_wall_is_not_wall():
+    wall = shell((0.0, 3.0, 0.05), (4.0, 3.2, 2.75))
+    # closed steps with a 0.3 m waist, their side flush with the wall's face
+    steps = [shell((4.0 + 0.27 * i, 1.9, max(0.05, 0.175 * (i + 1) - 0.3)),
+                   (4.27 + 0.27 * i, 3.0, 0.175 * (i + 1)), skip=()) for i in range(13)]
+    result, ijk, orient, label = run([wall, *steps], size_m=(8.0, 6.0))
+    assert share_wall(result, label, 0, orient) > 0.95
+    # only where the first step touches the wall's end (one column of smoothing) may a leaf be taken
+    stair_wall = result.is_wall & (label >= 1)
+    assert not (stair_wall & (ijk[:, 0] > 80)).any() and stair_wall.sum() <= 0.001 * (label >= 1).sum()
+
+
+def test_pillar_is_wall():
+    pillar = shell((4.0, 3.0, 0.05), (4.3, 3.3, 2.75))
+    result, ijk, orient, label = run(room_walls() + [pillar])
+    assert share_wall(result, label, 4, orient) == 1.0
+
+
+def test_table_is_not_wall():
+    legs = [shell((x, y, 0.05), (x + 0.05, y + 0.05, 0.71)) for x in (3.0, 4.5) for y in (2.0, 2.75)]
+    top = shell((3.0, 2.0, 0.71), (4.55, 2.8, 0.76), skip=())
+    result, ijk, orient, label = run(room_walls() + legs + [top])
+    assert not result.is_wall[label >= 4].any()
+    assert share_wall(result, label, 1, orient) == 1.0
+
+
+def test_door_opening_lintel_is_wall_opening_is_not():
+    # wall along y at x = 4.0 .. 4.2 with a 0.9 m door (y 2.5 .. 3.4, 2.1 m high) and a doorstop in it
+    below = shell((4.0, 0.2, 0.05), (4.2, 2.5, 2.75)), shell((4.0, 3.4, 0.05), (4.2, 5.8, 2.75))
+    lintel = shell((4.0, 2.5, 2.15), (4.2, 3.4, 2.75), skip=("+z", "-y", "+y"))
+    doorstop = shell((4.05, 2.9, 0.05), (4.15, 3.0, 0.35), skip=("-z",))
+    result, ijk, orient, label = run(room_walls() + [*below, lintel, doorstop])
+    assert share_wall(result, label, 4, orient) == 1.0 and share_wall(result, label, 5, orient) == 1.0
+    assert share_wall(result, label, 6, orient) > 0.9
+    opening = ((ijk[:, 1] >= 50) & (ijk[:, 1] < 68) & (ijk[:, 2] * LEAF_M < 2.1)
+               & (ijk[:, 0] >= 80) & (ijk[:, 0] < 84))
+    assert opening.sum() > 0 and not result.is_wall[opening].any()
+
+
+def test_landings_and_empty_input_give_no_walls():
+    landing = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=2.75, landing=True, area_m2=3.0),)
+    result, *_ = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))], storeys=landing)
+    assert not result.is_wall.any() and len(result.lines[0]) == 0
+    empty = detect_walls(np.zeros((0, 3), np.int32), np.zeros(0, np.int8), np.zeros(0, np.int16), STOREY,
+                         np.zeros(0, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
+    assert empty.is_wall.shape == (0,)
+
+
+def test_shape_mismatch_raises():
+    with pytest.raises(ValueError, match="detect_walls"):
+        detect_walls(np.zeros((3, 3), np.int32), np.zeros(2, np.int8), np.zeros(3, np.int16), STOREY,
+                     np.ones(3, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
+
+
+def test_main_walls_outermost_repeated_and_furniture_rules():
+    own = np.array([[0, 4], [10, 11], [40, 44], [60, 61], [100, 104]])
+    other_storey = [np.array([[0, 4], [39, 43], [100, 104]])]
+    main, furniture = _main_walls(own, other_storey, tolerance_cells=2, offset_cells=14)
+    assert main.tolist() == [True, False, True, False, True]
+    # 10..11 is 6 cells from the outer wall: a cupboard front; 60..61 is 16 cells from any main wall
+    assert furniture.tolist() == [False, True, False, False, False]
+
+
+@settings(max_examples=5, deadline=None)
+@given(st.integers(0, 500), st.integers(0, 500), st.integers(0, 40), st.integers(0, 2**31 - 1))
+def test_walls_invariant_under_translation_and_leaf_order(di, dj, dk, seed):
+    pillar = shell((4.0, 3.0, 0.05), (4.3, 3.3, 2.75))
+    ijk, orient, leaf_storey, available, label = scene(room_walls() + [pillar])
+    base = detect_walls(ijk, orient, leaf_storey, STOREY, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    order = np.random.default_rng(seed).permutation(len(ijk))
+    moved = ijk[order] + np.array([di, dj, dk], np.int32)
+    shifted = (Storey(number=0, floor_z_m=0.05 + dk * LEAF_M, ceiling_z_m=2.75 + dk * LEAF_M, landing=False,
+                      area_m2=48.0),)
+    again = detect_walls(moved, orient[order], leaf_storey[order], shifted, available[order],
+                         leaf_size_m=LEAF_M, cfg=WallConfig())
+    assert np.array_equal(again.is_wall, base.is_wall[order])
+    assert base.is_wall.sum() > 0
+
+
+def test_wall_needs_a_hough_line_of_vertical_leaves():
+    # the same full-height slab, but no leaf has a vertical normal: nothing in the 2D histogram verifies it
+    cells, orient = shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))
+    result, ijk, orient_out, label = run([(cells, np.full(len(orient), ORIENT_OTHER, np.int8))])
+    assert not result.is_wall.any()
+    assert len(result.candidates[0]) > 0 and not result.candidates[0]["verified"].any()
+
+
+def test_synthetic_building_wall_and_obstacle_scores():
+    # ground truth is read here only, to score the labels of the whole enrichment chain
+    from app.config import PipelineConfig
+    from app.octree.build import build_octree
+    from app.pipeline import enrich, per_point_labels
+    from app.synth import SUITE, generate
+    from app.timing import BuildContext
+
+    scan = generate(SUITE["single_storey"])
+    xyz = scan.model.to_local(scan.points)
+    config = PipelineConfig()
+    shift = xyz.min(axis=0)  # the local frame starts at the cloud minimum
+    octree = build_octree(xyz - shift, config.octree)
+    enrichment = enrich(octree, scan.model.to_local(scan.trajectory) - shift, config, BuildContext())
+    predicted, _ = per_point_labels(octree.point_leaf, enrichment)
+
+    def f1(code):
+        tp = np.sum((predicted == code) & (scan.truth_class == code))
+        return 2 * tp / (np.sum(predicted == code) + np.sum(scan.truth_class == code))
+
+    assert f1(LeafClass.WALL) >= 0.95
+    assert f1(LeafClass.OBSTACLE) >= 0.85
