@@ -44,8 +44,12 @@ test: db
 demo: db
 	$(VENV)/bin/octonav demo
 
+# Every benchmark runs; the target fails at the end when any of them missed one of its targets.
 bench: db
-	@set -e; for script in bench/*.py; do echo "== $$script"; $(PY) "$$script"; done
+	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/suite.py; do \
+	  echo "== $$script"; $(PY) "$$script" || missed="$$missed $$script"; \
+	done; \
+	if [ -n "$$missed" ]; then echo "targets missed in:$$missed" >&2; exit 1; fi
 
 lint: venv
 	$(VENV)/bin/ruff check app tests bench migrations

@@ -109,6 +109,27 @@ def process(
 
 
 @app.command()
+def route(
+    out_dir: Annotated[Path, typer.Argument(help="directory written by 'octonav process'")],
+    from_xyz: Annotated[str, typer.Option("--from", help="start X,Y,Z in input coordinates")],
+    to_xyz: Annotated[list[str], typer.Option("--to", help="target X,Y,Z (repeat: route to the nearest)")],
+    profile: Annotated[str, typer.Option(help="person | firefighter | wheelchair | custom.json")] = "person",
+    avoid: Annotated[list[str] | None, typer.Option(help="closed box x0,y0,z0,x1,y1,z1 (repeatable)")] = None,
+) -> None:
+    """Shortest path for an actor; prints one GeoJSON Feature (exit 3 when there is no route)."""
+    from app.outputs.route_geojson import route_from_dir
+
+    with user_errors():
+        start = parse_floats(from_xyz, 3, "--from")
+        targets = [parse_floats(t, 3, "--to") for t in to_xyz]
+        boxes = [parse_floats(b, 6, "--avoid") for b in avoid or []]
+        feature = route_from_dir(out_dir, start, targets if len(targets) > 1 else targets[0], profile, boxes)
+    print(json.dumps(feature))
+    if not feature["properties"].get("reachable", False):
+        raise typer.Exit(EXIT_NO_ROUTE)
+
+
+@app.command()
 def ingest(
     input_path: Annotated[Path, typer.Argument(help="LAS/LAZ point cloud")],
     name: Annotated[str | None, typer.Option(help="building name (default: file stem)")] = None,

@@ -113,7 +113,9 @@ class StoreyConfig:
     """A landing lies at least this far above the storey below and below the storey above; lower platforms
     are furniture (table tops). [Units: m] [Limit: > 0]"""
     min_ceiling_area_m2: float = 4.0
-    """Area with free space beneath that a level needs to be a ceiling. [Units: m^2] [Limit: > 0]"""
+    """Area with free space beneath that a level needs to be a ceiling; a peak of the non-wall z histogram
+    must also stand out by this much (as leaves, peak prominence) to be a dropped-ceiling candidate.
+    [Units: m^2] [Limit: > 0]"""
     column_size_m: float = 0.1
     """xy size of the columns in which headroom above a level and the surface a trajectory sample walked on
     are looked up; two leaves or more, so sparse scans with about one point per leaf still show the surface
@@ -312,5 +314,26 @@ def validate_config(cfg: PipelineConfig) -> None:
     _require(0 < s.trajectory_height_min_m < s.trajectory_height_max_m,
              "storeys.trajectory_height_min_m must be > 0 and below trajectory_height_max_m")
     _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
-    st = cfg.stairs
-    _require(0 <= st.min_pitch_deg < st.max_pitch_deg <= 90, "stairs pitch limits must satisfy 0<=min<max<=90")
+    check_stair_config(cfg.stairs)
+
+
+def check_stair_config(cfg: StairConfig) -> None:
+    """Raise :class:`InvalidConfig` for a field outside its documented limit."""
+    checks = [
+        (cfg.max_riser_m > 0, "max_riser_m must be > 0"),
+        (0 < cfg.min_tread_m < cfg.max_tread_m, "need 0 < min_tread_m < max_tread_m"),
+        (0 <= cfg.min_pitch_deg < cfg.max_pitch_deg <= 90, "pitch limits must satisfy 0 <= min < max <= 90"),
+        (cfg.min_width_m > 0, "min_width_m must be > 0"),
+        (0 <= cfg.min_abs_correlation <= 1, "min_abs_correlation must be within 0 .. 1"),
+        (cfg.min_steps >= 2, "min_steps must be >= 2"),
+        (0 <= cfg.max_cross_slope_deg <= 45, "max_cross_slope_deg must be within 0 .. 45"),
+        (cfg.slope_window_m > 0, "slope_window_m must be > 0"),
+        (0 <= cfg.region_threshold <= 1 and 0 <= cfg.min_line_fill <= 1,
+         "region_threshold and min_line_fill must be within 0 .. 1"),
+        (min(cfg.dimension_tolerance_m, cfg.surface_margin_m, cfg.depth_below_nosing_m) >= 0,
+         "dimension_tolerance_m, surface_margin_m and depth_below_nosing_m must be >= 0"),
+        (cfg.max_landing_area_m2 > 0, "max_landing_area_m2 must be > 0"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise InvalidConfig(f"stairs.{message}")

@@ -1,34 +1,82 @@
-"""``octonav demo``: the main job on a bundled synthetic building, end to end."""
+"""``octonav demo``: the main job on a bundled synthetic building, end to end, with a multi-storey route."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from rich.console import Console
 
 from app import pipeline
 from app import synth as synthetic
 from app.db.settings import database_url
+from app.errors import OctonavError
+from app.outputs.route_geojson import route_from_dir
 
-#: the demo building: two storeys joined by a flight with a landing, furnished, slightly rotated
-DEMO_SPEC = "demo"
+#: the demo building: two furnished storeys joined by a straight flight
+DEMO_SPEC = "simple"
+DEMO_PROFILES = ("person", "firefighter", "wheelchair")
+
+
+def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
+    """Start on the lowest storey and goal on the highest, both in input coordinates.
+
+    The points are chosen from the processed building itself (never from the generator's truth): the
+    roomiest floor node of each storey, the start the one farthest from the goal.
+    """
+    graph = result.graph
+    floor = graph.node_kind == 0
+    lowest, highest = int(graph.node_storey[floor].min()), int(graph.node_storey[floor].max())
+
+    def roomiest(storey: int) -> np.ndarray:
+        pick = np.flatnonzero(floor & (graph.node_storey == storey))
+        return pick[graph.node_clearance_m[pick] >= np.quantile(graph.node_clearance_m[pick], 0.9)]
+
+    goal_nodes, start_nodes = roomiest(highest), roomiest(lowest)
+    goal = graph.node_xyz[goal_nodes[np.argmax(graph.node_clearance_m[goal_nodes])]]
+    start = graph.node_xyz[start_nodes[np.argmax(np.linalg.norm(graph.node_xyz[start_nodes, :2] - goal[:2],
+                                                                axis=1))]]
+    return result.frame.to_input(start[None])[0], result.frame.to_input(goal[None])[0]
+
+
+def describe(feature: dict[str, Any]) -> str:
+    props = feature["properties"]
+    if not props.get("reachable"):
+        return f"no route ({props.get('reason')})"
+    return (f"{props['length_m']:.1f} m, storeys {props['storeys']}, stairs {props['uses_stairs']}, "
+            f"min clearance {props['min_clearance_m']:.2f} m, {props['walking_time_s']:.0f} s")
 
 
 def run(work_dir: Path, console: Console) -> None:
-    """Generate, process into files and the database, and print where everything is."""
+    """Generate, process into files and the database, route across storeys, print where everything is."""
     work_dir.mkdir(parents=True, exist_ok=True)
-    scan_path = work_dir / "building.laz"
-    spec = synthetic.SUITE[DEMO_SPEC] if DEMO_SPEC in synthetic.SUITE else next(iter(synthetic.SUITE.values()))
-    console.print(f"[bold]1/3[/] generating synthetic building {DEMO_SPEC!r} -> {scan_path}")
-    synthetic.write_scan(synthetic.generate(spec), scan_path)
+    scan_path, out_dir = work_dir / "building.laz", work_dir / "out"
+    console.print(f"[bold]1/4[/] generating synthetic building {DEMO_SPEC!r} -> {scan_path}")
+    synthetic.write_scan(synthetic.generate(synthetic.SUITE[DEMO_SPEC]), scan_path)
     url = database_url()
-    console.print(f"[bold]2/3[/] processing into {work_dir / 'out'} and {url.split('@')[-1]}")
-    result = pipeline.process(scan_path, work_dir / "out", database_url=url, name="demo building")
-    console.print("[bold]3/3[/] result")
+    console.print(f"[bold]2/4[/] processing into {out_dir} and the database {url.split('@')[-1]}")
+    result = pipeline.process(scan_path, out_dir, database_url=url, name="demo building")
+    console.print("[bold]3/4[/] result")
     from app.cli import print_summary
 
     print_summary(result.summary, console)
+    start, goal = route_ends(result)
+    console.print(f"[bold]4/4[/] routes from {np.round(start, 2).tolist()} to {np.round(goal, 2).tolist()}")
+    for profile in DEMO_PROFILES:
+        try:
+            feature = route_from_dir(out_dir, start, goal, profile)
+        except OctonavError as error:
+            console.print(f"  {profile:12s} error: {error}")
+            continue
+        console.print(f"  {profile:12s} {describe(feature)}")
+        if profile == DEMO_PROFILES[0] and feature["properties"].get("reachable"):
+            for step in feature["properties"]["steps"]:
+                console.print(f"      {step}")
     console.print(f"building id in the database: {result.building_id}")
-    console.print(f"labelled points: {work_dir / 'out' / 'labelled.laz'}")
-    console.print(f"summary:         {work_dir / 'out' / 'summary.json'}")
-    console.print(f"evaluate:        octonav evaluate {work_dir / 'out'} --truth {scan_path.with_suffix('.truth.npz')}")
+    console.print(f"outputs: {out_dir / 'labelled.laz'}, {out_dir / 'summary.json'}, "
+                  f"{out_dir / pipeline.GRAPH_FILE}")
+    x0, y0, z0 = np.round(start, 2)
+    x1, y1, z1 = np.round(goal, 2)
+    console.print(f"try:     octonav route {out_dir} --from {x0},{y0},{z0} --to {x1},{y1},{z1} --profile firefighter")
+    console.print(f"         octonav evaluate {out_dir} --truth {scan_path.with_suffix('.truth.npz')}")

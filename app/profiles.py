@@ -43,14 +43,24 @@ class ActorProfile:
     """Speed along the walking line of a stair. [Units: m/s] [Limit: 0.1 .. 5]"""
 
     def __post_init__(self) -> None:
-        limits = {"width_m": (0.2, 3.0), "height_m": (0.5, 3.0), "max_step_m": (0.0, 0.5),
-                  "walking_speed_mps": (0.1, 5.0), "stair_speed_mps": (0.1, 5.0)}
+        limits = {
+            "width_m": (0.2, 3.0),
+            "height_m": (0.5, 3.0),
+            "max_step_m": (0.0, 0.5),
+            "walking_speed_mps": (0.1, 5.0),
+            "stair_speed_mps": (0.1, 5.0),
+        }
         for name, (low, high) in limits.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
-                    or not low <= value <= high:
-                raise InvalidConfig(f"profile {self.name!r}: {name} must be a number within {low} .. {high}, "
-                                    f"got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not math.isfinite(value)
+                or not low <= value <= high
+            ):
+                raise InvalidConfig(
+                    f"profile {self.name!r}: {name} must be a number within {low} .. {high}, got {value!r}"
+                )
         if not isinstance(self.stairs_allowed, bool):
             raise InvalidConfig(f"profile {self.name!r}: stairs_allowed must be true or false")
         if not isinstance(self.name, str) or not self.name:
@@ -121,8 +131,10 @@ def load_profile(name_or_path: str | Path) -> ActorProfile:
         return BUILTIN_PROFILES[key]
     path = Path(key)
     if not path.is_file():
-        raise UnknownProfile(f"unknown profile {key!r}: use one of {sorted(BUILTIN_PROFILES)} "
-                             f"or the path of a JSON profile file")
+        raise UnknownProfile(
+            f"unknown profile {key!r}: use one of {sorted(BUILTIN_PROFILES)} "
+            f"or the path of a JSON profile file"
+        )
     try:
         values = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

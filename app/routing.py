@@ -20,7 +20,15 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from app.errors import NoRoute, OutsideBuilding
-from app.graph.types import EDGE_FLOOR, EDGE_STAIR, NODE_FLOOR, NODE_STAIR, ClearanceRaster, NavGraph, load_npz
+from app.graph.types import (
+    EDGE_FLOOR,
+    EDGE_STAIR,
+    NODE_FLOOR,
+    NODE_STAIR,
+    ClearanceRaster,
+    NavGraph,
+    load_npz,
+)
 from app.profiles import ActorProfile
 
 #: sliding passes and bisection steps that move pulled vertices onto the taut line
@@ -50,7 +58,7 @@ class BoxClosure:
 
 @dataclass(frozen=True)
 class PolygonClosure:
-    """Closed prism (local frame): polygon ``xy`` (k, 2) float64 metres between ``z_min_m`` and ``z_max_m``."""
+    """Closed prism (local frame): polygon ``xy`` (k, 2) float64 [m] from ``z_min_m`` to ``z_max_m``."""
 
     xy: np.ndarray
     z_min_m: float
@@ -60,8 +68,14 @@ class PolygonClosure:
 Closure = BoxClosure | PolygonClosure
 
 
-def closed_mask(xyz: np.ndarray, half_size_m: np.ndarray, closures: tuple[Closure, ...], *,
-                radius_m: float, height_m: float) -> np.ndarray:
+def closed_mask(
+    xyz: np.ndarray,
+    half_size_m: np.ndarray,
+    closures: tuple[Closure, ...],
+    *,
+    radius_m: float,
+    height_m: float,
+) -> np.ndarray:
     """Which bodies standing on squares of ``xyz`` would touch a closure.
 
     A body is the square footprint of half side ``half_size_m`` grown by ``radius_m`` from the walking
@@ -86,7 +100,9 @@ def closed_mask(xyz: np.ndarray, half_size_m: np.ndarray, closures: tuple[Closur
     for closure in closures:
         if isinstance(closure, BoxClosure):
             lo, hi = closure.lo, closure.hi
-            inside = np.all((xyz[:, :2] + grow[:, None] >= lo[:2]) & (xyz[:, :2] - grow[:, None] <= hi[:2]), 1)
+            inside = np.all(
+                (xyz[:, :2] + grow[:, None] >= lo[:2]) & (xyz[:, :2] - grow[:, None] <= hi[:2]), 1
+            )
             inside &= (xyz[:, 2] <= hi[2]) & (xyz[:, 2] + height_m >= lo[2])
         else:
             inside = _near_polygon(xyz[:, :2], closure.xy, grow)
@@ -100,7 +116,10 @@ def _near_polygon(xy: np.ndarray, polygon: np.ndarray, reach_m: np.ndarray) -> n
     a, b = polygon, np.roll(polygon, -1, axis=0)
     px, py = xy[:, None, 0], xy[:, None, 1]
     crosses = ((a[:, 1] > py) != (b[:, 1] > py)) & (
-        px < (b[:, 0] - a[:, 0]) * (py - a[:, 1]) / np.where(b[:, 1] == a[:, 1], 1.0, b[:, 1] - a[:, 1]) + a[:, 0])
+        px
+        < (b[:, 0] - a[:, 0]) * (py - a[:, 1]) / np.where(b[:, 1] == a[:, 1], 1.0, b[:, 1] - a[:, 1])
+        + a[:, 0]
+    )
     inside = np.count_nonzero(crosses, axis=1) % 2 == 1
     ab = b - a
     t = np.clip(((xy[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
@@ -140,8 +159,13 @@ class _ProfileGraph:
 
 def _symmetric_csr(src: np.ndarray, dst: np.ndarray, length_m: np.ndarray, n: int) -> csr_matrix:
     # both directions stored: dijkstra(directed=True) then skips the per-call symmetrisation
-    return csr_matrix((np.concatenate([length_m, length_m]).astype(np.float64),
-                       (np.concatenate([src, dst]), np.concatenate([dst, src]))), shape=(n, n))
+    return csr_matrix(
+        (
+            np.concatenate([length_m, length_m]).astype(np.float64),
+            (np.concatenate([src, dst]), np.concatenate([dst, src])),
+        ),
+        shape=(n, n),
+    )
 
 
 def _walk_back(predecessors: np.ndarray, node: int) -> list[int]:
@@ -179,11 +203,18 @@ class Router:
         """The graph filtered for ``profile`` (cached)."""
         if profile not in self._profiles:
             g, e, eps = self.graph, self._edges, 1e-6
-            allowed = (g.node_clearance_m >= profile.radius_m - eps) & (g.node_headroom_m >= profile.height_m - eps)
+            allowed = (g.node_clearance_m >= profile.radius_m - eps) & (
+                g.node_headroom_m >= profile.height_m - eps
+            )
             if not profile.stairs_allowed:
                 allowed &= g.node_kind == NODE_FLOOR
-            edge_ok = (allowed[e.src] & allowed[e.dst] & (e.step_m <= profile.max_step_m + eps)
-                       & (e.clearance_m >= profile.radius_m - eps) & (e.headroom_m >= profile.height_m - eps))
+            edge_ok = (
+                allowed[e.src]
+                & allowed[e.dst]
+                & (e.step_m <= profile.max_step_m + eps)
+                & (e.clearance_m >= profile.radius_m - eps)
+                & (e.headroom_m >= profile.height_m - eps)
+            )
             if not profile.stairs_allowed:
                 edge_ok &= e.kind == EDGE_FLOOR
             index = np.flatnonzero(edge_ok)
@@ -193,7 +224,9 @@ class Router:
             self._profiles[profile] = _ProfileGraph(csr, allowed, component, index)
         return self._profiles[profile]
 
-    def snap(self, xyz: np.ndarray, profile: ActorProfile, closed: np.ndarray | None = None) -> tuple[int, bool]:
+    def snap(
+        self, xyz: np.ndarray, profile: ActorProfile, closed: np.ndarray | None = None
+    ) -> tuple[int, bool]:
         """Nearest node where ``profile`` fits, on the walkable surface under the point ``xyz`` (3,).
 
         Returns the node index and whether the point itself lies on that node's footprint.
@@ -207,19 +240,29 @@ class Router:
         """
         g = self.graph
         point = np.asarray(xyz, np.float64)
-        near = np.asarray(self._tree.query_ball_point(point[:2], self._max_half_m + SNAP_HORIZONTAL_TOLERANCE_M,
-                                                      p=np.inf), np.int64)
+        near = np.asarray(
+            self._tree.query_ball_point(point[:2], self._max_half_m + SNAP_HORIZONTAL_TOLERANCE_M, p=np.inf),
+            np.int64,
+        )
         offset = np.abs(g.node_xyz[near, :2] - point[:2]).max(axis=1) - g.node_size_m[near] / 2
         below = point[2] - g.node_xyz[near, 2]
-        keep = (offset <= SNAP_HORIZONTAL_TOLERANCE_M) & (below >= -SNAP_BELOW_SURFACE_M) & \
-            (below <= SNAP_ABOVE_SURFACE_M)
+        keep = (
+            (offset <= SNAP_HORIZONTAL_TOLERANCE_M)
+            & (below >= -SNAP_BELOW_SURFACE_M)
+            & (below <= SNAP_ABOVE_SURFACE_M)
+        )
         if not keep.any():
             lo, hi = g.node_xyz.min(axis=0), g.node_xyz.max(axis=0)
-            inside = bool(np.all(point[:2] >= lo[:2]) and np.all(point[:2] <= hi[:2])
-                          and lo[2] - SNAP_BELOW_SURFACE_M <= point[2] <= hi[2] + SNAP_ABOVE_SURFACE_M)
+            inside = bool(
+                np.all(point[:2] >= lo[:2])
+                and np.all(point[:2] <= hi[:2])
+                and lo[2] - SNAP_BELOW_SURFACE_M <= point[2] <= hi[2] + SNAP_ABOVE_SURFACE_M
+            )
             where = "in a wall or an obstacle" if inside else "outside the building"
-            raise OutsideBuilding(f"point ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) is {where}: "
-                                  f"no walkable surface under it")
+            raise OutsideBuilding(
+                f"point ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) is {where}: "
+                f"no walkable surface under it"
+            )
         near, offset, below = near[keep], offset[keep], below[keep]
         # the highest surface below the point is the one it stands on; the closest footprint among those
         top = np.flatnonzero(below <= below.min() + 0.05)
@@ -233,13 +276,22 @@ class Router:
         distance = dijkstra(self._full_csr, indices=node, limit=SNAP_SEARCH_M)
         distance[~usable] = np.inf
         if not np.isfinite(distance).any():
-            raise NoRoute(f"no space for a {profile.name} (width {profile.width_m} m, height "
-                          f"{profile.height_m} m) within {SNAP_SEARCH_M} m of ({point[0]:.2f}, {point[1]:.2f},"
-                          f" {point[2]:.2f})")
+            raise NoRoute(
+                f"no space for a {profile.name} (width {profile.width_m} m, height "
+                f"{profile.height_m} m) within {SNAP_SEARCH_M} m of ({point[0]:.2f}, {point[1]:.2f},"
+                f" {point[2]:.2f})"
+            )
         return int(np.argmin(distance)), False
 
-    def route(self, start_xyz: np.ndarray, targets_xyz: np.ndarray, profile: ActorProfile,
-              closures: tuple[Closure, ...] = (), *, smooth: bool = True) -> Route:
+    def route(
+        self,
+        start_xyz: np.ndarray,
+        targets_xyz: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...] = (),
+        *,
+        smooth: bool = True,
+    ) -> Route:
         """Shortest route from ``start_xyz`` (3,) to the nearest of ``targets_xyz`` ((3,) or (t, 3)).
 
         ``smooth=False`` keeps every node centre of the graph path (for comparisons).
@@ -255,14 +307,22 @@ class Router:
         targets = np.atleast_2d(np.asarray(targets_xyz, np.float64))
         closed, csr = None, pg.csr
         if closures:
-            closed = closed_mask(g.node_xyz, g.node_size_m.astype(np.float64) / 2, closures,
-                                 radius_m=profile.radius_m, height_m=profile.height_m)
-            e = pg.edge_index[~(closed[self._edges.src[pg.edge_index]] | closed[self._edges.dst[pg.edge_index]])]
+            closed = closed_mask(
+                g.node_xyz,
+                g.node_size_m.astype(np.float64) / 2,
+                closures,
+                radius_m=profile.radius_m,
+                height_m=profile.height_m,
+            )
+            e = pg.edge_index[
+                ~(closed[self._edges.src[pg.edge_index]] | closed[self._edges.dst[pg.edge_index]])
+            ]
             csr = _symmetric_csr(self._edges.src[e], self._edges.dst[e], self._edges.length_m[e], g.n_nodes)
         start, start_on = self.snap(start_xyz, profile, closed)
         snapped = self._snap_targets(targets, profile, closed)
-        goals = np.array(sorted({n for n, _ in snapped if n >= 0 and pg.component[n] == pg.component[start]}),
-                         np.int64)
+        goals = np.array(
+            sorted({n for n, _ in snapped if n >= 0 and pg.component[n] == pg.component[start]}), np.int64
+        )
         if len(goals) == 0:
             raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
         path = self._search(csr, start, goals)
@@ -272,8 +332,15 @@ class Router:
             path = path * 2
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])
         end_on = snapped[target_index][1]
-        return self._finish(path, profile, closures, start_xyz if start_on else None,
-                            targets[target_index] if end_on else None, target_index, smooth)
+        return self._finish(
+            path,
+            profile,
+            closures,
+            start_xyz if start_on else None,
+            targets[target_index] if end_on else None,
+            target_index,
+            smooth,
+        )
 
     def _search(self, csr: csr_matrix, start: int, goals: np.ndarray) -> list[int] | None:
         """Shortest path from ``start`` to the nearest goal, or None when closures cut them apart.
@@ -290,8 +357,9 @@ class Router:
         reached = -1
         while True:
             if len(goals) == 1:
-                distance, predecessors = dijkstra(csr, indices=[start, int(goals[0])], limit=rho,
-                                                  return_predecessors=True)
+                distance, predecessors = dijkstra(
+                    csr, indices=[start, int(goals[0])], limit=rho, return_predecessors=True
+                )
                 total = distance[0] + distance[1]
                 middle = int(np.argmin(total))
                 if total[middle] <= 2 * (rho - pad):
@@ -307,8 +375,9 @@ class Router:
                 return None
             reached, rho = count, rho * 1.6
 
-    def _snap_targets(self, targets: np.ndarray, profile: ActorProfile,
-                      closed: np.ndarray | None) -> list[tuple[int, bool]]:
+    def _snap_targets(
+        self, targets: np.ndarray, profile: ActorProfile, closed: np.ndarray | None
+    ) -> list[tuple[int, bool]]:
         """Snap every target; with several, one without space for the actor is skipped (node -1)."""
         if len(targets) == 1:
             return [self.snap(targets[0], profile, closed)]
@@ -325,14 +394,25 @@ class Router:
     def _reason(self, start: int, goal: int, profile: ActorProfile) -> str:
         g = self.graph
         if not profile.stairs_allowed and g.node_storey[start] != g.node_storey[goal]:
-            return (f"the target is on storey {g.node_storey[goal]} and a {profile.name} cannot use stairs "
-                    f"(no ramp or lift reaches it)")
-        return (f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
-                f"{profile.height_m} m, step {profile.max_step_m} m) connects the points")
+            return (
+                f"the target is on storey {g.node_storey[goal]} and a {profile.name} cannot use stairs "
+                f"(no ramp or lift reaches it)"
+            )
+        return (
+            f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
+            f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
+        )
 
-    def _finish(self, path: list[int], profile: ActorProfile, closures: tuple[Closure, ...],
-                start_xy: np.ndarray | None, end_xy: np.ndarray | None, target_index: int,
-                smooth: bool) -> Route:
+    def _finish(
+        self,
+        path: list[int],
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+        start_xy: np.ndarray | None,
+        end_xy: np.ndarray | None,
+        target_index: int,
+        smooth: bool,
+    ) -> Route:
         g = self.graph
         nodes = np.asarray(path, np.int64)
         xyz = g.node_xyz[nodes].copy()
@@ -346,21 +426,36 @@ class Router:
             xyz, nodes = xyz[keep], nodes[keep]
             segment_clearance = self._tighten(nodes, xyz, segment_clearance, profile, closures)
         else:
-            segment_clearance = [self._edge_clearance(a, b) for a, b in zip(nodes[:-1], nodes[1:], strict=True)]
+            segment_clearance = [
+                self._edge_clearance(a, b) for a, b in zip(nodes[:-1], nodes[1:], strict=True)
+            ]
         kind, storey = g.node_kind[nodes], g.node_storey[nodes]
         seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
         on_stairs = (kind[:-1] == NODE_STAIR) | (kind[1:] == NODE_STAIR)
-        time_s = float(np.sum(np.where(on_stairs, seg / profile.stair_speed_mps, seg / profile.walking_speed_mps)))
+        time_s = float(
+            np.sum(np.where(on_stairs, seg / profile.stair_speed_mps, seg / profile.walking_speed_mps))
+        )
         floor_storeys = storey[kind == NODE_FLOOR]
         visited = tuple(int(s) for i, s in enumerate(floor_storeys) if i == 0 or s != floor_storeys[i - 1])
-        min_clearance = float(min(segment_clearance)) if segment_clearance else float(g.node_clearance_m[nodes].min())
-        return Route(xyz=xyz, vertex_kind=kind, vertex_storey=storey, length_m=float(seg.sum()),
-                     storeys=visited, uses_stairs=bool(np.any(kind == NODE_STAIR)),
-                     min_clearance_m=min_clearance, walking_time_s=time_s,
-                     steps=turn_by_turn(xyz, kind, storey), target_index=target_index)
+        min_clearance = (
+            float(min(segment_clearance)) if segment_clearance else float(g.node_clearance_m[nodes].min())
+        )
+        return Route(
+            xyz=xyz,
+            vertex_kind=kind,
+            vertex_storey=storey,
+            length_m=float(seg.sum()),
+            storeys=visited,
+            uses_stairs=bool(np.any(kind == NODE_STAIR)),
+            min_clearance_m=min_clearance,
+            walking_time_s=time_s,
+            steps=turn_by_turn(xyz, kind, storey),
+            target_index=target_index,
+        )
 
-    def _pull_string(self, nodes: np.ndarray, xyz: np.ndarray, profile: ActorProfile,
-                     closures: tuple[Closure, ...]) -> tuple[np.ndarray, list[float]]:
+    def _pull_string(
+        self, nodes: np.ndarray, xyz: np.ndarray, profile: ActorProfile, closures: tuple[Closure, ...]
+    ) -> tuple[np.ndarray, list[float]]:
         """Greedy line-of-sight shortcuts within each run of vertices on one layer.
 
         From each kept vertex the farthest visible vertex of the run is found by galloping (1, 2, 4, ...
@@ -392,8 +487,14 @@ class Router:
             i = best_j
         return np.asarray(keep), clearance
 
-    def _tighten(self, nodes: np.ndarray, xyz: np.ndarray, clearance: list[float], profile: ActorProfile,
-                 closures: tuple[Closure, ...]) -> list[float]:
+    def _tighten(
+        self,
+        nodes: np.ndarray,
+        xyz: np.ndarray,
+        clearance: list[float],
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+    ) -> list[float]:
         """Slide each inner vertex (in place) towards the chord of its neighbours while both sight lines hold.
 
         Pulled vertices sit on node centres, which near a corner may lie a cell or a large node away from
@@ -413,9 +514,12 @@ class Router:
                     mid = 1.0 if step == 0 else (lo + hi) / 2  # the chord itself first: drops the vertex
                     candidate = self._on_surface(int(layer[k]), v[:2] + mid * (target - v[:2]), v[2])
                     seen_a = self._line_of_sight(int(layer[k]), a, candidate, profile, closures)
-                    seen_b = None if seen_a is None else \
-                        self._line_of_sight(int(layer[k]), candidate, b, profile, closures)
-                    if seen_b is None:
+                    seen_b = (
+                        None
+                        if seen_a is None
+                        else self._line_of_sight(int(layer[k]), candidate, b, profile, closures)
+                    )
+                    if seen_a is None or seen_b is None:
                         hi = mid
                         continue
                     lo, xyz[k], clearance[k - 1], clearance[k] = mid, candidate, seen_a, seen_b
@@ -439,12 +543,21 @@ class Router:
         key = (profile, raster_id)
         if key not in self._fit_cache:
             raster, eps = self.graph.clearance_rasters[raster_id], 1e-6
-            self._fit_cache[key] = (np.isfinite(raster.surface_z_m) & (raster.clearance_m >= profile.radius_m - eps)
-                                    & (raster.headroom_m >= profile.height_m - eps))
+            self._fit_cache[key] = (
+                np.isfinite(raster.surface_z_m)
+                & (raster.clearance_m >= profile.radius_m - eps)
+                & (raster.headroom_m >= profile.height_m - eps)
+            )
         return self._fit_cache[key]
 
-    def _line_of_sight(self, raster_id: int, a: np.ndarray, b: np.ndarray, profile: ActorProfile,
-                       closures: tuple[Closure, ...]) -> float | None:
+    def _line_of_sight(
+        self,
+        raster_id: int,
+        a: np.ndarray,
+        b: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+    ) -> float | None:
         """Minimum clearance along the straight line a-b if the actor fits all along it, else None.
 
         Samples every half cell: each must be walkable with clearance and headroom for the body, the surface
@@ -456,16 +569,27 @@ class Router:
         x, y = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
         ix = np.floor((x - raster.origin_xy_m[0]) / raster.cell_m).astype(np.int64)
         iy = np.floor((y - raster.origin_xy_m[1]) / raster.cell_m).astype(np.int64)
-        if min(ix[0], ix[-1], iy[0], iy[-1]) < 0 or max(ix[0], ix[-1]) >= raster.shape[0] \
-                or max(iy[0], iy[-1]) >= raster.shape[1]:
+        if (
+            min(ix[0], ix[-1], iy[0], iy[-1]) < 0
+            or max(ix[0], ix[-1]) >= raster.shape[0]
+            or max(iy[0], iy[-1]) >= raster.shape[1]
+        ):
             return None  # a straight line leaves the box of its cells only at its ends
         if not self._fits(raster_id, profile)[ix, iy].all():
             return None
         surface = raster.surface_z_m[ix, iy]
         if np.abs(np.diff(surface)).max(initial=0.0) > profile.max_step_m + 1e-6:
             return None
-        if closures and closed_mask(np.column_stack([x, y, surface]), np.zeros(n), closures,
-                                    radius_m=profile.radius_m, height_m=profile.height_m).any():
+        if (
+            closures
+            and closed_mask(
+                np.column_stack([x, y, surface]),
+                np.zeros(n),
+                closures,
+                radius_m=profile.radius_m,
+                height_m=profile.height_m,
+            ).any()
+        ):
             return None
         return float(raster.clearance_m[ix, iy].min())
 
@@ -492,19 +616,20 @@ def _with_corner_edges(graph: NavGraph) -> _Edges:
     between two corner-touching centres passes through the shared corner, inside both footprints, so the
     conservative node clearance still bounds it.
     """
-    pairs = []
+    pairs: list[np.ndarray] = []
     for r, raster in enumerate(graph.clearance_rasters):
         owner = _paint(graph, np.flatnonzero(graph.node_layer == r), raster)
         for dy in (1, -1):
-            a = owner[:-1, max(0, -dy): owner.shape[1] - max(0, dy)]
-            b = owner[1:, max(0, dy): owner.shape[1] - max(0, -dy)]
+            a = owner[:-1, max(0, -dy) : owner.shape[1] - max(0, dy)]
+            b = owner[1:, max(0, dy) : owner.shape[1] - max(0, -dy)]
             ok = (a >= 0) & (b >= 0) & (a != b)
             pairs.append(np.column_stack([np.minimum(a[ok], b[ok]), np.maximum(a[ok], b[ok])]))
-    pairs = np.unique(np.concatenate(pairs or [np.empty((0, 2), np.int64)]), axis=0)
+    touching = np.unique(np.concatenate(pairs or [np.empty((0, 2), np.int64)]), axis=0)
     half = graph.node_size_m.astype(np.float64) / 2
     lo, hi = graph.node_xyz[:, :2] - half[:, None], graph.node_xyz[:, :2] + half[:, None]
-    overlap = np.minimum(hi[pairs[:, 0]], hi[pairs[:, 1]]) - np.maximum(lo[pairs[:, 0]], lo[pairs[:, 1]])
-    corner = pairs[np.all(overlap <= 1e-6, axis=1)]  # faces that touch are the builder's to join or not
+    u, v = touching[:, 0], touching[:, 1]
+    overlap = np.minimum(hi[u], hi[v]) - np.maximum(lo[u], lo[v])
+    corner = touching[np.all(overlap <= 1e-6, axis=1)]  # faces that touch are the builder's to join or not
     u, v = corner[:, 0], corner[:, 1]
     delta = graph.node_xyz[u] - graph.node_xyz[v]
     kind = np.where(graph.node_kind[u] == NODE_FLOOR, EDGE_FLOOR, EDGE_STAIR).astype(np.int8)
@@ -512,11 +637,15 @@ def _with_corner_edges(graph: NavGraph) -> _Edges:
     def cat(existing: np.ndarray, extra: np.ndarray) -> np.ndarray:
         return np.concatenate([existing, extra.astype(existing.dtype)])
 
-    return _Edges(cat(graph.edge_src, u), cat(graph.edge_dst, v),
-                  cat(graph.edge_length_m, np.linalg.norm(delta, axis=1)), cat(graph.edge_kind, kind),
-                  cat(graph.edge_step_m, np.abs(delta[:, 2])),
-                  cat(graph.edge_clearance_m, np.minimum(graph.node_clearance_m[u], graph.node_clearance_m[v])),
-                  cat(graph.edge_headroom_m, np.minimum(graph.node_headroom_m[u], graph.node_headroom_m[v])))
+    return _Edges(
+        cat(graph.edge_src, u),
+        cat(graph.edge_dst, v),
+        cat(graph.edge_length_m, np.linalg.norm(delta, axis=1)),
+        cat(graph.edge_kind, kind),
+        cat(graph.edge_step_m, np.abs(delta[:, 2])),
+        cat(graph.edge_clearance_m, np.minimum(graph.node_clearance_m[u], graph.node_clearance_m[v])),
+        cat(graph.edge_headroom_m, np.minimum(graph.node_headroom_m[u], graph.node_headroom_m[v])),
+    )
 
 
 def _paint(graph: NavGraph, nodes: np.ndarray, raster: ClearanceRaster) -> np.ndarray:
@@ -537,7 +666,7 @@ def _paint(graph: NavGraph, nodes: np.ndarray, raster: ClearanceRaster) -> np.nd
 
 @functools.lru_cache(maxsize=8)
 def _cached_router(path: str, _mtime_ns: int) -> Router:
-    return Router(load_npz(path))
+    return Router(load_npz(Path(path)))
 
 
 def load_router(graph_path: Path) -> Router:

@@ -93,7 +93,7 @@ def main() -> int:
         print(f"{key:<{width}}  {value}")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")
-    return 0
+    return 0 if result["meets_targets"] else 1
 
 
 if __name__ == "__main__":

@@ -181,7 +181,8 @@ def _line(name: str, times: dict[str, float], count: int, unit: str, note: str =
     print(f"{name:34s} {times['wall_s']:8.3f} {times['cpu_s']:8.3f}  {rates} {unit}{note}")
 
 
-def report(result: dict[str, Any]) -> None:
+def report(result: dict[str, Any]) -> bool:
+    """Print the table; True when every target is met."""
     n = result["points"]
     print(f"{n:,} points ({result['source']}), depth {result['depth']}, {result['full_leaves']:,} full + "
           f"{result['empty_leaves']:,} empty leaves, {result['face_edges']:,} face edges; "
@@ -195,34 +196,39 @@ def report(result: dict[str, Any]) -> None:
         else:
             _line(name, times, n, "M points/s")
     build = result["build_read_to_leaves"]
-    verdict = "ok" if build["points_per_wall_s"] >= TARGET_BUILD_POINTS_PER_S else "BELOW TARGET (wall)"
+    met = [build["points_per_wall_s"] >= TARGET_BUILD_POINTS_PER_S]
+    verdict = "ok" if met[-1] else "BELOW TARGET (wall)"
     _line("build: read -> full + empty", build, n, "M points/s", f"  target >= 2: {verdict}")
     _line("floor: read + cell keys + sort", result["floor_read_keys_sort"], n, "M points/s")
     if "copy_s" in result:
-        verdict = "ok" if result["copy_rows_per_s"] >= TARGET_COPY_ROWS_PER_S else "BELOW TARGET"
+        met.append(result["copy_rows_per_s"] >= TARGET_COPY_ROWS_PER_S)
+        verdict = "ok" if met[-1] else "BELOW TARGET"
         print(f"{'COPY leaves (save_building)':34s} {result['copy_s']:8.3f} {'':8s}  "
               f"{result['copy_rows_per_s'] / 1e3:7.0f} k rows/s  target >= 300: {verdict}")
     else:
         print(f"COPY leaves: {result['copy']}")
     peak = result["peak_traced_bytes_per_point"]
-    verdict = "ok" if peak <= TARGET_PEAK_BYTES_PER_POINT else "ABOVE TARGET"
+    met.append(peak <= TARGET_PEAK_BYTES_PER_POINT)
+    verdict = "ok" if met[-1] else "ABOVE TARGET"
     print(f"peak memory read -> leaves: {peak:.0f} B/point traced (target <= 150: {verdict}); "
           f"process max RSS {result['max_rss_bytes_per_point']:.0f} B/point (includes generating the "
           "building)")
+    return all(met)
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=5_000_000, help="points of the synthetic building")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-copy", action="store_true", help="skip the database COPY")
     args = parser.parse_args()
     result = run(args.points, args.seed, with_copy=not args.no_copy)
-    report(result)
+    met = report(result)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {RESULTS}")
+    return 0 if met else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -36,7 +36,13 @@ def read_and_sort_floor(path: Path, config: PipelineConfig) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
+#: product target: the whole process within this factor of the read-and-sort floor
+TARGET_RATIO = 3.0
+#: enrichment (alignment through obstacles) of a 5 M-point building [s]
+TARGET_ENRICHMENT_S = 3.0
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--points", type=int, default=5_000_000)
     args = parser.parse_args()
@@ -62,12 +68,17 @@ def main() -> None:
     table.add_row("[bold]process total", f"{total_s:.3f}", f"{n / total_s:,.0f}")
     table.add_row("[bold]floor: read + sort cell keys", f"{floor_s:.3f}", f"{n / floor_s:,.0f}")
     console.print(table)
-    console.print(f"process / floor = {total_s / floor_s:.2f} (target <= 3)")
+    ratio = total_s / floor_s
+    console.print(f"process / floor = {ratio:.2f} (target <= {TARGET_RATIO:g}: "
+                  f"{'met' if ratio <= TARGET_RATIO else 'MISSED'})")
+    console.print(f"enrichment = {enrichment_s:.2f} s (target <= {TARGET_ENRICHMENT_S:g} s: "
+                  f"{'met' if enrichment_s <= TARGET_ENRICHMENT_S else 'MISSED'})")
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "pipeline.json").write_text(json.dumps({
         "points": n, "stages_s": ctx.timings_s, "enrichment_s": enrichment_s, "process_s": total_s,
-        "floor_s": floor_s, "ratio": total_s / floor_s}, indent=2))
+        "floor_s": floor_s, "ratio": ratio}, indent=2))
+    return 0 if ratio <= TARGET_RATIO and enrichment_s <= TARGET_ENRICHMENT_S else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

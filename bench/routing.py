@@ -73,16 +73,27 @@ def uniform_graph(graph: NavGraph, max_step_m: float) -> NavGraph:
     near = step <= max_step_m
     src, dst, step = np.minimum(src, dst)[near], np.maximum(src, dst)[near], step[near]
     node_clearance, node_headroom = np.concatenate(clearance), np.concatenate(headroom)
-    edge_kind = np.where(kinds[src] != kinds[dst], EDGE_TRANSITION,
-                         np.where(kinds[src] == NODE_FLOOR, EDGE_FLOOR, EDGE_STAIR)).astype(np.int8)
-    return NavGraph(node_xyz=node_xyz, node_storey=storeys, node_kind=kinds,
-                    node_size_m=np.full(len(node_xyz), cell, np.float32), node_clearance_m=node_clearance,
-                    node_headroom_m=node_headroom, node_layer=node_layer, edge_src=src, edge_dst=dst,
-                    edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
-                    edge_kind=edge_kind, edge_step_m=step.astype(np.float32),
-                    edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
-                    edge_headroom_m=np.minimum(node_headroom[src], node_headroom[dst]),
-                    clearance_rasters=graph.clearance_rasters, leaf_size_m=graph.leaf_size_m)
+    edge_kind = np.where(
+        kinds[src] != kinds[dst], EDGE_TRANSITION, np.where(kinds[src] == NODE_FLOOR, EDGE_FLOOR, EDGE_STAIR)
+    ).astype(np.int8)
+    return NavGraph(
+        node_xyz=node_xyz,
+        node_storey=storeys,
+        node_kind=kinds,
+        node_size_m=np.full(len(node_xyz), cell, np.float32),
+        node_clearance_m=node_clearance,
+        node_headroom_m=node_headroom,
+        node_layer=node_layer,
+        edge_src=src,
+        edge_dst=dst,
+        edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
+        edge_kind=edge_kind,
+        edge_step_m=step.astype(np.float32),
+        edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
+        edge_headroom_m=np.minimum(node_headroom[src], node_headroom[dst]),
+        clearance_rasters=graph.clearance_rasters,
+        leaf_size_m=graph.leaf_size_m,
+    )
 
 
 def time_queries(router: Router, pairs_local: np.ndarray, profile_name: str) -> dict[str, float]:
@@ -99,13 +110,24 @@ def time_queries(router: Router, pairs_local: np.ndarray, profile_name: str) -> 
             failed += 1
         times.append(time.perf_counter() - t0)
     ms = np.array(times) * 1e3
-    return {"pairs": len(ms), "no_route": failed, "p50_ms": round(float(np.percentile(ms, 50)), 2),
-            "p95_ms": round(float(np.percentile(ms, 95)), 2), "max_ms": round(float(ms.max()), 2),
-            "profile_filter_s": round(filter_s, 3)}
+    return {
+        "pairs": len(ms),
+        "no_route": failed,
+        "p50_ms": round(float(np.percentile(ms, 50)), 2),
+        "p95_ms": round(float(np.percentile(ms, 95)), 2),
+        "max_ms": round(float(ms.max()), 2),
+        "profile_filter_s": round(filter_s, 3),
+    }
 
 
-def length_ratios(routers: dict[str, Router], grid: ReferenceGrid, sources: np.ndarray, targets: np.ndarray,
-                  frame: pipeline.LocalFrame, model: object) -> dict[str, list[float]]:
+def length_ratios(
+    routers: dict[str, Router],
+    grid: ReferenceGrid,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    frame: pipeline.LocalFrame,
+    model: object,
+) -> dict[str, list[float]]:
     profile = grid.profile
     ratios: dict[str, list[float]] = {name: [] for name in routers}
     to_graph = lambda p: frame.to_local(model.to_world(p))  # noqa: E731
@@ -128,9 +150,15 @@ def length_ratios(routers: dict[str, Router], grid: ReferenceGrid, sources: np.n
 def summary(values: list[float]) -> dict[str, float]:
     v = np.array(values)
     finite = v[np.isfinite(v)]
-    spread = {f"p{q}": round(float(np.percentile(finite, q)), 4) for q in (0, 50, 90, 100)} if len(finite) else {}
-    return {"n": len(v), "no_route": int(np.sum(~np.isfinite(v))), **spread,
-            "share_le_1.05": round(float(np.mean(v <= 1.05)), 3) if len(v) else None}
+    spread = (
+        {f"p{q}": round(float(np.percentile(finite, q)), 4) for q in (0, 50, 90, 100)} if len(finite) else {}
+    )
+    return {
+        "n": len(v),
+        "no_route": int(np.sum(~np.isfinite(v))),
+        **spread,
+        "share_le_1.05": round(float(np.mean(v <= 1.05)), 3) if len(v) else None,
+    }
 
 
 def main() -> None:
@@ -140,8 +168,14 @@ def main() -> None:
     parser.add_argument("--ratio-targets", type=int, default=8)
     parser.add_argument("--density", type=float, default=400.0)
     args = parser.parse_args()
-    spec = BuildingSpec(storeys=3, stair_directions=("+x", "-y"), footprint_m=(32.0, 14.0),
-                        furniture_density=0.6, density_per_m2=args.density, seed=21)
+    spec = BuildingSpec(
+        storeys=3,
+        stair_directions=("+x", "-y"),
+        footprint_m=(32.0, 14.0),
+        furniture_density=0.6,
+        density_per_m2=args.density,
+        seed=21,
+    )
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
         scan = generate(spec)
@@ -162,14 +196,21 @@ def main() -> None:
     floor = graph.node_kind == NODE_FLOOR
     report = {
         "building": {"storeys": spec.storeys, "footprint_m": spec.footprint_m, "points": len(scan.points)},
-        "nodes": {"octree_cut_floor": int(floor.sum()), "uniform_grid_floor": int(np.sum(uniform.node_kind == 0)),
-                  "octree_cut_total": graph.n_nodes, "uniform_grid_total": uniform.n_nodes},
+        "nodes": {
+            "octree_cut_floor": int(floor.sum()),
+            "uniform_grid_floor": int(np.sum(uniform.node_kind == 0)),
+            "octree_cut_total": graph.n_nodes,
+            "uniform_grid_total": uniform.n_nodes,
+        },
         "latency": {name: time_queries(router, pairs_local, "person") for name, router in routers.items()},
     }
-    report["nodes"]["floor_reduction"] = round(report["nodes"]["uniform_grid_floor"] / max(1, int(floor.sum())), 2)
+    report["nodes"]["floor_reduction"] = round(
+        report["nodes"]["uniform_grid_floor"] / max(1, int(floor.sum())), 2
+    )
     sources = grid.free_points(rng, args.ratio_sources, r, 0)
-    targets = np.concatenate([grid.free_points(rng, args.ratio_targets // 2, r, s)
-                              for s in (0, spec.storeys - 1)])
+    targets = np.concatenate(
+        [grid.free_points(rng, args.ratio_targets // 2, r, s) for s in (0, spec.storeys - 1)]
+    )
     ratios = length_ratios(routers, grid, sources, targets, frame, model)
     report["length_ratio_vs_reference"] = {name: summary(v) for name, v in ratios.items()}
     RESULTS.mkdir(exist_ok=True)

@@ -55,12 +55,16 @@ def print_table(rows: list[dict], console: Console) -> None:
     console.print(table)
 
 
-def main() -> None:
+#: targets at noise <= 1 cm (per-point F1)
+TARGET_F1 = {"floor": 0.95, "ceiling": 0.95, "wall": 0.95, "stair": 0.85, "obstacle": 0.85}
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--only", action="append", help="run only this building (repeatable)")
     args = parser.parse_args()
     names = args.only or list(SUITE)
-    console = Console()
+    console = Console(width=200)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
@@ -70,15 +74,19 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "suite.json").write_text(json.dumps(rows, indent=2))
     low_noise = [r for r in rows if r["noise_m"] <= 0.01 + 1e-9]
-    if low_noise:
-        worst = {k: min(r["classes"][k]["f1"] for r in low_noise)
-                 for k in ("floor", "ceiling", "wall", "stair", "obstacle")}
-        console.print("worst F1 at noise <= 1 cm: " + ", ".join(f"{k} {v:.3f}" for k, v in worst.items()))
-        storeys_ok = all(r["storeys"]["found"] == r["storeys"]["true"] and not r["storeys"]["false"]
-                         for r in low_noise)
-        flights_ok = all(r["flights"]["detected"] == r["flights"]["true"] for r in low_noise)
-        console.print(f"all storeys found, none false: {storeys_ok}; all flights detected: {flights_ok}")
+    met = True
+    for name, target in TARGET_F1.items():
+        scored = [r["classes"][name]["f1"] for r in low_noise if r["classes"][name]["support"]]
+        worst = min(scored, default=1.0)
+        met &= worst >= target
+        console.print(f"worst {name} F1 at noise <= 1 cm: {worst:.3f} (target >= {target}: "
+                      f"{'met' if worst >= target else 'MISSED'})")
+    storeys_ok = all(r["storeys"]["found"] == r["storeys"]["true"] and not r["storeys"]["false"]
+                     for r in low_noise)
+    flights_ok = all(r["flights"]["detected"] == r["flights"]["true"] for r in low_noise)
+    console.print(f"all storeys found, none false: {storeys_ok}; every stair flight detected: {flights_ok}")
+    return 0 if met and storeys_ok and flights_ok else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

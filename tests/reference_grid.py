@@ -36,8 +36,9 @@ STAIR_Z_TOLERANCE_M = 0.25  # straight route segments over a flight cut the trea
 HORIZONTAL_TOLERANCE_M = 0.05  # a leaf-size node at a riser or slab edge may overhang the true edge
 
 
-def blocking(boxes_lo: np.ndarray, boxes_hi: np.ndarray, kind: np.ndarray, surface_z_m: float,
-             profile: ActorProfile) -> np.ndarray:
+def blocking(
+    boxes_lo: np.ndarray, boxes_hi: np.ndarray, kind: np.ndarray, surface_z_m: float, profile: ActorProfile
+) -> np.ndarray:
     """(k,) bool: which boxes block a body standing at ``surface_z_m`` (rule in the module docstring)."""
     low, high = surface_z_m + profile.max_step_m, surface_z_m + profile.height_m
     overlap = (boxes_lo[:, 2] < high) & (boxes_hi[:, 2] > low)
@@ -67,8 +68,11 @@ class ReferenceGrid:
         self.layers: list[Layer] = []
         for storey, floor_z in enumerate(model.floor_z):
             support = self._cover((boxes.kind == SLAB) & (np.abs(boxes.hi[:, 2] - floor_z) < 0.01))
-            stair_over = np.isin(boxes.kind, (STEP, LANDING)) & (boxes.hi[:, 2] > floor_z + 0.01) & \
-                (boxes.lo[:, 2] < floor_z + profile.height_m)
+            stair_over = (
+                np.isin(boxes.kind, (STEP, LANDING))
+                & (boxes.hi[:, 2] > floor_z + 0.01)
+                & (boxes.lo[:, 2] < floor_z + profile.height_m)
+            )
             surface = np.where(support & ~self._cover(stair_over), float(floor_z), np.nan)
             self.layers.append(Layer(storey, -1, surface, self._distance(surface)))
         if profile.stairs_allowed:
@@ -132,14 +136,18 @@ class ReferenceGrid:
             dz = surface[a][sa] - surface[b][sb]
             ok = (u >= 0) & (v >= 0) & (np.abs(dz) <= self.profile.max_step_m + 1e-6)
             if abs(dx) + abs(dy) == 3:  # a knight move passes the two cells beside its middle
-                for ex, ey in ((dx // 2 if abs(dx) == 2 else 0, dy // 2 if abs(dy) == 2 else 0),
-                               (dx - dx // 2 if abs(dx) == 2 else dx, dy - dy // 2 if abs(dy) == 2 else dy)):
+                for ex, ey in (
+                    (dx // 2 if abs(dx) == 2 else 0, dy // 2 if abs(dy) == 2 else 0),
+                    (dx - dx // 2 if abs(dx) == 2 else dx, dy - dy // 2 if abs(dy) == 2 else dy),
+                ):
                     ok &= np.roll(index[a], (-ex, -ey), axis=(0, 1))[sa] >= 0
             src.append(u[ok])
             dst.append(v[ok])
             cost.append(np.sqrt((dx * self.cell_m) ** 2 + (dy * self.cell_m) ** 2 + dz[ok] ** 2) + 1e-9)
         n = int(free.sum())
-        csr = coo_matrix((np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)).tocsr()
+        csr = coo_matrix(
+            (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
+        ).tocsr()
         _, labels = connected_components(csr, directed=False)
         return index, csr, labels
 
@@ -195,8 +203,11 @@ class ReferenceGrid:
         keep, i = [0], 0
         while i < len(xyz) - 1:
             j = i + 1
-            while j + 1 < len(xyz) and layers[j + 1] == layers[i] and \
-                    self._visible(int(layers[i]), xyz[i], xyz[j + 1], radius_m):
+            while (
+                j + 1 < len(xyz)
+                and layers[j + 1] == layers[i]
+                and self._visible(int(layers[i]), xyz[i], xyz[j + 1], radius_m)
+            ):
                 j += 1
             keep.append(j)
             i = j
@@ -208,8 +219,11 @@ class ReferenceGrid:
         xy = a[:2] + np.linspace(0, 1, n)[:, None] * (b[:2] - a[:2])
         c = np.floor((xy - self.origin) / self.cell_m).astype(int)
         z = layer.surface_z[c[:, 0], c[:, 1]]
-        return bool(np.all(layer.distance_m[c[:, 0], c[:, 1]] >= radius_m) and np.all(np.isfinite(z))
-                    and np.all(np.abs(np.diff(z)) <= self.profile.max_step_m + 1e-6))
+        return bool(
+            np.all(layer.distance_m[c[:, 0], c[:, 1]] >= radius_m)
+            and np.all(np.isfinite(z))
+            and np.all(np.abs(np.diff(z)) <= self.profile.max_step_m + 1e-6)
+        )
 
     # -- checks of a route -------------------------------------------------------------------------------
     def route_check(self, xyz: np.ndarray, spacing_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -232,13 +246,21 @@ class ReferenceGrid:
                 pick = (layer == k) & (level_of == level)
                 block = blocking(boxes.lo, boxes.hi, boxes.kind, float(level), self.profile)
                 lo, hi = boxes.lo[block, :2], boxes.hi[block, :2]
-                gap = np.maximum(np.maximum(lo[None] - samples[pick, None, :2], samples[pick, None, :2] - hi[None]), 0)
+                gap = np.maximum(
+                    np.maximum(lo[None] - samples[pick, None, :2], samples[pick, None, :2] - hi[None]), 0
+                )
                 distance[pick] = np.linalg.norm(gap, axis=2).min(axis=1) if len(lo) else np.inf
         return distance, on_surface
 
-    def free_points(self, rng: np.random.Generator, n: int, radius_m: float, storey: int,
-                    rect: tuple[float, float, float, float] | None = None) -> np.ndarray:
-        """``n`` random points (n, 3) on free cells of storey ``storey``'s floor, optionally inside ``rect``."""
+    def free_points(
+        self,
+        rng: np.random.Generator,
+        n: int,
+        radius_m: float,
+        storey: int,
+        rect: tuple[float, float, float, float] | None = None,
+    ) -> np.ndarray:
+        """``n`` random points (n, 3) on free cells of the floor of ``storey``, optionally inside ``rect``."""
         index = self.graph(radius_m)[0]
         floor = next(k for k, layer in enumerate(self.layers) if layer.flight < 0 and layer.storey == storey)
         ok = index[floor] >= 0
@@ -247,14 +269,17 @@ class ReferenceGrid:
             ok &= (self._cy[None, :] > rect[1]) & (self._cy[None, :] < rect[3])
         ix, iy = np.nonzero(ok)
         pick = rng.choice(len(ix), size=n, replace=len(ix) < n)
-        return np.column_stack([self._cx[ix[pick]], self._cy[iy[pick]],
-                                self.layers[floor].surface_z[ix[pick], iy[pick]]])
+        return np.column_stack(
+            [self._cx[ix[pick]], self._cy[iy[pick]], self.layers[floor].surface_z[ix[pick], iy[pick]]]
+        )
 
 
 def densify(xyz: np.ndarray, spacing_m: float) -> np.ndarray:
     """Points along a polyline (k, 3) at most ``spacing_m`` apart, vertices included."""
-    pieces = [np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / spacing_m)) + 1))
-              for a, b in zip(xyz[:-1], xyz[1:], strict=True)]
+    pieces = [
+        np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / spacing_m)) + 1))
+        for a, b in zip(xyz[:-1], xyz[1:], strict=True)
+    ]
     return np.concatenate(pieces) if pieces else xyz.copy()
 
 

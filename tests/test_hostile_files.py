@@ -83,3 +83,43 @@ def test_cli_ingest_refuses_hostile_file_and_stores_nothing(tmp_path, database_u
     assert len(lines) == 1 and hostile.expected in lines[0], done.stderr
     # other tests may share the database: the refused file must add no row, whatever was there before
     assert row_counts() == before
+
+
+@pytest.mark.db
+@pytest.mark.parametrize("generator", GENERATORS, ids=lambda g: g.__name__)
+def test_every_hostile_file_exits_2_through_the_cli_and_stores_nothing(tmp_path, clean_db, generator):
+    """In-process CLI (typer's runner) for every rule; the subprocess test above covers a few end to end."""
+    import psycopg
+    from typer.testing import CliRunner
+
+    from app.cli import app
+
+    hostile = generator(tmp_path)
+    result = CliRunner().invoke(app, ["ingest", str(hostile.path), "--db", clean_db])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("octonav: error:") and hostile.expected in lines[0]
+    with psycopg.connect(clean_db) as connection:
+        counts = [connection.execute(f"SELECT count(*) FROM octonav.{t}").fetchone()[0]
+                  for t in ("buildings", "leaves", "storeys", "stairs", "graph_nodes")]
+    assert counts == [0, 0, 0, 0, 0]
+
+
+@pytest.mark.db
+def test_a_good_file_ingests_and_info_reports_it(tmp_path, clean_db):
+    from typer.testing import CliRunner
+
+    from app.cli import app
+    from app.synth import SUITE, generate, write_scan
+
+    path = tmp_path / "good.laz"
+    write_scan(generate(SUITE["simple"].replace(density_per_m2=120.0)), path)
+    runner = CliRunner()
+    ingested = runner.invoke(app, ["ingest", str(path), "--name", "good", "--db", clean_db])
+    assert ingested.exit_code == 0, ingested.output
+    building_id = int(ingested.stdout.strip().splitlines()[-1])
+    info = runner.invoke(app, ["info", str(building_id), "--db", clean_db])
+    assert info.exit_code == 0 and '"name": "good"' in info.stdout
+    assert '"full_leaf_count"' in info.stdout and '"storey_count": 2' in info.stdout
+    missing = runner.invoke(app, ["info", str(building_id + 1000), "--db", clean_db])
+    assert missing.exit_code == 2

@@ -137,3 +137,27 @@ def test_cli_process_refuses_a_bad_config_value(tmp_path: Path, processed) -> No
     completed = run_cli("process", str(scan_path), "--out", str(tmp_path / "out"), "--leaf-size", "-1")
     assert completed.returncode == 2 and "leaf_size_m" in completed.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_route_crosses_storeys_and_reports_unreachable_actors(processed) -> None:
+    from app.demo import route_ends
+
+    _, out_dir, result = processed
+    start, goal = (",".join(f"{v:.3f}" for v in p) for p in route_ends(result))
+    person = run_cli("route", str(out_dir), "--from", start, "--to", goal, "--profile", "person")
+    assert person.returncode == 0, person.stderr
+    feature = json.loads(person.stdout)
+    coordinates = np.array(feature["geometry"]["coordinates"])
+    assert feature["geometry"]["type"] == "LineString" and coordinates.shape[1] == 3
+    assert feature["properties"]["uses_stairs"] and feature["properties"]["storeys"] == [0, 1]
+    assert any("stairs up to storey 1" in step for step in feature["properties"]["steps"])
+    # input coordinates: the route starts and ends at the requested points' storeys, near the offset
+    assert coordinates[0, 2] == pytest.approx(SPEC.offset_m[2], abs=0.1)
+    assert coordinates[-1, 2] == pytest.approx(SPEC.offset_m[2] + SPEC.storey_height_m, abs=0.1)
+    wheelchair = run_cli("route", str(out_dir), "--from", start, "--to", goal, "--profile", "wheelchair")
+    assert wheelchair.returncode == 3
+    assert json.loads(wheelchair.stdout)["properties"]["reachable"] is False
+    bad = run_cli("route", str(out_dir), "--from", "1,2", "--to", goal)
+    assert bad.returncode == 2 and "--from" in bad.stderr
+    unknown = run_cli("route", str(out_dir), "--from", start, "--to", goal, "--profile", "astronaut")
+    assert unknown.returncode == 2 and "astronaut" in unknown.stderr

@@ -59,11 +59,17 @@ def grid_graph(layers: list[Layer], headroom_m: float = 2.5) -> NavGraph:
         storey += [layer.storey] * len(ix)
         kind += [layer.kind] * len(ix)
         node_layer += [len(rasters)] * len(ix)
-        rasters.append(ClearanceRaster(storey=layer.storey, kind=layer.kind, origin_xy_m=np.zeros(2),
-                                       cell_m=CELL_M, clearance_m=np.where(layer.walkable, clearance, 0.0)
-                                       .astype(np.float32),
-                                       surface_z_m=np.where(layer.walkable, layer.z, np.nan).astype(np.float32),
-                                       headroom_m=np.where(layer.walkable, headroom_m, 0.0).astype(np.float32)))
+        rasters.append(
+            ClearanceRaster(
+                storey=layer.storey,
+                kind=layer.kind,
+                origin_xy_m=np.zeros(2),
+                cell_m=CELL_M,
+                clearance_m=np.where(layer.walkable, clearance, 0.0).astype(np.float32),
+                surface_z_m=np.where(layer.walkable, layer.z, np.nan).astype(np.float32),
+                headroom_m=np.where(layer.walkable, headroom_m, 0.0).astype(np.float32),
+            )
+        )
     node_xyz = np.concatenate(xyz)
     node_kind = np.array(kind, np.int8)
     src, dst = [], []
@@ -79,18 +85,29 @@ def grid_graph(layers: list[Layer], headroom_m: float = 2.5) -> NavGraph:
     near = step <= 0.25
     src, dst, step = np.minimum(src, dst)[near], np.maximum(src, dst)[near], step[near]
     both_stair = (node_kind[src] == NODE_STAIR) & (node_kind[dst] == NODE_STAIR)
-    edge_kind = np.where(node_kind[src] != node_kind[dst], EDGE_TRANSITION,
-                         np.where(both_stair, EDGE_STAIR, EDGE_FLOOR)).astype(np.int8)
+    edge_kind = np.where(
+        node_kind[src] != node_kind[dst], EDGE_TRANSITION, np.where(both_stair, EDGE_STAIR, EDGE_FLOOR)
+    ).astype(np.int8)
     node_clearance = np.concatenate([clearance[layer.walkable] for layer in layers]).astype(np.float32)
     headroom = np.full(len(node_xyz), headroom_m, np.float32)
-    return NavGraph(node_xyz=node_xyz, node_storey=np.array(storey, np.int16), node_kind=node_kind,
-                    node_size_m=np.full(len(node_xyz), CELL_M, np.float32), node_clearance_m=node_clearance,
-                    node_headroom_m=headroom, node_layer=np.array(node_layer, np.int16), edge_src=src, edge_dst=dst,
-                    edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
-                    edge_kind=edge_kind, edge_step_m=step.astype(np.float32),
-                    edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
-                    edge_headroom_m=np.minimum(headroom[src], headroom[dst]),
-                    clearance_rasters=tuple(rasters), leaf_size_m=CELL_M)
+    return NavGraph(
+        node_xyz=node_xyz,
+        node_storey=np.array(storey, np.int16),
+        node_kind=node_kind,
+        node_size_m=np.full(len(node_xyz), CELL_M, np.float32),
+        node_clearance_m=node_clearance,
+        node_headroom_m=headroom,
+        node_layer=np.array(node_layer, np.int16),
+        edge_src=src,
+        edge_dst=dst,
+        edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
+        edge_kind=edge_kind,
+        edge_step_m=step.astype(np.float32),
+        edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
+        edge_headroom_m=np.minimum(headroom[src], headroom[dst]),
+        clearance_rasters=tuple(rasters),
+        leaf_size_m=CELL_M,
+    )
 
 
 def cells(x_m: float) -> int:
@@ -102,21 +119,24 @@ def room(size_m: tuple[float, float], walls: list[tuple[float, float, float, flo
     walkable = np.zeros((cells(size_m[0]), cells(size_m[1])), bool)
     walkable[1:-1, 1:-1] = True
     for x0, y0, x1, y1 in walls:
-        walkable[cells(x0):cells(x1), cells(y0):cells(y1)] = False
+        walkable[cells(x0) : cells(x1), cells(y0) : cells(y1)] = False
     return Layer(walkable, np.zeros(walkable.shape), 0, NODE_FLOOR)
 
 
 def two_storeys() -> list[Layer]:
-    """Storey 0 floor on x 0..4 m, a 1.2 m wide stair rising 1.5 m over x 4..7 m, storey 1 floor on x 7..11 m."""
+    """Storey 0 floor on x 0..4 m, a 1.2 m wide stair rising 1.5 m on x 4..7 m, storey 1 on x 7..11 m."""
     shape = (cells(11.0), cells(3.0))
     x = (np.arange(shape[0]) + 0.5) * CELL_M
     ground, stair, upper = (np.zeros(shape, bool) for _ in range(3))
-    ground[1:cells(4.0), 1:-1] = True
-    stair[cells(4.0):cells(7.0), 1:cells(1.2)] = True
-    upper[cells(7.0):-1, 1:-1] = True
+    ground[1 : cells(4.0), 1:-1] = True
+    stair[cells(4.0) : cells(7.0), 1 : cells(1.2)] = True
+    upper[cells(7.0) : -1, 1:-1] = True
     stair_z = np.broadcast_to((np.floor((x - 4.0) / 0.3) + 1).clip(0, 10)[:, None] * 0.15, shape)
-    return [Layer(ground, np.zeros(shape), 0, NODE_FLOOR), Layer(stair, stair_z.copy(), 0, NODE_STAIR),
-            Layer(upper, np.full(shape, 1.5), 1, NODE_FLOOR)]
+    return [
+        Layer(ground, np.zeros(shape), 0, NODE_FLOOR),
+        Layer(stair, stair_z.copy(), 0, NODE_STAIR),
+        Layer(upper, np.full(shape, 1.5), 1, NODE_FLOOR),
+    ]
 
 
 def wall_distance_m(layer: Layer, xy: np.ndarray) -> np.ndarray:
@@ -128,8 +148,10 @@ def wall_distance_m(layer: Layer, xy: np.ndarray) -> np.ndarray:
 
 
 def densify(xyz: np.ndarray, spacing_m: float = 0.05) -> np.ndarray:
-    pieces = [np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / spacing_m)) + 1))
-              for a, b in zip(xyz[:-1], xyz[1:], strict=True)]
+    pieces = [
+        np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / spacing_m)) + 1))
+        for a, b in zip(xyz[:-1], xyz[1:], strict=True)
+    ]
     return np.concatenate(pieces)
 
 
@@ -175,8 +197,9 @@ def test_detour_round_a_closure() -> None:
     fire = BoxClosure(np.array([3.5, 0.0, -1.0]), np.array([4.5, 3.0, 3.0]))  # open only at y > 3
     route = router.route(start, goal, PERSON, (fire,))
     samples = densify(route.xyz)
-    assert not closed_mask(samples, np.zeros(len(samples)), (fire,), radius_m=PERSON.radius_m - 1e-3,
-                           height_m=PERSON.height_m).any()
+    assert not closed_mask(
+        samples, np.zeros(len(samples)), (fire,), radius_m=PERSON.radius_m - 1e-3, height_m=PERSON.height_m
+    ).any()
     assert route.length_m > 6.5
     assert samples[:, 1].max() > 3.0 + PERSON.radius_m - CELL_M
     # the same fire zone as a polygon gives the same detour
@@ -227,8 +250,13 @@ def test_low_headroom_blocks_the_tall_actor_only() -> None:
     graph = grid_graph([layer])
     low = (graph.node_xyz[:, 0] > 2.5) & (graph.node_xyz[:, 0] < 3.5)
     headroom = np.where(low, 1.9, 2.5).astype(np.float32)
-    graph = NavGraph(**{**graph.__dict__, "node_headroom_m": headroom,
-                        "edge_headroom_m": np.minimum(headroom[graph.edge_src], headroom[graph.edge_dst])})
+    graph = NavGraph(
+        **{
+            **graph.__dict__,
+            "node_headroom_m": headroom,
+            "edge_headroom_m": np.minimum(headroom[graph.edge_src], headroom[graph.edge_dst]),
+        }
+    )
     router = Router(graph)
     start, goal = np.array([1.0, 1.5, 0.0]), np.array([5.0, 1.5, 0.0])
     assert router.route(start, goal, PERSON).length_m == pytest.approx(4.0, rel=1e-3)
@@ -278,8 +306,9 @@ def test_routes_never_touch_a_random_closure(x: float, y: float, size: float) ->
     start, goal = np.array([0.8, 1.5, 0.0]), np.array([6.5, 2.0, 0.0])
     route = router.route(start, goal, PERSON, (closure,))
     samples = densify(route.xyz)
-    assert not closed_mask(samples, np.zeros(len(samples)), (closure,), radius_m=PERSON.radius_m - 1e-3,
-                           height_m=PERSON.height_m).any()
+    assert not closed_mask(
+        samples, np.zeros(len(samples)), (closure,), radius_m=PERSON.radius_m - 1e-3, height_m=PERSON.height_m
+    ).any()
     assert route.length_m >= np.linalg.norm(goal - start) - 1e-6
 
 
@@ -294,15 +323,22 @@ def _open_router() -> Router:
 
 def test_turn_by_turn_names_turn_sides() -> None:
     xyz = np.array([[0.0, 0, 0], [4, 0, 0], [4, -3, 0], [6, -6, 0]])
-    assert turn_by_turn(xyz, np.zeros(4, int), np.zeros(4, int)) == \
-        ("go 4 m", "turn right", "go 3 m", "turn slightly left", "go 4 m", "arrive")
+    assert turn_by_turn(xyz, np.zeros(4, int), np.zeros(4, int)) == (
+        "go 4 m",
+        "turn right",
+        "go 3 m",
+        "turn slightly left",
+        "go 4 m",
+        "arrive",
+    )
 
 
 def test_route_from_dir_speaks_input_coordinates(tmp_path) -> None:
     save_npz(grid_graph(two_storeys()), tmp_path / "graph.npz")
     frame = LocalFrame(origin=np.array([85000.0, 445000.0, 10.0]), rotation_rad=math.radians(30.0))
-    (tmp_path / "summary.json").write_text(json.dumps({"frame": {"origin": frame.origin.tolist(),
-                                                                 "rotation_deg": 30.0}}))
+    (tmp_path / "summary.json").write_text(
+        json.dumps({"frame": {"origin": frame.origin.tolist(), "rotation_deg": 30.0}})
+    )
     start_in, goal_in = frame.to_input(np.array([[1.0, 1.5, 0.0], [10.0, 1.5, 1.5]]))
     feature = route_from_dir(tmp_path, start_in.tolist(), goal_in.tolist(), "person")
     props = feature["properties"]
@@ -311,7 +347,9 @@ def test_route_from_dir_speaks_input_coordinates(tmp_path) -> None:
     assert coordinates[0] == pytest.approx(start_in, abs=1e-3)
     assert coordinates[-1] == pytest.approx(goal_in, abs=1e-3)
     assert props["storeys"] == [0, 1] and props["profile"] == "person"
-    assert props["length_m"] == pytest.approx(np.linalg.norm(np.diff(coordinates, axis=0), axis=1).sum(), abs=0.01)
+    assert props["length_m"] == pytest.approx(
+        np.linalg.norm(np.diff(coordinates, axis=0), axis=1).sum(), abs=0.01
+    )
     blocked = route_from_dir(tmp_path, start_in.tolist(), goal_in.tolist(), "wheelchair")
     assert blocked["geometry"] is None and blocked["properties"]["reachable"] is False
     assert "stairs" in blocked["properties"]["reason"]

@@ -15,21 +15,36 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_grid import ReferenceGrid, path_length_m
 
 from app.profiles import load_profile
 from app.synth import BuildingSpec, generate, write_scan
-from reference_grid import ReferenceGrid, path_length_m
 
 MARGIN_M = 0.02
 CLEARANCE_TOLERANCE_M = 0.05
 LENGTH_RATIO_LIMIT = 1.05
+MAX_SNAP_M = 0.5
 
 BUILDINGS = {
-    "straight_narrow_door": BuildingSpec(storeys=2, stair_directions=("+x",), furniture_density=0.5,
-                                         narrow_door_width_m=0.75, noise_m=0.005, seed=0),
-    "rotated_landing": BuildingSpec(storeys=2, stair_directions=("-y",), landing=True, furniture_density=0.3,
-                                    narrow_door_width_m=0.75, rotation_deg=25.0,
-                                    offset_m=(85000.0, 445000.0, 2.0), noise_m=0.01, seed=3),
+    "straight_narrow_door": BuildingSpec(
+        storeys=2,
+        stair_directions=("+x",),
+        furniture_density=0.5,
+        narrow_door_width_m=0.75,
+        noise_m=0.005,
+        seed=0,
+    ),
+    "rotated_landing": BuildingSpec(
+        storeys=2,
+        stair_directions=("-y",),
+        landing=True,
+        furniture_density=0.3,
+        narrow_door_width_m=0.75,
+        rotation_deg=25.0,
+        offset_m=(85000.0, 445000.0, 2.0),
+        noise_m=0.01,
+        seed=3,
+    ),
 }
 
 
@@ -53,12 +68,16 @@ def processed(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathF
     process(laz, out_dir)
     if not (out_dir / "graph.npz").is_file():
         pytest.skip("the pipeline does not write graph.npz yet")
-    grids = {name: ReferenceGrid(scan.model, load_profile(name)) for name in ("person", "firefighter",
-                                                                                 "wheelchair")}
+    grids = {
+        name: ReferenceGrid(scan.model, load_profile(name))
+        for name in ("person", "firefighter", "wheelchair")
+    }
     return Processed(spec, out_dir, scan.model, grids)
 
 
-def route_pairs(p: Processed, profile_name: str, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+def route_pairs(
+    p: Processed, profile_name: str, rng: np.random.Generator
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Pairs (model local) on robustly free cells: random ones, into the narrow-door room, across storeys."""
     grid, r = p.grids[profile_name], load_profile(profile_name).radius_m + MARGIN_M
     plan = p.model.plan
@@ -75,8 +94,9 @@ def route_pairs(p: Processed, profile_name: str, rng: np.random.Generator) -> li
 
 @pytest.mark.slow
 @pytest.mark.parametrize("profile_name", ["person", "firefighter", "wheelchair"])
-def test_routes_match_the_true_geometry(processed: Processed, profile_name: str,
-                                        record_property: pytest.RecordProperty) -> None:
+def test_routes_match_the_true_geometry(
+    processed: Processed, profile_name: str, record_property: pytest.RecordProperty
+) -> None:
     from app.outputs.route_geojson import route_from_dir
 
     profile = load_profile(profile_name)
@@ -107,9 +127,13 @@ def test_routes_match_the_true_geometry(processed: Processed, profile_name: str,
             failures.append(f"{label}: {np.count_nonzero(~on_surface)} samples off every true surface")
         if np.nanmin(distance) < r - CLEARANCE_TOLERANCE_M:
             failures.append(f"{label}: comes within {np.nanmin(distance):.3f} m of a wall or obstacle")
+        # snapping may move an end to where the graph says the body fits; that distance counts too
+        moved_m = np.linalg.norm(route[[0, -1], :2] - np.stack([a, b])[:, :2], axis=1)
+        if moved_m.max() > MAX_SNAP_M:
+            failures.append(f"{label}: the route ends {moved_m.max():.2f} m from a query point")
         reference = grid.shortest(a, b[None], r)[0]
         if reference is not None:
-            ratios.append(path_length_m(route) / path_length_m(reference))
+            ratios.append((path_length_m(route) + moved_m.sum()) / path_length_m(reference))
             if ratios[-1] > LENGTH_RATIO_LIMIT:
                 failures.append(f"{label}: {ratios[-1]:.3f} x the reference length")
     record_property("length_ratios", [round(x, 4) for x in ratios])

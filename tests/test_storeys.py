@@ -136,6 +136,30 @@ def test_dropped_ceiling_is_a_ceiling_not_a_storey():
     assert result.is_ceiling[kind == "dropped"].all()
 
 
+def test_dropped_ceiling_below_the_all_leaf_threshold_of_a_tall_building_is_found():
+    # four storeys: floors and slab undersides fill more than the top 5 % of the z bins, so the half-room
+    # dropped ceiling of storey 0 stays under the percentile; it stands out among the non-wall leaves
+    building = Building().storeys([0, 30, 60, 90]).plate(22, 0, 0, 40, 60, kind="dropped")
+    result, ijk, kind = detect(building)
+    assert result.histogram.counts[22] < result.histogram.threshold
+    assert [s.number for s in result.storeys] == [0, 1, 2, 3]
+    assert result.is_ceiling[kind == "dropped"].all()
+    assert result.storeys[0].ceiling_z_m == pytest.approx(2.25, abs=LEAF_M)
+
+
+def test_furniture_background_makes_no_dropped_ceiling():
+    # scattered leaves in every row of a furnished storey (some 3 m² a row) are no level of their own
+    rng = np.random.default_rng(1)
+    building = Building().storeys([0, 30])
+    for k in range(3, 26):
+        cells = rng.choice(SIZE[0] * SIZE[1], 300, replace=False)
+        building._add(np.column_stack([cells // SIZE[1], cells % SIZE[1], np.full(300, k)]),
+                      ORIENT_HORIZONTAL, "clutter")
+    result, ijk, kind = detect(building)
+    assert not result.is_ceiling[kind == "clutter"].any()
+    assert result.storeys[0].ceiling_z_m == pytest.approx(2.75, abs=LEAF_M)
+
+
 def test_trajectory_rejects_a_large_platform_nobody_walked_on():
     # a tall hall (6 m to the roof) with a 4 m x 3 m platform at 2.5 m: with enough headroom and area it
     # looks like a storey, but the scanner only walked on the ground floor

@@ -233,3 +233,74 @@ def test_synthetic_building_wall_and_obstacle_scores():
 
     assert f1(LeafClass.WALL) >= 0.95
     assert f1(LeafClass.OBSTACLE) >= 0.85
+
+
+def with_floor(arrays, cells):
+    """``scene`` arrays plus floor leaves (claimed, horizontal) at the (i, j) ``cells``, k = 0."""
+    ijk, orient, leaf_storey, available, label = arrays
+    extra = np.column_stack([cells, np.zeros(len(cells), int)]).astype(np.int32)
+    flat = np.full(len(extra), ORIENT_HORIZONTAL, np.int8)
+    return (np.concatenate([ijk, extra]), np.concatenate([orient, flat]),
+            np.zeros(len(ijk) + len(extra), np.int16),
+            np.concatenate([available, np.zeros(len(extra), bool)]),
+            np.concatenate([label, np.full(len(extra), -1)]))
+
+
+def test_door_with_floor_through_it_lintel_underside_and_jambs_are_wall():
+    # the lintel underside and the jamb edges fit horizontal or oblique planes; floor runs through the door
+    below = shell((4.0, 0.2, 0.05), (4.2, 2.5, 2.75)), shell((4.0, 3.4, 0.05), (4.2, 5.8, 2.75))
+    lintel = shell((4.0, 2.5, 2.15), (4.2, 3.4, 2.75), skip=("+z", "-y", "+y"))
+    i, j = np.meshgrid(np.arange(80, 84), np.arange(50, 68), indexing="ij")
+    ijk, orient, leaf_storey, available, label = with_floor(scene(room_walls() + [*below, lintel]),
+                                                            np.column_stack([i.ravel(), j.ravel()]))
+    result = detect_walls(ijk, orient, leaf_storey, STOREY, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    underside = (label == 6) & (orient == ORIENT_HORIZONTAL)
+    assert underside.sum() > 10 and result.is_wall[underside].all()
+    assert result.is_wall[(label == 4) | (label == 5)].all()  # jamb edges (oblique normals) included
+    assert not result.is_wall[label == -1].any()
+
+
+def test_wall_leaves_with_horizontal_normals_are_wall():
+    # leaves on a wall's vertical edges and where it meets floor and ceiling fit planes of any direction
+    cells, orient = shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))
+    tilted = np.random.default_rng(0).random(len(cells)) < 0.1
+    orient = np.where(tilted, ORIENT_HORIZONTAL, orient).astype(np.int8)
+    result, ijk, orient_out, label = run([(cells, orient)])
+    assert tilted.sum() > 50 and result.is_wall[(label == 0) & (orient_out == ORIENT_HORIZONTAL)].all()
+
+
+def test_locker_side_two_cells_from_a_wall_under_a_dropped_ceiling_is_not_wall():
+    # a 2.05 m locker under a 2.2 m ceiling, its side 2 cells from the wall's face: the wall touches the
+    # ceiling, the locker does not, and it may not borrow the wall's contact
+    ceiling_k = 44
+    z1 = ceiling_k * LEAF_M
+    parts = [shell((0, 0, 0.05), (0.2, 6.0, z1), skip=("-x", "-z", "+z")),
+             shell((7.8, 0, 0.05), (8.0, 6.0, z1), skip=("+x", "-z", "+z")),
+             shell((0.25, 2.0, 0.05), (0.85, 3.2, 2.05), skip=("-z",))]
+    storeys = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=z1, landing=False, area_m2=48.0),)
+    result, ijk, orient, label = run(parts, storeys=storeys, ceiling_k=ceiling_k)
+    assert not result.is_wall[label == 2].any()
+    assert share_wall(result, label, 0, orient) == 1.0
+
+
+def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
+    # room x < 4 has a 2.15 m dropped ceiling, room x > 4.2 a 2.75 m one with a 2.05 m locker against the
+    # partition; the ceiling above the locker is scanned in every other column only
+    partition = shell((4.0, 0.0, 0.05), (4.2, 6.0, 2.75))
+    locker = shell((4.2, 2.0, 0.05), (4.8, 3.2, 2.05), skip=("-z", "-x"))
+    ijk, orient, leaf_storey, available, label = scene(room_walls() + [partition, locker])
+    ceiling = label == -1
+    ceiling &= ijk[:, 2] == CEILING_K
+    drop = ceiling & ((ijk[:, 0] < 80) | ((ijk[:, 0] >= 84) & (ijk[:, 0] < 96) & (ijk[:, 1] >= 40)
+                                          & (ijk[:, 1] < 64) & ((ijk[:, 0] + ijk[:, 1]) % 2 == 0)))
+    dropped = ijk[drop & (ijk[:, 0] < 80)].copy()
+    dropped[:, 2] = 43
+    keep = ~drop & ~((label >= 0) & (ijk[:, 0] < 80) & (ijk[:, 2] >= 43))
+    ijk = np.concatenate([ijk[keep], dropped])
+    orient = np.concatenate([orient[keep], np.full(len(dropped), ORIENT_HORIZONTAL, np.int8)])
+    available = np.concatenate([available[keep], np.zeros(len(dropped), bool)])
+    label = np.concatenate([label[keep], np.full(len(dropped), -1)])
+    result = detect_walls(ijk, orient, np.zeros(len(ijk), np.int16), STOREY, available, leaf_size_m=LEAF_M,
+                          cfg=WallConfig())
+    assert (label == 5).sum() > 0 and not result.is_wall[label == 5].any()
+    assert result.is_wall[(label == 4) & (ijk[:, 0] >= 82) & (orient == ORIENT_VERTICAL)].mean() > 0.95

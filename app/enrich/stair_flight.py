@@ -1,4 +1,4 @@
-"""From one candidate region to an accepted stair flight, and from flight ends to landings.
+"""From one candidate region to an accepted stair flight (profile, steps, footprint, leaves).
 
 Grids are those of one storey band (axis 0 = x, axis 1 = y); ``ij`` and ``z_m`` are the band's leaves.
 """
@@ -9,13 +9,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from app.config import StairConfig
 from app.enrich.stair_filters import DIRECTIONS
 from app.enrich.stair_fit import (
     LEVEL_TOLERANCE_RISERS,
     OUTLIER_SIGMAS,
+    Plane,
+    Steps,
     check_flight_limits,
     fit_steps,
     flight_extent,
@@ -48,17 +49,6 @@ class FlightFit:
     n_risers: int
     end_strips: tuple[tuple[int, int, int, int], tuple[int, int, int, int]]
     """Cell boxes one tread beyond the bottom and the top riser, where a landing would be."""
-
-
-@dataclass(frozen=True)
-class LandingFit:
-    """A landing in band-grid terms."""
-
-    cells: tuple[int, int, int, int]
-    z_m: float
-    flights: tuple[int, ...]
-    """Indices into the band's accepted flights."""
-    leaves: np.ndarray
 
 
 def accept_region(region: np.ndarray, window: tuple[slice, slice], height_m: np.ndarray, direction: str,
@@ -94,64 +84,19 @@ def accept_region(region: np.ndarray, window: tuple[slice, slice], height_m: np.
         return None
     ci, cj = np.nonzero(cells)
     ci, cj = ci + window[0].start, cj + window[1].start
-    z = height_m[ci, cj]
     # the region's own plane only steers the profile; the stair limits are checked on the final footprint,
     # whose width the region (narrowed by smoothing and noise) may lack
-    plane, _ = robust_plane(ci, cj, z, min_sigma_m=leaf_size_m / 2)
+    plane, _ = robust_plane(ci, cj, height_m[ci, cj], min_sigma_m=leaf_size_m / 2)
     if sign * plane.coef[1 + axis] <= 0:
         return None
     u, a = (ci, cj) if axis == 0 else (cj, ci)
-    run = (int(u.min()), int(u.max()) + 1)
     region_across = (int(a.min()), int(a.max()) + 1)
-    # height profile along the ascent over the whole band: the flight may reach beyond its region, and
-    # what lies beyond its ends tells whether it ends on a platform
-    rows = np.arange(height_m.shape[axis])
-    a0, a1 = region_across
-    strip = height_m[rows, a0:a1] if axis == 0 else height_m[a0:a1, rows].T
-    profile, support = _row_median(strip)
-    centre = (a0 + a1 - 1) / 2
-    on_plane = plane.at(rows, centre) if axis == 0 else plane.at(centre, rows)
-    s_rows = sign * (rows + 0.5) * leaf_size_m
-    order = np.argsort(s_rows)
-    s_rows, profile, support, on_plane = s_rows[order], profile[order], support[order], on_plane[order]
-    core_s = np.sort(sign * (np.array(run) + np.array([0.5, -0.5])) * leaf_size_m)
-    with np.errstate(invalid="ignore"):  # rows far off the region's plane (a slab edge, clutter) do not fit
-        fits = np.abs(profile - on_plane) <= OUTLIER_SIGMAS * plane.sigma_m
-    core = (s_rows >= core_s[0]) & (s_rows <= core_s[1]) & (support > 0) & fits
-    weight = support[core].astype(np.float64)
-    period = tread_period(s_rows[core], profile[core], weight, min_tread_m=cfg.min_tread_m / 2,
-                          max_tread_m=cfg.max_tread_m + cfg.dimension_tolerance_m)
-    if period is None:
+    s_rows, profile, support = _run_profile(height_m, plane, axis, sign, region_across, leaf_size_m)
+    core = np.sort(sign * (np.array([u.min(), u.max()]) + 0.5) * leaf_size_m)
+    fitted = _fit_profile(s_rows, profile, support, (float(core[0]), float(core[1])), leaf_size_m, cfg)
+    if fitted is None:
         return None
-    step_m = min(0.005, leaf_size_m / 10)
-    steps = fit_steps(s_rows[core], profile[core], weight, min_tread_m=period - leaf_size_m,
-                      max_tread_m=period + leaf_size_m, step_m=step_m)
-    extent = None
-    # A small region gives a rough model; refit on the rows of the extent it reaches and look again, so the
-    # tread length no longer drifts over a long flight.
-    for _ in range(REFITS):
-        if steps is None or steps.riser_m <= 0:
-            return None
-        extent = flight_extent(s_rows, profile, steps, (float(core_s[0]), float(core_s[1])))
-        if extent is None:
-            return None
-        span = steps.phase_m + np.array([extent[0], extent[1] + 1]) * steps.tread_m
-        rows_in = np.flatnonzero((s_rows >= span[0]) & (s_rows < span[1]) & (support > 0))
-        line, keep = robust_plane(s_rows[rows_in], np.zeros(rows_in.size), profile[rows_in],
-                                  min_sigma_m=leaf_size_m / 2)
-        rows_in = rows_in[keep]
-        weight = support[rows_in].astype(np.float64)
-        period = tread_period(s_rows[rows_in], profile[rows_in], weight,
-                              min_tread_m=steps.tread_m - leaf_size_m,
-                              max_tread_m=steps.tread_m + leaf_size_m) or steps.tread_m
-        steps = fit_steps(s_rows[rows_in], profile[rows_in], weight, min_tread_m=period - leaf_size_m / 2,
-                          max_tread_m=period + leaf_size_m / 2, step_m=step_m)
-    if steps is None or steps.riser_m <= 0:
-        return None
-    extent = flight_extent(s_rows, profile, steps, (float(core_s[0]), float(core_s[1])))
-    if extent is None:
-        return None
-    k_first, k_last, flat_below, flat_above = extent
+    steps, (k_first, k_last, flat_below, flat_above) = fitted
     first_tread = k_first + 1 if flat_below else k_first
     last_tread = k_last - 1 if flat_above else k_last
     # a "tread" at a storey's floor level is that floor, reached by the riser before it
@@ -162,118 +107,129 @@ def accept_region(region: np.ndarray, window: tuple[slice, slice], height_m: np.
     if last_tread > first_tread and np.any(np.abs(floors - steps.level(first_tread)) <= tol):
         first_tread += 1
     n_risers = last_tread - first_tread + 2
-    riser, tread = steps.riser_m, steps.tread_m
-    bottom_z = float(steps.level(first_tread - 1))
-    top_z = float(steps.level(last_tread + 1))
+    bottom_z, top_z = float(steps.level(first_tread - 1)), float(steps.level(last_tread + 1))
     # run extent from the first to the last riser, in cells of the run axis
-    s_first = steps.phase_m + first_tread * tread
-    s_last = steps.phase_m + (last_tread + 1) * tread
-    x = np.sort(sign * np.array([s_first, s_last])) / leaf_size_m
+    risers_s = steps.phase_m + np.array([first_tread, last_tread + 1]) * steps.tread_m
+    x = np.sort(sign * risers_s) / leaf_size_m
     run_cells = (int(round(x[0])), int(round(x[1])))
     across = refine_across(height_m, plane, axis, run_cells, region_across,
                            max_grow_cells=round(ACROSS_GROWTH_M / leaf_size_m),
                            min_line_fill=cfg.min_line_fill, tolerance_m=OUTLIER_SIGMAS * plane.sigma_m)
-    width = (across[1] - across[0]) * leaf_size_m
     box = _cell_box(axis, run_cells, across)
-    if not (check_flight_limits(riser, tread, width, n_risers, leaf_size_m=leaf_size_m, cfg=cfg)
-            and _plane_fits_stair(height_m, box, axis, sign, leaf_size_m, cfg)):
+    width = (across[1] - across[0]) * leaf_size_m
+    if not (check_flight_limits(steps.riser_m, steps.tread_m, width, n_risers, leaf_size_m=leaf_size_m,
+                                cfg=cfg) and _plane_fits_stair(height_m, box, axis, sign, leaf_size_m, cfg)):
         return None
-    beyond = max(1, round(tread / leaf_size_m))
-    below_strip = (run_cells[0] - beyond, run_cells[0]) if sign > 0 else (run_cells[1], run_cells[1] + beyond)
-    above_strip = (run_cells[1], run_cells[1] + beyond) if sign > 0 else (run_cells[0] - beyond, run_cells[0])
-    # Leaves of the flight: q(s) is the pitch line through the nosings (a tread's level at its front, the next
-    # level at its back); treads and risers lie within a riser below it, strings and waist deeper down.
-    # One cell beyond the footprint on every side holds the end risers and the side faces of the steps.
-    margin = cfg.surface_margin_m
-    u_all, a_all = (ij[:, 0], ij[:, 1]) if axis == 0 else (ij[:, 1], ij[:, 0])
-    near = np.flatnonzero((u_all >= run_cells[0] - 1) & (u_all < run_cells[1] + 1)
-                          & (a_all >= across[0] - 1) & (a_all < across[1] + 1))
-    u_leaf, a_leaf, z, free = u_all[near], a_all[near], z_m[near], available[near]
-    q = steps.base_m + riser * (sign * (u_leaf + 0.5) * leaf_size_m - steps.phase_m) / tread
-    on_surface = (z >= q - max(riser + margin, cfg.depth_below_nosing_m)) & (z <= q + margin)
-    within = (z >= bottom_z - margin) & (z <= top_z + margin)
-    # treads between the end floors that an earlier stage took (e.g. for a dropped ceiling at tread height)
-    # are claimed back: an upward leaf on the step surface inside the footprint is a tread
-    inside = (u_leaf >= run_cells[0]) & (u_leaf < run_cells[1]) & (a_leaf >= across[0]) & (a_leaf < across[1])
-    taken_tread = (upward[near] & ~free & inside & (z >= q - riser - margin) & (z <= q + margin)
-                   & (z > bottom_z + riser / 2) & (z < top_z - riser / 2))
-    leaves = near[(on_surface & within & free) | taken_tread]
+    leaves = _flight_leaves(ij, z_m, upward, available, steps, axis, sign, run_cells, across,
+                            (bottom_z, top_z), leaf_size_m, cfg)
+    beyond = max(1, round(steps.tread_m / leaf_size_m))
+    lower = (run_cells[0] - beyond, run_cells[0])
+    upper = (run_cells[1], run_cells[1] + beyond)
+    below_strip, above_strip = (lower, upper) if sign > 0 else (upper, lower)
     return FlightFit(cells=box, leaves=leaves, direction=direction,
-                     bottom=_end(bottom_z, flat_below, riser, storeys, band_storey),
-                     top=_end(top_z, flat_above, riser, storeys, band_storey),
-                     riser_m=riser, tread_m=tread, n_risers=n_risers,
+                     bottom=_end(bottom_z, flat_below, steps.riser_m, storeys, band_storey),
+                     top=_end(top_z, flat_above, steps.riser_m, storeys, band_storey),
+                     riser_m=steps.riser_m, tread_m=steps.tread_m, n_risers=n_risers,
                      end_strips=(_cell_box(axis, below_strip, across), _cell_box(axis, above_strip, across)))
 
 
-def find_landings(flights: list[FlightFit], shape: tuple[int, int], ij: np.ndarray, z_m: np.ndarray,
-                  upward: np.ndarray, available: np.ndarray, *, leaf_size_m: float,
-                  cfg: StairConfig) -> list[LandingFit]:
-    """Platforms the flights start or end on that are not storey floors: connected cells at the end's level.
+def _run_profile(height_m: np.ndarray, plane: Plane, axis: int, sign: int, across: tuple[int, int],
+                 leaf_size_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median height per row across ``across`` over the whole band, in ascending order.
 
-    A flight end on a flat platform in the data, or on a storey flagged as a landing, seeds a connected
-    component of cells with an upward-facing leaf within a third of a riser of that level, outside every
-    flight; components larger than ``cfg.max_landing_area_m2`` are floors or mezzanines, not landings. Ends
-    on the same platform share one landing. Its surface is stair even where the storey stage took it for
-    floor (a landing is part of the staircase); of the leaves below it only available ones are.
+    The profile spans the whole band: a flight may reach beyond its region, and what lies beyond its ends
+    tells whether it ends on a platform. Rows far off the region's plane (a slab edge, clutter) get no
+    support, so they never steer the step fit.
 
-    Parameters
-    ----------
-    flights : list of FlightFit
-    shape : (int, int)
-        Band grid shape.
-    ij : (n, 2) int array, z_m : (n,) float array
-        Cells and heights of all leaves of the band.
-    upward : (n,) bool array
-        Horizontal leaves and column tops.
-    available : (n,) bool array
-        Leaves no earlier stage claimed.
+    Returns
+    -------
+    s_m, profile_m, support : (rows,) arrays
+        Distance along the ascent of each row [m], its median height [m] (NaN without data) and the number
+        of cells behind it (0 for rows off the plane).
     """
-    taken = np.zeros(shape, dtype=bool)
-    for f in flights:
-        i0, i1, j0, j1 = f.cells
-        taken[i0:i1, j0:j1] = True
-    max_cells = cfg.max_landing_area_m2 / leaf_size_m**2
-    found: list[tuple[np.ndarray, set[int], float]] = []
-    for index, f in enumerate(flights):
-        for end, strip in ((f.bottom, f.end_strips[0]), (f.top, f.end_strips[1])):
-            if not end[2]:
-                continue
-            near = upward & (np.abs(z_m - end[0]) <= max(f.riser_m / 3, leaf_size_m))
-            flat = np.zeros(shape, dtype=bool)
-            flat[ij[near, 0], ij[near, 1]] = True
-            labels, _ = ndimage.label(flat & ~taken, structure=np.ones((3, 3)))
-            i0, i1, j0, j1 = (max(v, 0) for v in strip)
-            seeds = labels[i0:i1, j0:j1]
-            seeds = seeds[seeds > 0]
-            if seeds.size == 0:
-                continue
-            cells = labels == np.bincount(seeds).argmax()
-            if cells.sum() > max_cells:
-                continue
-            for other in found:
-                if (other[0] & cells).any():
-                    other[0][:] |= cells
-                    other[1].add(index)
-                    break
-            else:
-                found.append((cells, {index}, end[0]))
-    landings = []
-    margin = cfg.surface_margin_m
-    for cells, members, z_end in found:
-        grown = ndimage.binary_dilation(cells)
-        riser = max(flights[m].riser_m for m in members)
-        on_cells = cells[ij[:, 0], ij[:, 1]]
-        level = upward & on_cells & (np.abs(z_m - z_end) <= riser / 2)
-        z = float(np.median(z_m[level])) if level.any() else z_end
-        depth = max(riser + margin, cfg.depth_below_nosing_m)  # the platform's edge faces and structure
-        band = grown[ij[:, 0], ij[:, 1]] & (z_m >= z - depth) & (z_m <= z + margin)
-        # the platform's own surface is stair even where the storey stage called it floor
-        surface = on_cells & (np.abs(z_m - z) <= riser / 2)
-        leaves = np.flatnonzero((band & available) | surface)
-        ii, jj = np.nonzero(cells)
-        box = (int(ii.min()), int(ii.max()) + 1, int(jj.min()), int(jj.max()) + 1)
-        landings.append(LandingFit(box, z, tuple(sorted(members)), leaves))
-    return landings
+    rows = np.arange(height_m.shape[axis])
+    a0, a1 = across
+    strip = height_m[rows, a0:a1] if axis == 0 else height_m[a0:a1, rows].T
+    profile, support = _row_median(strip)
+    centre = (a0 + a1 - 1) / 2
+    on_plane = plane.at(rows, centre) if axis == 0 else plane.at(centre, rows)
+    with np.errstate(invalid="ignore"):
+        support = np.where(np.abs(profile - on_plane) <= OUTLIER_SIGMAS * plane.sigma_m, support, 0)
+    order = np.argsort(sign * rows)
+    return sign * (rows[order] + 0.5) * leaf_size_m, profile[order], support[order]
+
+
+def _fit_profile(s_m: np.ndarray, profile_m: np.ndarray, support: np.ndarray, core: tuple[float, float],
+                 leaf_size_m: float, cfg: StairConfig) -> tuple[Steps, tuple[int, int, bool, bool]] | None:
+    """Tread (periodogram), then riser and phase (step fit) of the profile, and the flight's extent.
+
+    A small region gives a rough model; it is refitted on the rows of the extent it reaches and the extent
+    looked for again, so the tread length does not drift over a long flight.
+    """
+    use = (s_m >= core[0]) & (s_m <= core[1]) & (support > 0)
+    found = tread_period(s_m[use], profile_m[use], support[use].astype(np.float64),
+                         min_tread_m=cfg.min_tread_m / 2,
+                         max_tread_m=cfg.max_tread_m + cfg.dimension_tolerance_m)
+    if found is None:
+        return None
+    period = found
+    step_m = min(0.005, leaf_size_m / 10)
+    half_range = leaf_size_m
+    result: tuple[Steps, tuple[int, int, bool, bool]] | None = None
+    for refit in range(REFITS + 1):
+        rows = np.flatnonzero(use)
+        if refit:  # rows of the extent found so far, its outliers against the pitch line removed
+            _, keep = robust_plane(s_m[rows], np.zeros(rows.size), profile_m[rows],
+                                   min_sigma_m=leaf_size_m / 2)
+            rows = rows[keep]
+            period = tread_period(s_m[rows], profile_m[rows], support[rows].astype(np.float64),
+                                  min_tread_m=period - leaf_size_m,
+                                  max_tread_m=period + leaf_size_m) or period
+            half_range = leaf_size_m / 2
+        steps = fit_steps(s_m[rows], profile_m[rows], support[rows].astype(np.float64),
+                          min_tread_m=period - half_range, max_tread_m=period + half_range, step_m=step_m)
+        if steps is None or steps.riser_m <= 0:
+            return None
+        extent = flight_extent(s_m, profile_m, steps, core)
+        if extent is None:
+            return None
+        result = (steps, extent)
+        period = steps.tread_m
+        span = steps.phase_m + np.array([extent[0], extent[1] + 1]) * steps.tread_m
+        use = (s_m >= span[0]) & (s_m < span[1]) & (support > 0)
+    return result
+
+
+def _flight_leaves(ij: np.ndarray, z_m: np.ndarray, upward: np.ndarray, available: np.ndarray, steps: Steps,
+                   axis: int, sign: int, run_cells: tuple[int, int], across: tuple[int, int],
+                   ends_z: tuple[float, float], leaf_size_m: float, cfg: StairConfig) -> np.ndarray:
+    """Indices of the band's leaves that belong to a flight.
+
+    Up to the step surface (a tread's level, the next one within a cell of a riser) and down to the pitch
+    line through the nosings minus the structure depth (risers, strings, waist); balusters and rails rise
+    above the surface and stay obstacles. One cell beyond the footprint on every side holds the end risers
+    and the side faces of the steps; at the bottom floor's level only the foot of the first riser is stair,
+    not the floor beside or under the flight. Treads between the end floors that an earlier stage took (a
+    dropped-ceiling peak at tread height) are claimed back: an upward leaf on the step surface inside the
+    footprint is a tread.
+    """
+    bottom_z, top_z = ends_z
+    riser, tread, margin = steps.riser_m, steps.tread_m, cfg.surface_margin_m
+    u_all, a_all = (ij[:, 0], ij[:, 1]) if axis == 0 else (ij[:, 1], ij[:, 0])
+    near = np.flatnonzero((u_all >= run_cells[0] - 1) & (u_all < run_cells[1] + 1)
+                          & (a_all >= across[0] - 1) & (a_all < across[1] + 1))
+    u, a, z, free = u_all[near], a_all[near], z_m[near], available[near]
+    s = sign * (u + 0.5) * leaf_size_m
+    k = steps.index(s)
+    surface = steps.level(np.where(steps.phase_m + (k + 1) * tread - s <= leaf_size_m, k + 1, k))
+    nosing_line = steps.base_m + riser * (s - steps.phase_m) / tread
+    on_surface = (z >= nosing_line - max(riser + margin, cfg.depth_below_nosing_m)) & (z <= surface + margin)
+    foot = run_cells[0] if sign > 0 else run_cells[1] - 1
+    within = (z <= top_z + margin) & ((z > bottom_z + margin) | (np.abs(u - foot) <= 1))
+    inside = (u >= run_cells[0]) & (u < run_cells[1]) & (a >= across[0]) & (a < across[1])
+    taken_tread = (upward[near] & ~free & inside & (z >= nosing_line - riser - margin)
+                   & (z <= surface + margin) & (z > bottom_z + riser / 2) & (z < top_z - riser / 2))
+    return near[(on_surface & within & free) | taken_tread]
 
 
 def _plane_fits_stair(height_m: np.ndarray, box: tuple[int, int, int, int], axis: int, sign: int,

@@ -15,7 +15,10 @@
 4. Landings are too small to rise above the all-leaf threshold (walls add a constant background to every
    bin), so they are searched in the histogram of non-wall leaves between storeys; they keep the number of
    the storey below.
-5. Ceilings: levels with ``min_ceiling_area_m2`` of ceiling-like area that are not floors.
+5. Ceilings: levels with ``min_ceiling_area_m2`` of ceiling-like area that are not floors. Levels of the
+   non-wall histogram that stand out from their surroundings (peak prominence) by ``min_ceiling_area_m2`` are
+   candidates too: in a building of many storeys the floors and slab undersides alone fill more than the top
+   5 % of the bins, and the dropped ceilings of a few rooms stay under the all-leaf threshold.
 6. Labels: a leaf of a floor (ceiling) level is floor (ceiling) where its own column is free for
    ``surface_clearance_m`` above (below) it, which leaves out wall feet, furniture legs and the first riser.
    Orientation is not required there: on sparse, noisy scans a third of the floor leaves get tilted normals.
@@ -214,7 +217,8 @@ def detect_storeys(
     # (its floors and slab undersides fill more than the top 5 % of the bins), so surface-leaf peaks that
     # stand out by ``min_ceiling_area_m2`` above their surroundings are candidates too. Prominence, not
     # height: clutter and stray points give every row of a furnished storey a surface background of a few m².
-    dropped_peaks = _peaks(judge.surface_counts, 0.0, prominence=cfg.min_ceiling_area_m2 / frame.leaf_size_m**2)
+    min_prominence = cfg.min_ceiling_area_m2 / frame.leaf_size_m**2
+    dropped_peaks = _peaks(judge.surface_counts, 0.0, prominence=min_prominence)
     dropped = [lv for lv in judge.levels(judge.surface_counts, dropped_peaks)
                if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
     ceilings = [lv for lv in levels + dropped

@@ -9,7 +9,10 @@ against that wall. A candidate survives only where a near-axis segment of a prob
 the Canny edges of the 2D histogram of vertical leaves lies on it (Okorn et al. 2010, Oesau et al. 2014).
 Leaves are wall only along those segments, in columns that are full height or reach the ceiling above a short
 gap (lintels over doors, the wall above a cupboard): cupboards, stairs and tables in line with a wall are not
-(thesis Fig. 3.10). Small free-standing full-height footprints are pillars and count as wall.
+(thesis Fig. 3.10). In a door (a gap with floor between the wall's faces) every leaf between the faces is
+wall: lintel underside and jambs. Small free-standing full-height footprints are pillars and count as wall.
+Columns are chosen on the leaves with vertical or unknown normals; once chosen, every unclaimed leaf in them
+is wall, whatever its normal (wall edges, corners and lintel undersides fit horizontal planes).
 """
 
 from __future__ import annotations
@@ -36,7 +39,9 @@ centre and ``thickness_m`` its face-to-face extent, from the octree frame origin
 CANNY_SIGMA, CANNY_LOW, CANNY_HIGH = 1.0, 0.1, 0.3
 HOUGH_VOTES_FRACTION = 0.5  # of the minimum wall length, in edge pixels
 FACE_ROW_FRACTION = 0.1  # histogram rows beside a peak with this share of its count belong to the face
-JAMB_CELLS = 2  # cells beyond a door opening's gap in the full-height cells that hold its jamb
+GAP_CELLS = 2  # a sparse scan leaves at most this many cells of a floor or ceiling empty in a row
+# a door's jamb lies up to two cells beyond the gap in the full-height cells (``full`` is widened by one)
+JAMB_CELLS = 2
 CONTACT_FILL = 0.5  # sparse scans leave a third of 5 cm cells empty, so half the band under the ceiling
 
 
@@ -88,7 +93,7 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
     Returns
     -------
     WallResult
-        Horizontal leaves are never wall.
+        Horizontal leaves never make a column wall, but are wall in a wall column.
 
     Raises
     ------
@@ -127,14 +132,17 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         full, reaches = _column_cover(local, slab, shape, k_floor, height_cells, leaf_size_m, cfg)
         walls = [_face_intervals(local[:, a], full if a == 0 else full.T, height_cells, leaf_size_m, cfg)
                  for a in (0, 1)]
-        found[s.number] = (pick, local, height_cells, full, reaches, walls)
+        floor_columns = np.zeros(shape, dtype=bool)
+        on_floor = slab[:, 2] <= k_floor + 1
+        floor_columns[slab[on_floor, 0], slab[on_floor, 1]] = True
+        found[s.number] = (pick, local, height_cells, full, reaches, floor_columns, walls)
     lines, candidates = [], []
     for s in storeys:
         if s.landing:
             lines.append(no_lines)
             candidates.append(no_candidates)
             continue
-        pick, local, height_cells, full, reaches, walls = found[s.number]
+        pick, local, height_cells, full, reaches, floor_columns, walls = found[s.number]
         vertical = orientation[pick] == ORIENT_VERTICAL
         segments = _hough_segments(local[vertical, :2], shape, height_cells, leaf_size_m, cfg)
         wall_columns = _pillar_columns(full, leaf_size_m, cfg)
@@ -144,7 +152,7 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         used = np.zeros(len(segments), dtype=bool)
         records = []
         for a in (0, 1):
-            others = [found[t.number][5][a] for t in real if t.number != s.number]
+            others = [found[t.number][6][a] for t in real if t.number != s.number]
             main, furniture = _main_walls(walls[a], others, band_cells, offset_cells)
             for (c_lo, c_hi), is_main, is_furniture in zip(walls[a], main, furniture, strict=True):
                 along, matched = _segment_cover(segments, a, c_lo - band_cells, c_hi + band_cells,
@@ -152,8 +160,8 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
                 verified = bool(along.any()) and not is_furniture
                 if verified:
                     used |= matched
-                    _mark_wall(wall_columns, full, reaches, occupied, a, (int(c_lo), int(c_hi) + 1), band_cells,
-                               along, opening_cells)
+                    _mark_wall(wall_columns, (full, reaches, occupied, floor_columns), a,
+                               (int(c_lo), int(c_hi) + 1), band_cells, along, opening_cells)
                 centre_m = (lo[a] + (c_lo + c_hi + 1) / 2) * leaf_size_m
                 records.append((a, centre_m, (c_hi - c_lo + 1) * leaf_size_m, is_main, verified))
         # every unclaimed leaf of a wall column is wall, whatever its normal: the leaves on the vertical edges
@@ -295,7 +303,11 @@ def _column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k
     i, j = local[near, 0], local[near, 1]
     contact = _neighbourhood_count(i, j, depth[near], shape, contact_cells, radius=2)
     own = np.bincount(i * shape[1] + j, minlength=shape[0] * shape[1]).reshape(shape)
-    touches = contact >= CONTACT_FILL * contact_cells
+    # ... but the column or one of its 8 neighbours must touch the ceiling itself: the side panel of a
+    # locker two cells from a wall borrows the wall's contact otherwise (under a dropped ceiling a 2 m locker
+    # is also full height)
+    self_contact = ndimage.binary_dilation(own > 0, np.ones((3, 3), bool))
+    touches = (contact >= CONTACT_FILL * contact_cells) & self_contact
     full = touches & (covered >= cfg.min_height_fraction * (ceiling - floor - 1))
     return full, touches & (own > 0)
 
@@ -326,26 +338,36 @@ def _surface_height(shape: tuple[int, int], ij: np.ndarray, k: np.ndarray, lowes
 
     Wall columns have no floor or ceiling leaves of their own; their room's surface lies within a few cells.
     Of two rooms at different heights the lower ceiling (higher floor) is the cautious one for both faces.
+    The gaps of a sparse scan inside a room are filled from within ``GAP_CELLS`` first, so that a column
+    next to a wall keeps its own room's ceiling rather than the dropped ceiling of the room behind the wall
+    (under which a locker against the wall would reach the ceiling).
     """
     sentinel = 2**30 if lowest else -(2**30)  # scipy's extreme filters mangle the int64 extremes
     image = np.full(shape, sentinel, dtype=np.int64)
     (np.minimum if lowest else np.maximum).at(image, (ij[:, 0], ij[:, 1]), k)
     extreme = ndimage.minimum_filter if lowest else ndimage.maximum_filter
-    image = np.where(image == sentinel, extreme(image, size=2 * reach_cells + 1), image)
+    for cells in (min(GAP_CELLS, reach_cells), reach_cells):
+        image = np.where(image == sentinel, extreme(image, size=2 * cells + 1), image)
     return np.where(image == sentinel, default, image)
 
 
-def _mark_wall(wall_columns: np.ndarray, full: np.ndarray, reaches: np.ndarray, occupied: np.ndarray, axis: int,
-               core: tuple[int, int], band_cells: int, along: np.ndarray, opening_cells: int) -> None:
+def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+               axis: int, core: tuple[int, int], band_cells: int, along: np.ndarray,
+               opening_cells: int) -> None:
     """Mark the columns of one verified wall in ``wall_columns`` (in place).
 
-    ``core`` [first, stop) are the rows of its faces and the space between them, ``band_cells`` more on
-    either side take noisy faces. A cell along the wall is wall where the band is full height, or where it
-    lies in a gap of at most ``opening_cells`` between full-height cells and reaches the ceiling (a lintel
+    ``columns`` are the storey's (shape) bool images ``full``, ``reaches`` (see :func:`_column_cover`),
+    ``occupied`` (the column holds a leaf still to classify) and ``floor_columns`` (it holds a floor leaf).
+    ``core`` [first, stop) are the rows of the wall's faces and the space between them, ``band_cells`` more
+    on either side take noisy faces. A cell along the wall is wall where the band is full height, or where
+    it lies in a gap of at most ``opening_cells`` between full-height cells and reaches the ceiling (a lintel
     over a door, the wall above a cupboard). There, core columns that are full height or reach the ceiling
-    are wall (door jambs end under the lintel), margin columns only when they reach the ceiling themselves:
-    the side of a cupboard standing against the wall does not.
+    are wall, margin columns only when they reach the ceiling themselves: the side of a cupboard standing
+    against the wall does not. A door is a gap with floor between the faces (a cupboard stands on the floor
+    and hides it): there and at its jambs every occupied core column is wall, since the lintel underside and
+    the jamb faces are all that lies between the faces of a wall.
     """
+    full, reaches, occupied, floor_columns = columns
     first, stop = max(core[0] - band_cells, 0), core[1] + band_cells
     band_full = (full[first:stop] if axis == 0 else full[:, first:stop].T).any(axis=0)
     band_reaches = (reaches[first:stop] if axis == 0 else reaches[:, first:stop].T).any(axis=0)
@@ -358,11 +380,10 @@ def _mark_wall(wall_columns: np.ndarray, full: np.ndarray, reaches: np.ndarray, 
     wall_columns[section] |= reaches[section]
     section = (slice(*core), wall) if axis == 0 else (wall, slice(*core))
     wall_columns[section] |= full[section]
-    # Inside an opening, and at the jambs either side of it, every occupied core column is wall: the lintel
-    # underside and the jamb faces lie between the wall's two faces, where nothing else stands. Not along
-    # full-height stretches, where the "two faces" may be a wall and the front of a cupboard against it.
-    # The jamb lies two cells beyond the opening: ``full`` is widened by the neighbour union by one cell.
-    opening = ndimage.binary_dilation(lintel & along, iterations=JAMB_CELLS)
+    # not along full-height stretches, where the "two faces" may be a wall and a cupboard front against it
+    core_floor = floor_columns[slice(*core)] if axis == 0 else floor_columns[:, slice(*core)].T
+    floor_between = core_floor.any(axis=0)
+    opening = ndimage.binary_dilation(lintel & along & floor_between, iterations=JAMB_CELLS)
     section = (slice(*core), opening) if axis == 0 else (opening, slice(*core))
     wall_columns[section] |= occupied[section]
 

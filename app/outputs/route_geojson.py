@@ -1,4 +1,4 @@
-"""A route as one GeoJSON Feature in input coordinates, and the file-based route query of ``octonav route``."""
+"""A route as one GeoJSON Feature in input coordinates; the file-based query behind ``octonav route``."""
 
 from __future__ import annotations
 
@@ -19,19 +19,30 @@ from app.routing import PolygonClosure, Route, load_router
 def route_feature(route: Route, frame: LocalFrame, profile: ActorProfile) -> dict[str, Any]:
     """GeoJSON Feature of a found route: LineString with Z (walking surface) in input coordinates."""
     coordinates = np.round(frame.to_input(route.xyz), 4).tolist()
-    return {"type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": coordinates},
-            "properties": {"reachable": True, "profile": profile.name,
-                           "length_m": round(route.length_m, 3), "storeys": list(route.storeys),
-                           "uses_stairs": route.uses_stairs, "min_clearance_m": round(route.min_clearance_m, 3),
-                           "walking_time_s": round(route.walking_time_s, 1), "steps": list(route.steps),
-                           "target_index": route.target_index}}
+    return {
+        "type": "Feature",
+        "geometry": {"type": "LineString", "coordinates": coordinates},
+        "properties": {
+            "reachable": True,
+            "profile": profile.name,
+            "length_m": round(route.length_m, 3),
+            "storeys": list(route.storeys),
+            "uses_stairs": route.uses_stairs,
+            "min_clearance_m": round(route.min_clearance_m, 3),
+            "walking_time_s": round(route.walking_time_s, 1),
+            "steps": list(route.steps),
+            "target_index": route.target_index,
+        },
+    }
 
 
 def no_route_feature(profile: ActorProfile, reason: str) -> dict[str, Any]:
     """GeoJSON Feature saying there is no route, and why."""
-    return {"type": "Feature", "geometry": None,
-            "properties": {"reachable": False, "profile": profile.name, "reason": reason}}
+    return {
+        "type": "Feature",
+        "geometry": None,
+        "properties": {"reachable": False, "profile": profile.name, "reason": reason},
+    }
 
 
 def load_frame(out_dir: Path) -> LocalFrame:
@@ -45,8 +56,10 @@ def load_frame(out_dir: Path) -> LocalFrame:
     path = Path(out_dir) / "summary.json"
     try:
         frame = json.loads(path.read_text())["frame"]
-        return LocalFrame(origin=np.asarray(frame["origin"], np.float64),
-                          rotation_rad=math.radians(float(frame["rotation_deg"])))
+        return LocalFrame(
+            origin=np.asarray(frame["origin"], np.float64),
+            rotation_rad=math.radians(float(frame["rotation_deg"])),
+        )
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise NotFound(f"{path}: no readable frame; run `octonav process ... --out {out_dir}` first") from exc
 
@@ -65,8 +78,9 @@ def input_box_closure(box: Sequence[float], frame: LocalFrame) -> PolygonClosure
     if values.shape != (6,) or not np.all(np.isfinite(values)):
         raise InvalidConfig(f"avoid box must be six numbers x0,y0,z0,x1,y1,z1, got {list(box)}")
     lo, hi = np.minimum(values[:3], values[3:]), np.maximum(values[:3], values[3:])
-    corners = np.array([[lo[0], lo[1], lo[2]], [hi[0], lo[1], lo[2]], [hi[0], hi[1], lo[2]],
-                        [lo[0], hi[1], lo[2]]])
+    corners = np.array(
+        [[lo[0], lo[1], lo[2]], [hi[0], lo[1], lo[2]], [hi[0], hi[1], lo[2]], [lo[0], hi[1], lo[2]]]
+    )
     local = frame.to_local(corners)
     z0 = float(lo[2] - frame.origin[2])
     return PolygonClosure(xy=local[:, :2], z_min_m=z0, z_max_m=z0 + float(hi[2] - lo[2]))
@@ -79,9 +93,13 @@ def _point(xyz: Sequence[float], what: str) -> np.ndarray:
     return values
 
 
-def route_from_dir(out_dir: Path, from_xyz_input: Sequence[float],
-                   to_xyz_input: Sequence[float] | Sequence[Sequence[float]], profile_name: str = "person",
-                   avoid_boxes: Sequence[Sequence[float]] = ()) -> dict[str, Any]:
+def route_from_dir(
+    out_dir: Path,
+    from_xyz_input: Sequence[float],
+    to_xyz_input: Sequence[float] | Sequence[Sequence[float]],
+    profile_name: str = "person",
+    avoid_boxes: Sequence[Sequence[float]] = (),
+) -> dict[str, Any]:
     """Route between input-coordinate points on the graph of a processed building directory.
 
     Parameters
