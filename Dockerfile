@@ -1,4 +1,4 @@
-# octonav service image (api and worker); the database is the postgis service of docker-compose.yml.
+# octonav image; the database is the postgis service of docker-compose.yml.
 FROM python:3.11-slim-bookworm
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
@@ -7,7 +7,7 @@ WORKDIR /srv/octonav
 # dependencies first, so code edits do not reinstall them
 COPY pyproject.toml README.md ./
 COPY app/__init__.py app/__init__.py
-RUN pip install -e '.[service]'
+RUN pip install -e .
 
 # an editable install keeps migrations/ and sql/ beside the package, where app.db.migrate finds them
 COPY alembic.ini ./
@@ -17,5 +17,4 @@ COPY app app
 
 RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out && chown octonav out
 USER octonav
-EXPOSE 8000
-CMD ["uvicorn", "app.api.main:app", "--host", "0.0.0.0", "--port", "8000"]
+CMD ["octonav", "--help"]

@@ -1,5 +1,5 @@
-# Production-like stack: PostGIS, the REST API and the processing worker.
-#   docker compose up --build      # API on http://localhost:8000
+# Production-like stack: PostGIS and the octonav processing image.
+#   docker compose up --build      # migrates, then processes the demo building into PostGIS
 services:
   db:
     image: postgis/postgis:15-3.4
@@ -15,31 +15,20 @@ services:
       timeout: 3s
       retries: 30
 
-  api:
+  # one-shot job: migrate, then run the whole chain on the bundled synthetic building into the database
+  #   docker compose run --rm octonav octonav process /srv/octonav/in/scan.laz --out /srv/octonav/out/scan --db auto
+  octonav:
     build: .
-    # migrations at start-up (an advisory lock makes concurrent start-ups migrate once), then serve
-    command: ["sh", "-c", "python -m app.db.migrate && exec uvicorn app.api.main:app --host 0.0.0.0 --port 8000"]
-    environment:
-      DATABASE_URL: postgresql://octonav:octonav@db:5432/octonav
-    ports:
-      - "8000:8000"
-    volumes:
-      - uploads:/srv/octonav/out
-    depends_on:
-      db:
-        condition: service_healthy
-
-  worker:
-    build: .
-    command: ["sh", "-c", "python -m app.db.migrate && exec octonav worker"]
+    command: ["sh", "-c", "python -m app.db.migrate && exec octonav demo --dir /srv/octonav/out/demo"]
     environment:
       DATABASE_URL: postgresql://octonav:octonav@db:5432/octonav
     volumes:
-      - uploads:/srv/octonav/out
+      - ./in:/srv/octonav/in:ro
+      - outputs:/srv/octonav/out
     depends_on:
       db:
         condition: service_healthy
 
 volumes:
   pgdata:
-  uploads:
+  outputs:

@@ -1,4 +1,7 @@
-"""Thin command line (laspy/rasterio style): parse, call the library, turn OctonavError into one line + exit 2."""
+"""Thin command line (laspy/rasterio style): parse, call the library, turn OctonavError into one line.
+
+Exit status 2 for bad input, 3 when no route exists.
+"""
 
 from __future__ import annotations
 
@@ -18,8 +21,12 @@ from app.config import PipelineConfig
 from app.errors import NoRoute, OctonavError
 from app.timing import BuildContext
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="octonav: indoor point cloud -> enriched octree -> multi-storey navigation.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="octonav: indoor point cloud -> enriched octree -> multi-storey navigation.",
+)
 db_app = typer.Typer(no_args_is_help=True, help="The embedded PostgreSQL+PostGIS cluster (./.pgdata).")
 app.add_typer(db_app, name="db")
 
@@ -51,8 +58,13 @@ def stage_progress(stages: tuple[str, ...]) -> Iterator[BuildContext]:
     if not err.is_terminal:
         yield BuildContext(stage_order=stages)
         return
-    with Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(), TimeElapsedColumn(),
-                  console=err, transient=True) as progress:
+    with Progress(
+        TextColumn("[bold]{task.description:<10}"),
+        BarColumn(),
+        TimeElapsedColumn(),
+        console=err,
+        transient=True,
+    ) as progress:
         task = progress.add_task("start", total=len(stages))
 
         def on_stage(name: str, fraction: float) -> None:
@@ -61,10 +73,8 @@ def stage_progress(stages: tuple[str, ...]) -> Iterator[BuildContext]:
         yield BuildContext(stage_order=stages, on_stage=on_stage)
 
 
-def resolve_db(url: str | None) -> str | None:
+def resolve_db(url: str) -> str:
     """``--db auto`` means the configured database (DATABASE_URL or the embedded cluster)."""
-    if url is None:
-        return None
     from app.db.settings import database_url
 
     return database_url(None if url == "auto" else url)
@@ -84,17 +94,22 @@ def load_config(leaf_size: float | None, config_file: Path | None) -> PipelineCo
 
 LeafSize = Annotated[float | None, typer.Option("--leaf-size", help="octree leaf edge in m (default 0.05)")]
 ConfigFile = Annotated[Path | None, typer.Option("--config", help="JSON file with PipelineConfig overrides")]
-DbUrl = Annotated[str | None, typer.Option("--db", help="database URL, or 'auto' for DATABASE_URL/embedded")]
+DbUrl = Annotated[str, typer.Option("--db", help="database URL, or 'auto' for DATABASE_URL/embedded")]
+OptionalDbUrl = Annotated[
+    str | None, typer.Option("--db", help="also store in this database ('auto': the configured one)")
+]
 
 
 @app.command()
 def process(
     input_path: Annotated[Path, typer.Argument(help="LAS/LAZ point cloud")],
     out_dir: Annotated[Path, typer.Option("--out", help="output directory")],
-    trajectory: Annotated[Path | None, typer.Option(help="trajectory .traj.las (default: beside input)")] = None,
+    trajectory: Annotated[
+        Path | None, typer.Option(help="trajectory .traj.las (default: beside input)")
+    ] = None,
     leaf_size: LeafSize = None,
     config_file: ConfigFile = None,
-    db: DbUrl = None,
+    db: OptionalDbUrl = None,
 ) -> None:
     """Label every point and write labelled.laz + summary.json (and the database rows with --db)."""
     from app import pipeline
@@ -102,8 +117,14 @@ def process(
     with user_errors():
         config = load_config(leaf_size, config_file)
         with stage_progress(pipeline.STAGES) as ctx:
-            result = pipeline.process(input_path, out_dir, trajectory_path=trajectory, config=config,
-                                      database_url=resolve_db(db), ctx=ctx)
+            result = pipeline.process(
+                input_path,
+                out_dir,
+                trajectory_path=trajectory,
+                config=config,
+                database_url=resolve_db(db) if db else None,
+                ctx=ctx,
+            )
     print_summary(result.summary)
     out.print(f"outputs: {out_dir / 'labelled.laz'}  {out_dir / 'summary.json'}")
 
@@ -145,8 +166,16 @@ def ingest(
         config = load_config(leaf_size, None)
         url = resolve_db(db)
         with stage_progress(pipeline.STAGES) as ctx:
-            result = pipeline.process(input_path, None, trajectory_path=trajectory, config=config,
-                                      database_url=url, name=name, organisation=org, ctx=ctx)
+            result = pipeline.process(
+                input_path,
+                None,
+                trajectory_path=trajectory,
+                config=config,
+                database_url=url,
+                name=name,
+                organisation=org,
+                ctx=ctx,
+            )
     print(result.building_id)
 
 
@@ -176,7 +205,9 @@ def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
 @app.command()
 def synth(
     out_path: Annotated[Path, typer.Argument(help="OUT.laz (also writes OUT.truth.npz, OUT.traj.las)")],
-    suite: Annotated[str | None, typer.Option(help="start from a named building of the synthetic suite")] = None,
+    suite: Annotated[
+        str | None, typer.Option(help="start from a named building of the synthetic suite")
+    ] = None,
     storeys: Annotated[int | None, typer.Option(help="number of storeys (1-4)")] = None,
     directions: Annotated[str | None, typer.Option(help="ascent per flight, e.g. +x,-y")] = None,
     landing: Annotated[bool | None, typer.Option("--landing/--no-landing", help="U-turn landings")] = None,
@@ -187,7 +218,9 @@ def synth(
     offset: Annotated[str | None, typer.Option(help="world offset X,Y,Z in m")] = None,
     noise: Annotated[float | None, typer.Option(help="Gaussian noise sigma in m")] = None,
     density: Annotated[float | None, typer.Option(help="points per m^2 of visible surface")] = None,
-    points: Annotated[int | None, typer.Option(help="approximate number of points (sets the density)")] = None,
+    points: Annotated[
+        int | None, typer.Option(help="approximate number of points (sets the density)")
+    ] = None,
     trajectory: Annotated[bool | None, typer.Option("--trajectory/--no-trajectory")] = None,
     seed: Annotated[int | None, typer.Option(help="random seed")] = None,
 ) -> None:
@@ -200,9 +233,16 @@ def synth(
             raise InvalidConfig(f"unknown suite building {suite!r}; choose from {', '.join(synthetic.SUITE)}")
         spec = synthetic.SUITE[suite] if suite else synthetic.BuildingSpec()
         changes: dict[str, Any] = {
-            "storeys": storeys, "landing": landing, "open_risers": open_risers,
-            "dropped_ceiling": dropped_ceiling, "furniture_density": furniture, "rotation_deg": rotation,
-            "noise_m": noise, "density_per_m2": density, "write_trajectory": trajectory, "seed": seed,
+            "storeys": storeys,
+            "landing": landing,
+            "open_risers": open_risers,
+            "dropped_ceiling": dropped_ceiling,
+            "furniture_density": furniture,
+            "rotation_deg": rotation,
+            "noise_m": noise,
+            "density_per_m2": density,
+            "write_trajectory": trajectory,
+            "seed": seed,
             "offset_m": parse_floats(offset, 3, "--offset") if offset else None,
         }
         if directions is not None:
@@ -233,7 +273,9 @@ def evaluate(
 
 @app.command()
 def demo(
-    work_dir: Annotated[Path, typer.Option("--dir", help="where the demo writes its files")] = Path("demo-out"),
+    work_dir: Annotated[Path, typer.Option("--dir", help="where the demo writes its files")] = Path(
+        "demo-out"
+    ),
 ) -> None:
     """Generate a synthetic building, process it into files and the database, print the result."""
     from app import demo as demo_module
@@ -284,8 +326,12 @@ def print_summary(summary: dict[str, Any], console: Console | None = None) -> No
     for column in ("id", "direction", "bottom_storey", "top_storey", "riser_m", "tread_m", "width_m"):
         stairs.add_column(column)
     for s in summary["stairs"]:
-        stairs.add_row(*(str(s[c]) for c in ("id", "direction", "bottom_storey", "top_storey", "riser_m",
-                                             "tread_m", "width_m")))
+        stairs.add_row(
+            *(
+                str(s[c])
+                for c in ("id", "direction", "bottom_storey", "top_storey", "riser_m", "tread_m", "width_m")
+            )
+        )
     console.print(stairs)
     timings = " ".join(f"{k}={v:.2f}s" for k, v in summary["timings_s"].items())
     console.print(f"points: {summary['input']['point_count']}  classes: {summary['class_point_counts']}")

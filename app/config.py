@@ -244,7 +244,8 @@ class GraphConfig:
     """A stair cell this close in height to a floor (and vice versa) is open space in that floor's clearance,
     so the foot and head of a flight keep their width. [Units: m] [Limit: >= 0]"""
     stair_margin_m: float = 1.0
-    """How far a flight's clearance raster reaches onto the floors beyond its ends. [Units: m] [Limit: >= 0]"""
+    """How far a flight's clearance raster reaches onto the floors beyond its ends.
+    [Units: m] [Limit: >= 0]"""
     stair_end_tolerance_m: float = 0.1
     """A flight's nodes reach this far beyond its detected first and last riser, so a footprint a leaf
     short still meets the floor. [Units: m] [Limit: >= 0]"""
@@ -302,8 +303,10 @@ def _require(condition: bool, message: str) -> None:
 def validate_config(cfg: PipelineConfig) -> None:
     """Check every documented limit; raise :class:`InvalidConfig` with the offending field."""
     o, i = cfg.octree, cfg.ingest
-    _require(math.isfinite(o.leaf_size_m) and 0.005 <= o.leaf_size_m <= 1.0,
-             f"octree.leaf_size_m must be within 0.005..1 m, got {o.leaf_size_m}")
+    _require(
+        math.isfinite(o.leaf_size_m) and 0.005 <= o.leaf_size_m <= 1.0,
+        f"octree.leaf_size_m must be within 0.005..1 m, got {o.leaf_size_m}",
+    )
     _require(o.min_points_per_leaf >= 1, "octree.min_points_per_leaf must be >= 1")
     _require(1 <= o.max_depth <= MAX_OCTREE_DEPTH, f"octree.max_depth must be within 1..{MAX_OCTREE_DEPTH}")
     _require(i.max_extent_m > 0 and math.isfinite(i.max_extent_m), "ingest.max_extent_m must be > 0")
@@ -311,8 +314,10 @@ def validate_config(cfg: PipelineConfig) -> None:
     _require(i.chunk_points >= 1, "ingest.chunk_points must be >= 1")
     _require(i.laz_memory_limit_bytes >= 256 * 1024**2, "ingest.laz_memory_limit_bytes must be >= 256 MiB")
     s = cfg.storeys
-    _require(0 < s.trajectory_height_min_m < s.trajectory_height_max_m,
-             "storeys.trajectory_height_min_m must be > 0 and below trajectory_height_max_m")
+    _require(
+        0 < s.trajectory_height_min_m < s.trajectory_height_max_m,
+        "storeys.trajectory_height_min_m must be > 0 and below trajectory_height_max_m",
+    )
     _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
     check_stair_config(cfg.stairs)
 
@@ -328,10 +333,14 @@ def check_stair_config(cfg: StairConfig) -> None:
         (cfg.min_steps >= 2, "min_steps must be >= 2"),
         (0 <= cfg.max_cross_slope_deg <= 45, "max_cross_slope_deg must be within 0 .. 45"),
         (cfg.slope_window_m > 0, "slope_window_m must be > 0"),
-        (0 <= cfg.region_threshold <= 1 and 0 <= cfg.min_line_fill <= 1,
-         "region_threshold and min_line_fill must be within 0 .. 1"),
-        (min(cfg.dimension_tolerance_m, cfg.surface_margin_m, cfg.depth_below_nosing_m) >= 0,
-         "dimension_tolerance_m, surface_margin_m and depth_below_nosing_m must be >= 0"),
+        (
+            0 <= cfg.region_threshold <= 1 and 0 <= cfg.min_line_fill <= 1,
+            "region_threshold and min_line_fill must be within 0 .. 1",
+        ),
+        (
+            min(cfg.dimension_tolerance_m, cfg.surface_margin_m, cfg.depth_below_nosing_m) >= 0,
+            "dimension_tolerance_m, surface_margin_m and depth_below_nosing_m must be >= 0",
+        ),
         (cfg.max_landing_area_m2 > 0, "max_landing_area_m2 must be > 0"),
     ]
     for ok, message in checks:

@@ -35,8 +35,9 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
 
     goal_nodes, start_nodes = roomiest(highest), roomiest(lowest)
     goal = graph.node_xyz[goal_nodes[np.argmax(graph.node_clearance_m[goal_nodes])]]
-    start = graph.node_xyz[start_nodes[np.argmax(np.linalg.norm(graph.node_xyz[start_nodes, :2] - goal[:2],
-                                                                axis=1))]]
+    start = graph.node_xyz[
+        start_nodes[np.argmax(np.linalg.norm(graph.node_xyz[start_nodes, :2] - goal[:2], axis=1))]
+    ]
     return result.frame.to_input(start[None])[0], result.frame.to_input(goal[None])[0]
 
 
@@ -44,8 +45,10 @@ def describe(feature: dict[str, Any]) -> str:
     props = feature["properties"]
     if not props.get("reachable"):
         return f"no route ({props.get('reason')})"
-    return (f"{props['length_m']:.1f} m, storeys {props['storeys']}, stairs {props['uses_stairs']}, "
-            f"min clearance {props['min_clearance_m']:.2f} m, {props['walking_time_s']:.0f} s")
+    return (
+        f"{props['length_m']:.1f} m, storeys {props['storeys']}, stairs {props['uses_stairs']}, "
+        f"min clearance {props['min_clearance_m']:.2f} m, {props['walking_time_s']:.0f} s"
+    )
 
 
 def run(work_dir: Path, console: Console) -> None:
@@ -65,7 +68,7 @@ def run(work_dir: Path, console: Console) -> None:
     console.print(f"[bold]4/4[/] routes from {np.round(start, 2).tolist()} to {np.round(goal, 2).tolist()}")
     for profile in DEMO_PROFILES:
         try:
-            feature = route_from_dir(out_dir, start, goal, profile)
+            feature = route_from_dir(out_dir, start.tolist(), goal.tolist(), profile)
         except OctonavError as error:
             console.print(f"  {profile:12s} error: {error}")
             continue
@@ -74,9 +77,12 @@ def run(work_dir: Path, console: Console) -> None:
             for step in feature["properties"]["steps"]:
                 console.print(f"      {step}")
     console.print(f"building id in the database: {result.building_id}")
-    console.print(f"outputs: {out_dir / 'labelled.laz'}, {out_dir / 'summary.json'}, "
-                  f"{out_dir / pipeline.GRAPH_FILE}")
+    console.print(
+        f"outputs: {out_dir / 'labelled.laz'}, {out_dir / 'summary.json'}, {out_dir / pipeline.GRAPH_FILE}"
+    )
     x0, y0, z0 = np.round(start, 2)
     x1, y1, z1 = np.round(goal, 2)
-    console.print(f"try:     octonav route {out_dir} --from {x0},{y0},{z0} --to {x1},{y1},{z1} --profile firefighter")
+    console.print(
+        f"try:     octonav route {out_dir} --from {x0},{y0},{z0} --to {x1},{y1},{z1} --profile firefighter"
+    )
     console.print(f"         octonav evaluate {out_dir} --truth {scan_path.with_suffix('.truth.npz')}")

@@ -50,11 +50,16 @@ class EvaluationReport:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "classes": {s.name: {"precision": s.precision, "recall": s.recall, "f1": s.f1, "support": s.support}
-                        for s in self.classes},
+            "classes": {
+                s.name: {"precision": s.precision, "recall": s.recall, "f1": s.f1, "support": s.support}
+                for s in self.classes
+            },
             "storeys": {"true": self.storeys_true, "found": self.storeys_found, "false": self.storeys_false},
-            "flights": {"true": self.flights_true, "detected": self.flights_detected,
-                        "stair_fraction": list(self.flight_stair_fraction)},
+            "flights": {
+                "true": self.flights_true,
+                "detected": self.flights_detected,
+                "stair_fraction": list(self.flight_stair_fraction),
+            },
             "storey_point_accuracy": self.storey_point_accuracy,
         }
 
@@ -84,11 +89,16 @@ def class_scores(predicted: np.ndarray, truth: np.ndarray) -> tuple[ClassScore, 
     return tuple(scores)
 
 
-def evaluate_arrays(predicted_class: np.ndarray, predicted_storey: np.ndarray, found_floor_z: np.ndarray,
-                    truth: dict[str, np.ndarray]) -> EvaluationReport:
+def evaluate_arrays(
+    predicted_class: np.ndarray,
+    predicted_storey: np.ndarray,
+    found_floor_z: np.ndarray,
+    truth: dict[str, np.ndarray],
+) -> EvaluationReport:
     """Score per-point labels and storey floors against a synthetic building's truth arrays.
 
-    Landing points (``truth["landing"]``) count as right when labelled floor or stair. ``found_floor_z`` are the floor heights (input coordinates) of the storeys found, landings excluded.
+    Landing points (``truth["landing"]``) count as right when labelled floor or stair. ``found_floor_z``
+    are the floor heights (input coordinates) of the storeys found, landings excluded.
     """
     true_class, true_storey, true_flight = truth["class"], truth["storey"], truth["flight"]
     if "landing" in truth:
@@ -97,19 +107,31 @@ def evaluate_arrays(predicted_class: np.ndarray, predicted_storey: np.ndarray, f
         true_class = np.where(either, predicted_class, true_class)
     true_floor_z = np.asarray(truth["storey_floor_z"], dtype=np.float64)
     distance = np.abs(true_floor_z[:, None] - np.asarray(found_floor_z, dtype=np.float64)[None, :])
-    matched_true = (distance <= STOREY_MATCH_M).any(axis=1) if distance.size else np.zeros(len(true_floor_z), bool)
-    matched_found = (distance <= STOREY_MATCH_M).any(axis=0) if distance.size else np.zeros(len(found_floor_z), bool)
+    matched_true = (
+        (distance <= STOREY_MATCH_M).any(axis=1) if distance.size else np.zeros(len(true_floor_z), bool)
+    )
+    matched_found = (
+        (distance <= STOREY_MATCH_M).any(axis=0) if distance.size else np.zeros(len(found_floor_z), bool)
+    )
     flights = np.unique(true_flight[true_flight >= 0])
     stair = predicted_class == LeafClass.STAIR
     fractions = tuple(float(stair[true_flight == f].mean()) for f in flights)
     with_storey = true_storey >= 0
-    accuracy = float((predicted_storey[with_storey] == true_storey[with_storey]).mean()) if with_storey.any() else 0.0
+    accuracy = (
+        float((predicted_storey[with_storey] == true_storey[with_storey]).mean())
+        if with_storey.any()
+        else 0.0
+    )
     return EvaluationReport(
         classes=class_scores(predicted_class, true_class),
-        storeys_true=len(true_floor_z), storeys_found=int(matched_true.sum()),
+        storeys_true=len(true_floor_z),
+        storeys_found=int(matched_true.sum()),
         storeys_false=int((~matched_found).sum()),
-        flights_true=len(flights), flights_detected=sum(f >= FLIGHT_DETECTED_FRACTION for f in fractions),
-        flight_stair_fraction=fractions, storey_point_accuracy=accuracy)
+        flights_true=len(flights),
+        flights_detected=sum(f >= FLIGHT_DETECTED_FRACTION for f in fractions),
+        flight_stair_fraction=fractions,
+        storey_point_accuracy=accuracy,
+    )
 
 
 def evaluate_dir(out_dir: Path, truth_path: Path) -> EvaluationReport:
@@ -123,11 +145,14 @@ def evaluate_dir(out_dir: Path, truth_path: Path) -> EvaluationReport:
     with np.load(truth_path) as npz:
         truth = {key: npz[key] for key in npz.files}
     if len(truth["class"]) != len(labelled.points):
-        raise InvalidPointCloud(f"{truth_path} has {len(truth['class'])} points but {labelled_path} has "
-                                f"{len(labelled.points)}: not the truth of this building")
+        raise InvalidPointCloud(
+            f"{truth_path} has {len(truth['class'])} points but {labelled_path} has "
+            f"{len(labelled.points)}: not the truth of this building"
+        )
     found = np.array([s["floor_z"] for s in summary["storeys"] if not s["landing"]], dtype=np.float64)
-    return evaluate_arrays(np.asarray(labelled.classification), np.asarray(labelled[STOREY_DIMENSION]),
-                           found, truth)
+    return evaluate_arrays(
+        np.asarray(labelled.classification), np.asarray(labelled[STOREY_DIMENSION]), found, truth
+    )
 
 
 def print_report(report: EvaluationReport, console: Console) -> None:
@@ -137,8 +162,12 @@ def print_report(report: EvaluationReport, console: Console) -> None:
     for s in report.classes:
         table.add_row(s.name, f"{s.precision:.3f}", f"{s.recall:.3f}", f"{s.f1:.3f}", str(s.support))
     console.print(table)
-    console.print(f"storeys: {report.storeys_found}/{report.storeys_true} found, {report.storeys_false} false; "
-                  f"per-point storey accuracy {report.storey_point_accuracy:.3f}")
+    console.print(
+        f"storeys: {report.storeys_found}/{report.storeys_true} found, {report.storeys_false} false; "
+        f"per-point storey accuracy {report.storey_point_accuracy:.3f}"
+    )
     fractions = ", ".join(f"{f:.2f}" for f in report.flight_stair_fraction)
-    console.print(f"stair flights: {report.flights_detected}/{report.flights_true} detected "
-                  f"(fraction of each flight's points labelled stair: {fractions or '-'})")
+    console.print(
+        f"stair flights: {report.flights_detected}/{report.flights_true} detected "
+        f"(fraction of each flight's points labelled stair: {fractions or '-'})"
+    )

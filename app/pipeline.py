@@ -23,7 +23,7 @@ from app.enrich import normals as normals_stage
 from app.enrich import obstacles, stairs, storeys, walls
 from app.graph import build_graph, save_npz
 from app.graph.types import NavGraph
-from app.io import las, labelled, trajectory
+from app.io import labelled, las, trajectory
 from app.octree import build as octree_build
 from app.octree import neighbours
 from app.octree.types import Octree
@@ -49,7 +49,9 @@ class LocalFrame:
         return align.rotate_about_z(xyz - self.origin, -self.rotation_rad, _PIVOT)
 
     def to_input(self, local: np.ndarray) -> np.ndarray:
-        return align.rotate_about_z(np.asarray(local, dtype=np.float64), self.rotation_rad, _PIVOT) + self.origin
+        return (
+            align.rotate_about_z(np.asarray(local, dtype=np.float64), self.rotation_rad, _PIVOT) + self.origin
+        )
 
 
 @dataclass(frozen=True)
@@ -76,41 +78,74 @@ class ProcessResult:
     frame: LocalFrame
 
 
-def enrich(octree: Octree, trajectory_local: np.ndarray | None, config: PipelineConfig,
-           ctx: BuildContext) -> Enrichment:
+def enrich(
+    octree: Octree, trajectory_local: np.ndarray | None, config: PipelineConfig, ctx: BuildContext
+) -> Enrichment:
     """Steps 4-8: normals, storeys, walls, stairs, obstacles on the full leaves of ``octree``."""
     full, frame = octree.full, octree.frame
     with ctx.stage("normals"):
         face = neighbours.full_face_neighbours(full.codes)
-        leaf_normals, planarity = normals_stage.leaf_normals(full.counts, full.sum_xyz, full.sum_outer, face,
-                                                             min_points=config.normals.min_points)
+        leaf_normals, planarity = normals_stage.leaf_normals(
+            full.counts, full.sum_xyz, full.sum_outer, face, min_points=config.normals.min_points
+        )
         orientation = normals_stage.classify_orientation(
-            leaf_normals, planarity > 0,
+            leaf_normals,
+            planarity > 0,
             horizontal_tolerance_deg=config.normals.horizontal_tolerance_deg,
-            vertical_tolerance_deg=config.normals.vertical_tolerance_deg)
+            vertical_tolerance_deg=config.normals.vertical_tolerance_deg,
+        )
     with ctx.stage("storeys"):
-        storey_result = storeys.detect_storeys(full.ijk, orientation, frame=frame,
-                                               trajectory_local=trajectory_local, cfg=config.storeys)
+        storey_result = storeys.detect_storeys(
+            full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
+        )
     with ctx.stage("walls"):
         available = ~(storey_result.is_floor | storey_result.is_ceiling)
-        wall_result = walls.detect_walls(full.ijk, orientation, storey_result.leaf_storey,
-                                         storey_result.storeys, available,
-                                         leaf_size_m=frame.leaf_size_m, cfg=config.walls,
-                                         origin_z_m=float(frame.origin[2]))
+        wall_result = walls.detect_walls(
+            full.ijk,
+            orientation,
+            storey_result.leaf_storey,
+            storey_result.storeys,
+            available,
+            leaf_size_m=frame.leaf_size_m,
+            cfg=config.walls,
+            origin_z_m=float(frame.origin[2]),
+        )
     with ctx.stage("stairs"):
         available = available & ~wall_result.is_wall
-        stair_result = stairs.detect_stairs(full.ijk, orientation, storey_result.leaf_storey,
-                                            storey_result.storeys, available,
-                                            leaf_size_m=frame.leaf_size_m, origin_m=frame.origin,
-                                            cfg=config.stairs)
+        stair_result = stairs.detect_stairs(
+            full.ijk,
+            orientation,
+            storey_result.leaf_storey,
+            storey_result.storeys,
+            available,
+            leaf_size_m=frame.leaf_size_m,
+            origin_m=frame.origin,
+            cfg=config.stairs,
+        )
     with ctx.stage("obstacles"):
-        leaf_class = obstacles.assign_classes(len(full), is_floor=storey_result.is_floor,
-                                              is_ceiling=storey_result.is_ceiling,
-                                              is_wall=wall_result.is_wall, is_stair=stair_result.is_stair,
-                                              leaf_storey=storey_result.leaf_storey)
-    return Enrichment(leaf_class=leaf_class, leaf_storey=storey_result.leaf_storey,
-                      leaf_normals=leaf_normals, storeys=storey_result, stairs=stair_result,
-                      walls=wall_result)
+        # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle
+        in_slab = storeys.slab_leaves(
+            full.ijk,
+            storey_result.storeys,
+            frame=frame,
+            max_slab_thickness_m=config.storeys.max_slab_thickness_m,
+        )
+        leaf_class = obstacles.assign_classes(
+            len(full),
+            is_floor=storey_result.is_floor,
+            is_ceiling=storey_result.is_ceiling,
+            is_wall=wall_result.is_wall | in_slab,
+            is_stair=stair_result.is_stair,
+            leaf_storey=storey_result.leaf_storey,
+        )
+    return Enrichment(
+        leaf_class=leaf_class,
+        leaf_storey=storey_result.leaf_storey,
+        leaf_normals=leaf_normals,
+        storeys=storey_result,
+        stairs=stair_result,
+        walls=wall_result,
+    )
 
 
 def per_point_labels(point_leaf: np.ndarray, enrichment: Enrichment) -> tuple[np.ndarray, np.ndarray]:
@@ -128,24 +163,50 @@ def per_point_labels(point_leaf: np.ndarray, enrichment: Enrichment) -> tuple[np
     return classification.astype(np.uint8), storey.astype(np.int16)
 
 
-def save_to_database(database_url: str, name: str, organisation: str, cloud: las.PointCloud,
-                     frame: LocalFrame, octree: Octree, enrichment: Enrichment, graph: NavGraph,
-                     summary: dict[str, Any]) -> int:
+def save_to_database(
+    database_url: str,
+    name: str,
+    organisation: str,
+    cloud: las.PointCloud,
+    frame: LocalFrame,
+    octree: Octree,
+    enrichment: Enrichment,
+    graph: NavGraph,
+    summary: dict[str, Any],
+) -> int:
     """Store the building's row, leaves with labels, storeys, stairs and graph in one transaction."""
     from app.db import repository
 
     return repository.save_building(
-        database_url, name=name, organisation=organisation, source_sha256=cloud.sha256,
-        point_count=int(cloud.xyz.shape[0]), origin_xyz=frame.origin,
-        rotation_deg=math.degrees(frame.rotation_rad), octree=octree, leaf_class=enrichment.leaf_class,
-        leaf_storey=enrichment.leaf_storey, leaf_normals=enrichment.leaf_normals,
-        storeys=summary["storeys"], stairs=summary["stairs"], summary=summary, graph=graph)
+        database_url,
+        name=name,
+        organisation=organisation,
+        source_sha256=cloud.sha256,
+        point_count=int(cloud.xyz.shape[0]),
+        origin_xyz=frame.origin.tolist(),
+        rotation_deg=math.degrees(frame.rotation_rad),
+        octree=octree,
+        leaf_class=enrichment.leaf_class,
+        leaf_storey=enrichment.leaf_storey,
+        leaf_normals=enrichment.leaf_normals,
+        storeys=summary["storeys"],
+        stairs=summary["stairs"],
+        summary=summary,
+        graph=graph,
+    )
 
 
-def process(input_path: Path, out_dir: Path | None = None, *, trajectory_path: Path | None = None,
-            config: PipelineConfig | None = None, database_url: str | None = None,
-            name: str | None = None, organisation: str = "default",
-            ctx: BuildContext | None = None) -> ProcessResult:
+def process(
+    input_path: Path,
+    out_dir: Path | None = None,
+    *,
+    trajectory_path: Path | None = None,
+    config: PipelineConfig | None = None,
+    database_url: str | None = None,
+    name: str | None = None,
+    organisation: str = "default",
+    ctx: BuildContext | None = None,
+) -> ProcessResult:
     """Run the whole chain on one LAS/LAZ file.
 
     Writes ``labelled.laz`` and ``summary.json`` into ``out_dir`` when given, and the building's rows into the
@@ -185,23 +246,51 @@ def process(input_path: Path, out_dir: Path | None = None, *, trajectory_path: P
 
     # Step 9: the navigation graph on walkable space (profiles filter it at query time).
     with ctx.stage("graph"):
-        graph = build_graph(octree, enrichment.leaf_class, enrichment.storeys.storeys,
-                            enrichment.stairs.flights, enrichment.stairs.landings, cfg=config.graph)
+        graph = build_graph(
+            octree,
+            enrichment.leaf_class,
+            enrichment.storeys.storeys,
+            enrichment.stairs.flights,
+            enrichment.stairs.landings,
+            cfg=config.graph,
+        )
 
     # Step 10: outputs, in input coordinates.
     with ctx.stage("write"):
         summary = summary_output.build_summary(
-            input_path=input_path, cloud=cloud, trajectory_path=traj_path, frame=frame, octree=octree,
-            enrichment=enrichment, config=config, timings_s=ctx.timings_s)
+            input_path=input_path,
+            cloud=cloud,
+            trajectory_path=traj_path,
+            frame=frame,
+            octree=octree,
+            enrichment=enrichment,
+            config=config,
+            timings_s=ctx.timings_s,
+        )
         # the database save runs on the server while this process writes labelled.laz
         with ThreadPoolExecutor(max_workers=1) as pool:
-            saved = pool.submit(save_to_database, database_url, name or input_path.stem, organisation, cloud, frame,
-                                octree, enrichment, graph, summary) if database_url is not None else None
+            saved = (
+                pool.submit(
+                    save_to_database,
+                    database_url,
+                    name or input_path.stem,
+                    organisation,
+                    cloud,
+                    frame,
+                    octree,
+                    enrichment,
+                    graph,
+                    summary,
+                )
+                if database_url is not None
+                else None
+            )
             if out_dir is not None:
                 out_dir.mkdir(parents=True, exist_ok=True)
                 classification, storey = per_point_labels(octree.point_leaf, enrichment)
-                labelled.write_labelled(input_path, out_dir / "labelled.laz", classification, storey,
-                                        config.ingest)
+                labelled.write_labelled(
+                    input_path, out_dir / "labelled.laz", classification, storey, config.ingest
+                )
                 save_npz(graph, out_dir / GRAPH_FILE)
             building_id = saved.result() if saved is not None else None
         if building_id is not None:
@@ -209,5 +298,11 @@ def process(input_path: Path, out_dir: Path | None = None, *, trajectory_path: P
     summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
     if out_dir is not None:
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return ProcessResult(summary=summary, building_id=building_id, octree=octree, enrichment=enrichment,
-                         graph=graph, frame=frame)
+    return ProcessResult(
+        summary=summary,
+        building_id=building_id,
+        octree=octree,
+        enrichment=enrichment,
+        graph=graph,
+        frame=frame,
+    )

@@ -34,6 +34,7 @@ from app.octree.build import _point_codes  # noqa: E402
 from app.octree.morton import sort_codes  # noqa: E402
 from app.octree.neighbours import concatenated_leaves, face_neighbours, full_face_neighbours  # noqa: E402
 from app.octree.types import Octree  # noqa: E402
+from app.synth import generate, large_spec  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "octree.json"
 TARGET_BUILD_POINTS_PER_S = 2_000_000
@@ -42,35 +43,14 @@ TARGET_PEAK_BYTES_PER_POINT = 150
 T = TypeVar("T")
 
 
-def synthetic_building(n_points: int, seed: int) -> tuple[np.ndarray, str]:
-    """(n, 3) float64 points of an ``app.synth`` building with about ``n_points`` points, and their source.
-
-    Falls back to points on the planes of a three-storey box (floors, ceilings, outer and inner walls) when
-    the synthetic-building generator is not available or fails.
-    """
-    try:
-        from app.synth import generate, large_spec
-
-        spec = dataclasses.replace(large_spec(n_points, seed=seed), write_trajectory=False)
-        return generate(spec).points, "app.synth.large_spec"
-    except (ImportError, TypeError, OctonavError) as error:
-        print(f"app.synth unavailable ({type(error).__name__}: {error}); using points on planes")
-        return _plane_building(n_points, seed), "planes"
+def synthetic_building(n_points: int, seed: int) -> np.ndarray:
+    """(n, 3) float64 points of an ``app.synth`` building with about ``n_points`` points (random order)."""
+    spec = dataclasses.replace(large_spec(n_points, seed=seed), write_trajectory=False)
+    return generate(spec).points
 
 
-def _plane_building(n_points: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    size = np.array([40.0, 25.0, 9.0])
-    pts = rng.uniform(0, 1, (n_points, 3)) * size
-    axis = rng.choice(3, n_points, p=[0.3, 0.3, 0.4])
-    planes = {0: np.linspace(0, 40, 9), 1: np.linspace(0, 25, 6), 2: np.array([0, 2.7, 3.0, 5.7, 6.0, 9.0])}
-    for a, positions in planes.items():
-        rows = np.flatnonzero(axis == a)
-        pts[rows, a] = rng.choice(positions, rows.size) + rng.normal(0, 0.005, rows.size)
-    return pts  # random order, like app.synth
-
-
-def write_laz(path: Path, xyz: np.ndarray) -> None:
+def write_cloud(path: Path, xyz: np.ndarray) -> None:
+    """LAS 1.4 point format 6; compressed when ``path`` ends in ``.laz``."""
     header = laspy.LasHeader(point_format=6, version="1.4")
     header.scales = np.full(3, 0.001)
     header.offsets = np.floor(xyz.min(axis=0))
@@ -102,8 +82,8 @@ def copy_leaves(octree: Octree, n_points: int) -> float | str:
         from sqlalchemy import delete
 
         from app.db import tables
-        from app.db.migrate import upgrade_head
         from app.db.connection import transaction
+        from app.db.migrate import upgrade_head
         from app.db.repository import save_building
         from app.db.settings import database_url
 
@@ -113,8 +93,14 @@ def copy_leaves(octree: Octree, n_points: int) -> float | str:
         return f"skipped: {type(error).__name__}: {error}"
     start = time.perf_counter()
     building_id = save_building(
-        url, name="octree benchmark", organisation="octonav-bench", source_sha256="0" * 64,
-        point_count=n_points, origin_xyz=(0.0, 0.0, 0.0), rotation_deg=0.0, octree=octree,
+        url,
+        name="octree benchmark",
+        organisation="octonav-bench",
+        source_sha256="0" * 64,
+        point_count=n_points,
+        origin_xyz=(0.0, 0.0, 0.0),
+        rotation_deg=0.0,
+        octree=octree,
     )
     seconds = time.perf_counter() - start
     with transaction(url) as connection:
@@ -125,19 +111,26 @@ def copy_leaves(octree: Octree, n_points: int) -> float | str:
 def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
     cfg = OctreeConfig()
     with tempfile.TemporaryDirectory(prefix="octonav-bench-") as scratch:
-        path = Path(scratch) / "building.laz"
-        xyz, source = synthetic_building(n_points, seed)
-        write_laz(path, xyz)
+        las_path, laz_path = Path(scratch) / "building.las", Path(scratch) / "building.laz"
+        xyz = synthetic_building(n_points, seed)
+        write_cloud(las_path, xyz)
+        write_cloud(laz_path, xyz)
         del xyz
         t: dict[str, dict[str, float]] = {}
+        # LAZ decoding is bound by lazrs (and runs sandboxed in a child): timed apart from the octree
+        timed(t, "read LAZ", lambda: read_point_cloud(laz_path, IngestConfig()))
         tracemalloc.start()
-        cloud = timed(t, "read", lambda: read_point_cloud(path, IngestConfig()))
+        cloud = timed(t, "read", lambda: read_point_cloud(las_path, IngestConfig()))
         xyz_local = cloud.xyz - cloud.xyz.min(axis=0)
         n = xyz_local.shape[0]
-        frame = frame_for(xyz_local.min(axis=0), xyz_local.max(axis=0), leaf_size_m=cfg.leaf_size_m,
-                          max_depth=cfg.max_depth)
-        full, point_leaf = timed(t, "full leaves", lambda: build_full_leaves(
-            xyz_local, frame, min_points_per_leaf=cfg.min_points_per_leaf))
+        frame = frame_for(
+            xyz_local.min(axis=0), xyz_local.max(axis=0), leaf_size_m=cfg.leaf_size_m, max_depth=cfg.max_depth
+        )
+        full, point_leaf = timed(
+            t,
+            "full leaves",
+            lambda: build_full_leaves(xyz_local, frame, min_points_per_leaf=cfg.min_points_per_leaf),
+        )
         empty = timed(t, "empty leaves", lambda: empty_leaves(full.codes, frame.depth))
         peak_bytes = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
@@ -145,8 +138,9 @@ def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
         timed(t, "sort keys", lambda: sort_codes(point_codes, frame.depth))
         octree = Octree(frame=frame, full=full, empty=empty, point_leaf=point_leaf)
         leaf_codes, leaf_levels = concatenated_leaves(octree)
-        edges = timed(t, "neighbours (all leaves)",
-                      lambda: face_neighbours(leaf_codes, leaf_levels, frame.depth))
+        edges = timed(
+            t, "neighbours (all leaves)", lambda: face_neighbours(leaf_codes, leaf_levels, frame.depth)
+        )
         timed(t, "neighbours (full, same level)", lambda: full_face_neighbours(full.codes))
         copy = copy_leaves(octree, n) if with_copy else "skipped: --no-copy"
     n_leaves = len(full) + len(empty)
@@ -155,11 +149,18 @@ def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
         return sum(t[stage][kind] for stage in stages)
 
     build, floor = ("read", "full leaves", "empty leaves"), ("read", "encode (5 cm cell keys)", "sort keys")
+    build_laz = ("read LAZ", "full leaves", "empty leaves")
     result: dict[str, Any] = {
-        "points": n, "source": source, "depth": frame.depth, "full_leaves": len(full),
-        "empty_leaves": len(empty), "face_edges": len(edges), "timings": t,
+        "points": n,
+        "source": "app.synth.large_spec, LAS 1.4 format 6",
+        "depth": frame.depth,
+        "full_leaves": len(full),
+        "empty_leaves": len(empty),
+        "face_edges": len(edges),
+        "timings": t,
         "build_read_to_leaves": {kind: total(kind, *build) for kind in ("wall_s", "cpu_s")},
         "floor_read_keys_sort": {kind: total(kind, *floor) for kind in ("wall_s", "cpu_s")},
+        "build_laz_to_leaves": {kind: total(kind, *build_laz) for kind in ("wall_s", "cpu_s")},
         "peak_traced_bytes_per_point": peak_bytes / n,
         "max_rss_bytes_per_point": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / n,
         "neighbour_leaves": n_leaves,
@@ -167,7 +168,7 @@ def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
         "cpus": os.cpu_count(),
         "machine": f"{platform.processor() or platform.machine()}, python {platform.python_version()}",
     }
-    for key in ("build_read_to_leaves", "floor_read_keys_sort"):
+    for key in ("build_read_to_leaves", "floor_read_keys_sort", "build_laz_to_leaves"):
         result[key].update({f"points_per_{kind}": n / result[key][kind] for kind in ("wall_s", "cpu_s")})
     if isinstance(copy, float):
         result.update(copy_s=copy, copy_rows_per_s=n_leaves / copy)
@@ -184,9 +185,11 @@ def _line(name: str, times: dict[str, float], count: int, unit: str, note: str =
 def report(result: dict[str, Any]) -> bool:
     """Print the table; True when every target is met."""
     n = result["points"]
-    print(f"{n:,} points ({result['source']}), depth {result['depth']}, {result['full_leaves']:,} full + "
-          f"{result['empty_leaves']:,} empty leaves, {result['face_edges']:,} face edges; "
-          f"load average {result['load_average_1min']:.1f} on {result['cpus']} CPUs")
+    print(
+        f"{n:,} points ({result['source']}), depth {result['depth']}, {result['full_leaves']:,} full + "
+        f"{result['empty_leaves']:,} empty leaves, {result['face_edges']:,} face edges; "
+        f"load average {result['load_average_1min']:.1f} on {result['cpus']} CPUs"
+    )
     print(f"{'stage':34s} {'wall s':>8s} {'cpu s':>8s}  {'wall':>7s}  {'cpu':>7s} rate")
     for name, times in result["timings"].items():
         if name == "neighbours (all leaves)":
@@ -199,20 +202,25 @@ def report(result: dict[str, Any]) -> bool:
     met = [build["points_per_wall_s"] >= TARGET_BUILD_POINTS_PER_S]
     verdict = "ok" if met[-1] else "BELOW TARGET (wall)"
     _line("build: read -> full + empty", build, n, "M points/s", f"  target >= 2: {verdict}")
+    _line("build from LAZ (lazrs-bound)", result["build_laz_to_leaves"], n, "M points/s", "  (reported)")
     _line("floor: read + cell keys + sort", result["floor_read_keys_sort"], n, "M points/s")
     if "copy_s" in result:
         met.append(result["copy_rows_per_s"] >= TARGET_COPY_ROWS_PER_S)
         verdict = "ok" if met[-1] else "BELOW TARGET"
-        print(f"{'COPY leaves (save_building)':34s} {result['copy_s']:8.3f} {'':8s}  "
-              f"{result['copy_rows_per_s'] / 1e3:7.0f} k rows/s  target >= 300: {verdict}")
+        print(
+            f"{'COPY leaves (save_building)':34s} {result['copy_s']:8.3f} {'':8s}  "
+            f"{result['copy_rows_per_s'] / 1e3:7.0f} k rows/s  target >= 300: {verdict}"
+        )
     else:
         print(f"COPY leaves: {result['copy']}")
     peak = result["peak_traced_bytes_per_point"]
     met.append(peak <= TARGET_PEAK_BYTES_PER_POINT)
     verdict = "ok" if met[-1] else "ABOVE TARGET"
-    print(f"peak memory read -> leaves: {peak:.0f} B/point traced (target <= 150: {verdict}); "
-          f"process max RSS {result['max_rss_bytes_per_point']:.0f} B/point (includes generating the "
-          "building)")
+    print(
+        f"peak memory read -> leaves: {peak:.0f} B/point traced (target <= 150: {verdict}); "
+        f"process max RSS {result['max_rss_bytes_per_point']:.0f} B/point (includes generating the "
+        "building)"
+    )
     return all(met)
 
 

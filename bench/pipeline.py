@@ -57,7 +57,9 @@ def main() -> int:
         result = pipeline.process(scan_path, Path(tmp) / "out", config=config, ctx=ctx)
         total_s = time.perf_counter() - start
     n = result.summary["input"]["point_count"]
-    enrichment_s = sum(ctx.timings_s[s] for s in ("align", "normals", "storeys", "walls", "stairs", "obstacles"))
+    enrichment_s = sum(
+        ctx.timings_s[s] for s in ("align", "normals", "storeys", "walls", "stairs", "obstacles")
+    )
     table = Table(title=f"octonav process, {n:,} points")
     table.add_column("stage")
     table.add_column("s", justify="right")
@@ -69,14 +71,28 @@ def main() -> int:
     table.add_row("[bold]floor: read + sort cell keys", f"{floor_s:.3f}", f"{n / floor_s:,.0f}")
     console.print(table)
     ratio = total_s / floor_s
-    console.print(f"process / floor = {ratio:.2f} (target <= {TARGET_RATIO:g}: "
-                  f"{'met' if ratio <= TARGET_RATIO else 'MISSED'})")
-    console.print(f"enrichment = {enrichment_s:.2f} s (target <= {TARGET_ENRICHMENT_S:g} s: "
-                  f"{'met' if enrichment_s <= TARGET_ENRICHMENT_S else 'MISSED'})")
+    console.print(
+        f"process / floor = {ratio:.2f} (target <= {TARGET_RATIO:g}: "
+        f"{'met' if ratio <= TARGET_RATIO else 'MISSED'})"
+    )
+    console.print(
+        f"enrichment = {enrichment_s:.2f} s (target <= {TARGET_ENRICHMENT_S:g} s: "
+        f"{'met' if enrichment_s <= TARGET_ENRICHMENT_S else 'MISSED'})"
+    )
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "pipeline.json").write_text(json.dumps({
-        "points": n, "stages_s": ctx.timings_s, "enrichment_s": enrichment_s, "process_s": total_s,
-        "floor_s": floor_s, "ratio": ratio}, indent=2))
+    (RESULTS / "pipeline.json").write_text(
+        json.dumps(
+            {
+                "points": n,
+                "stages_s": ctx.timings_s,
+                "enrichment_s": enrichment_s,
+                "process_s": total_s,
+                "floor_s": floor_s,
+                "ratio": ratio,
+            },
+            indent=2,
+        )
+    )
     return 0 if ratio <= TARGET_RATIO and enrichment_s <= TARGET_ENRICHMENT_S else 1
 
 

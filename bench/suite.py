@@ -32,26 +32,51 @@ def run_one(name: str, work: Path) -> dict:
     report = evaluate_dir(work / name, scan_path.with_suffix(".truth.npz"))
     rotation_error = abs(((result.summary["frame"]["rotation_deg"] - spec.rotation_deg) + 45) % 90 - 45)
     return {
-        "name": name, "storeys": spec.storeys, "noise_m": spec.noise_m, "rotation_deg": spec.rotation_deg,
-        "trajectory": spec.write_trajectory, "points": result.summary["input"]["point_count"],
-        "process_s": round(seconds, 2), "rotation_error_deg": round(rotation_error, 2),
+        "name": name,
+        "storeys": spec.storeys,
+        "noise_m": spec.noise_m,
+        "rotation_deg": spec.rotation_deg,
+        "trajectory": spec.write_trajectory,
+        "points": result.summary["input"]["point_count"],
+        "process_s": round(seconds, 2),
+        "rotation_error_deg": round(rotation_error, 2),
         **report.to_dict(),
     }
 
 
 def print_table(rows: list[dict], console: Console) -> None:
     table = Table(title="synthetic suite (per-point F1; storeys found/true (+false); flights detected/true)")
-    for column in ("building", "noise", "rot", "traj", "storeys", "floor", "ceiling", "wall", "stair",
-                   "obstacle", "flights", "rot err", "points", "s"):
+    for column in (
+        "building",
+        "noise",
+        "rot",
+        "traj",
+        "storeys",
+        "floor",
+        "ceiling",
+        "wall",
+        "stair",
+        "obstacle",
+        "flights",
+        "rot err",
+        "points",
+        "s",
+    ):
         table.add_column(column, justify="right")
     for r in rows:
         c = r["classes"]
         table.add_row(
-            r["name"], f"{r['noise_m']:.2f}", f"{r['rotation_deg']:.0f}", "y" if r["trajectory"] else "n",
+            r["name"],
+            f"{r['noise_m']:.2f}",
+            f"{r['rotation_deg']:.0f}",
+            "y" if r["trajectory"] else "n",
             f"{r['storeys']['found']}/{r['storeys']['true']} (+{r['storeys']['false']})",
             *(f"{c[k]['f1']:.3f}" for k in ("floor", "ceiling", "wall", "stair", "obstacle")),
-            f"{r['flights']['detected']}/{r['flights']['true']}", f"{r['rotation_error_deg']:.2f}",
-            f"{r['points']:,}", f"{r['process_s']:.1f}")
+            f"{r['flights']['detected']}/{r['flights']['true']}",
+            f"{r['rotation_error_deg']:.2f}",
+            f"{r['points']:,}",
+            f"{r['process_s']:.1f}",
+        )
     console.print(table)
 
 
@@ -79,10 +104,13 @@ def main() -> int:
         scored = [r["classes"][name]["f1"] for r in low_noise if r["classes"][name]["support"]]
         worst = min(scored, default=1.0)
         met &= worst >= target
-        console.print(f"worst {name} F1 at noise <= 1 cm: {worst:.3f} (target >= {target}: "
-                      f"{'met' if worst >= target else 'MISSED'})")
-    storeys_ok = all(r["storeys"]["found"] == r["storeys"]["true"] and not r["storeys"]["false"]
-                     for r in low_noise)
+        console.print(
+            f"worst {name} F1 at noise <= 1 cm: {worst:.3f} (target >= {target}: "
+            f"{'met' if worst >= target else 'MISSED'})"
+        )
+    storeys_ok = all(
+        r["storeys"]["found"] == r["storeys"]["true"] and not r["storeys"]["false"] for r in low_noise
+    )
     flights_ok = all(r["flights"]["detected"] == r["flights"]["true"] for r in low_noise)
     console.print(f"all storeys found, none false: {storeys_ok}; every stair flight detected: {flights_ok}")
     return 0 if met and storeys_ok and flights_ok else 1

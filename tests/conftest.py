@@ -15,9 +15,9 @@ import psycopg
 import pytest
 from sqlalchemy.engine import make_url
 
+from app.db.connection import engine_for
 from app.db.embedded import ensure_cluster
 from app.db.migrate import upgrade_head
-from app.db.connection import engine_for
 from app.octree.types import EmptyLeaves, FullLeaves, Octree, OctreeFrame
 
 TEST_DATABASE_PREFIX = "octonav_test_"

@@ -70,10 +70,13 @@ def _map_box(direction: str, lo: Sequence[float], hi: Sequence[float]) -> tuple[
     return [float(x.min()), float(y.min()), lo[2]], [float(x.max()), float(y.max()), hi[2]]
 
 
-def stair_scene(direction: str) -> tuple[Octree, np.ndarray, list[Storey], StairFlight]:
+def stair_scene(
+    direction: str, *, missing_steps: Sequence[int] = ()
+) -> tuple[Octree, np.ndarray, list[Storey], StairFlight]:
     """Two floors 2.8 m apart joined by a solid straight flight of 16 risers ascending along ``direction``.
 
-    The upper floor is a mezzanine beyond the top of the flight plus a strip beside the stairwell.
+    The upper floor is a mezzanine beyond the top of the flight plus a strip beside the stairwell. Steps
+    (1 .. 15) listed in ``missing_steps`` hold no points, like treads in a scan shadow.
     """
     run_end = FLIGHT_START_M + (RISERS - 1) * TREAD_M
     y0, y1 = FLIGHT_ACROSS_M
@@ -83,6 +86,8 @@ def stair_scene(direction: str) -> tuple[Octree, np.ndarray, list[Storey], Stair
         ((0, y1 + 0.2, STOREY_M - 0.05), (run_end, WIDTH_M, STOREY_M), LeafClass.FLOOR),
     ]
     for step in range(1, RISERS):
+        if step in missing_steps:
+            continue
         x = FLIGHT_START_M + (step - 1) * TREAD_M
         boxes.append(((x, y0, 0), (x + TREAD_M, y1, step * RISER_M), LeafClass.STAIR))
     mapped = [(*_map_box(direction, lo, hi), cls) for lo, hi, cls in boxes]

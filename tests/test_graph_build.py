@@ -176,3 +176,45 @@ def test_invalid_config_is_rejected():
         build_graph(octree, leaf_class, [storey(0, 0.0)], cfg=dataclasses.replace(CFG, cut_multiple=6))
     with pytest.raises(ValueError, match="leaf_class"):
         build_graph(octree, leaf_class[:-1], [storey(0, 0.0)], cfg=CFG)
+
+
+def test_flight_with_a_tread_in_a_scan_shadow_still_joins_the_storeys():
+    # the tread's surface is unknown, so it is filled from its neighbours: a double riser (0.35 m); the
+    # steps are allowed here, the test is about the support of the shadowed cells
+    octree, leaf_class, storeys, flight = stair_scene("+y", missing_steps=(8,))
+    graph = build_graph(octree, leaf_class, storeys, [flight], cfg=dataclasses.replace(CFG, max_step_m=0.4))
+    person = usable(graph, width_m=0.5, height_m=1.8, max_step_m=0.4)
+    bottom = nearest_node(graph, *plan_point("+y", 0.4, 1.0), 0)
+    top = nearest_node(graph, *plan_point("+y", 6.0, 1.0), 1)
+    assert nx.has_path(person, bottom, top)
+
+
+def test_flight_nodes_beyond_its_ends_stand_on_the_floor():
+    # the stair stage reports the flight one leaf short at its foot: the cell holding the first riser lies
+    # beyond the footprint, where the foot is still on the floor
+    octree, leaf_class, storeys, flight = stair_scene("+x")
+    x0, y0, x1, y1 = flight.footprint_m
+    short = dataclasses.replace(flight, footprint_m=(x0 + LEAF_M, y0, x1, y1))
+    graph = build_graph(octree, leaf_class, storeys, [short], cfg=CFG)
+    stair = graph.node_kind == 1
+    foot = stair & (graph.node_xyz[:, 0] < x0 + LEAF_M)
+    assert foot.any()
+    np.testing.assert_allclose(graph.node_xyz[foot, 2], 0.0, atol=1e-6)
+
+
+def test_a_passage_wider_than_twice_the_clearance_cap_stays_open_to_a_wheelchair():
+    # a 1 m deep passage 1.12 m wide (beside a flight): its middle is 0.56 m clear, above the clearance cap
+    # but less than the cap plus the spread a block may have, so blocks there could all be < 0.45 m
+    x0, width = 1.02, 1.12
+    walls = [
+        ((0, 1.0, 0), (x0, 2.0, 2.7), WALL),
+        ((x0 + width, 1.0, 0), (3.0, 2.0, 2.7), WALL),
+    ]
+    octree, leaf_class = room(walls)
+    graph = build_graph(octree, leaf_class, [storey(0, 0.0)], cfg=CFG)
+    wheelchair = usable(graph, width_m=0.9, height_m=1.5, max_step_m=0.03, stairs=False)
+    nodes = np.array(sorted(wheelchair.nodes))
+    y = graph.node_xyz[nodes, 1]
+    south, north = int(nodes[np.argmin(y)]), int(nodes[np.argmax(y)])
+    assert graph.node_xyz[south, 1] < 1.0 < 2.0 < graph.node_xyz[north, 1]
+    assert nx.has_path(wheelchair, south, north)

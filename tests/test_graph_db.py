@@ -8,8 +8,8 @@ from graph_scenes import stair_scene
 from test_graph_build import assert_graphs_equal
 
 from app.config import GraphConfig
-from app.db.graph_repository import copy_graph, load_graph
 from app.db.connection import transaction
+from app.db.graph_repository import copy_graph, load_graph
 from app.db.repository import save_building
 from app.errors import NotFound
 from app.graph.build import build_graph

@@ -120,3 +120,27 @@ def test_cut_is_the_first_row_divisible_by_eight_above_the_body_bottom_and_tiles
     for (i, j), s in zip(corner.tolist(), size.tolist(), strict=True):
         covered[i : i + s, j : j + s] += 1
     assert (covered == 1).all()  # nothing is full at the cut: one tiling
+
+
+def test_cut_row_reaches_for_larger_empty_leaves():
+    from app.octree.types import OctreeFrame
+
+    frame = OctreeFrame(origin=np.zeros(3), leaf_size_m=0.05, depth=8)
+    assert cut_row(1.0, frame, body_bottom_m=0.1, multiple=8) == 24
+    k = cut_row(1.0, frame, body_bottom_m=0.1, multiple=8, max_multiple=32)
+    assert k == 32 and k * 0.05 >= 1.1  # divisible by 32, still above the body's lowest height
+
+
+def test_columns_under_a_wall_do_not_count_against_the_sparse_floor_of_a_door_opening():
+    # a 4-cell thick wall across x = 10..13 with a 24-cell door in y = 8..31: the door's floor and the floor
+    # along the wall are scanned through the opening only (every other column)
+    has_surface = np.ones((24, 40), bool)
+    has_surface[10:14, :] = False
+    has_surface[10:14, 8:32] = (np.arange(24) % 2 == 0)[None, :]
+    has_surface[6:10, ::2] = has_surface[14:18, ::2] = False
+    wall = np.zeros((24, 40), bool)
+    wall[10:14, :8] = wall[10:14, 32:] = True
+    plain = tolerate_holes(has_surface, window_cells=9, fraction=0.5)
+    aware = tolerate_holes(has_surface, window_cells=9, fraction=0.5, blocked=wall)
+    assert not plain[10:14, 8:32].all()  # the door would shrink at its jambs
+    assert aware[10:14, 8:32].all()

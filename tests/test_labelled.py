@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import time
+
 import laspy
 import numpy as np
 import pytest
@@ -12,7 +16,8 @@ from app.config import IngestConfig
 from app.constants import NO_STOREY, STOREY_DIMENSION, LeafClass
 from app.errors import InvalidPointCloud
 from app.io import write_labelled
-from app.io.labelled import FORMAT_14_FOR_LEGACY
+from app.io.labelled import FORMAT_14_FOR_LEGACY, SCAN_ANGLE_STEP_DEG, output_header
+from app.io.las import open_point_cloud
 
 CFG = IngestConfig()
 N = 1000
@@ -101,13 +106,14 @@ def test_chunked_write_equals_single_chunk(tmp_path):
     np.testing.assert_array_equal(one.points.array, many.points.array)
 
 
-def test_evlrs_are_copied(tmp_path):
+@pytest.mark.parametrize("suffix", [".las", ".laz"])
+def test_evlrs_are_copied(tmp_path, suffix):
     header = laspy.LasHeader(version="1.4", point_format=6)
     las = laspy.LasData(header)
     las.x, las.y, las.z = cloud_xyz().T
     las.evlrs = VLRList([laspy.VLR("octonav-test", 9, "evlr", b"x" * 100)])
-    las.write(tmp_path / "in.las")
-    write_labelled(tmp_path / "in.las", tmp_path / "out.laz", *labels(), CFG)
+    las.write(tmp_path / f"in{suffix}")
+    write_labelled(tmp_path / f"in{suffix}", tmp_path / "out.laz", *labels(), CFG)
     evlrs = laspy.read(tmp_path / "out.laz").evlrs
     assert [(e.user_id, e.record_id, e.record_data) for e in evlrs] == [("octonav-test", 9, b"x" * 100)]
 
@@ -141,3 +147,106 @@ def test_existing_output_survives_a_failed_write(tmp_path):
     with pytest.raises(InvalidPointCloud):
         write_labelled(hostile.path, out, *labels(), CFG)
     assert out.read_bytes() == b"previous result"
+
+
+def reference_labelled(source, destination, classification, storey, chunk_points):
+    """Decode ``source`` again in this process, copy it dimension by dimension (laspy's copy_fields_from)."""
+    with laspy.open(source) as reader:
+        header = output_header(reader.header)
+        with laspy.open(destination, mode="w", header=header, do_compress=True) as writer:
+            written = 0
+            for chunk in reader.chunk_iterator(chunk_points):
+                points = laspy.ScaleAwarePointRecord.zeros(len(chunk), header=header)
+                points.copy_fields_from(chunk)
+                if reader.header.point_format.id < 6:
+                    points.scan_angle = np.rint(chunk.scan_angle_rank / SCAN_ANGLE_STEP_DEG).astype(np.int16)
+                points.classification = classification[written:written + len(chunk)]
+                points[STOREY_DIMENSION] = storey[written:written + len(chunk)]
+                writer.write_points(points)
+                written += len(chunk)
+
+
+def child_is_running(pid: int) -> bool:
+    """True while ``pid`` is an unreaped, running child of this process; ChildProcessError once reaped."""
+    return os.waitpid(pid, os.WNOHANG) == (0, 0)
+
+
+@pytest.mark.parametrize(("point_format", "version", "suffix"),
+                         [(0, "1.2", ".las"), (1, "1.2", ".laz"), (3, "1.2", ".laz"), (5, "1.3", ".laz"),
+                          (6, "1.4", ".laz"), (7, "1.4", ".las"), (8, "1.4", ".laz"), (10, "1.4", ".laz")])
+def test_open_reader_writes_what_a_second_decode_writes(tmp_path, point_format, version, suffix):
+    source_path = tmp_path / f"in{suffix}"
+    rich_input(source_path, point_format, version)
+    if point_format == 7:  # an input that already has the storey dimension
+        write_labelled(source_path, tmp_path / "labelled_once.las", *labels(seed=9), CFG)
+        source_path = tmp_path / "labelled_once.las"
+    classification, storey = labels()
+    cfg = IngestConfig(chunk_points=300)  # several kept chunks
+    with open_point_cloud(source_path, cfg) as source:
+        assert (source.decoder_pid is not None) is (suffix == ".laz")
+        source.write_labelled(tmp_path / "kept.laz", classification, storey)
+    reference_labelled(source_path, tmp_path / "decoded_again.laz", classification, storey, 300)
+    assert (tmp_path / "kept.laz").read_bytes() == (tmp_path / "decoded_again.laz").read_bytes()
+    kept = laspy.read(tmp_path / "kept.laz")
+    assert len(kept.points) == N
+    assert kept.point_format.id == FORMAT_14_FOR_LEGACY.get(point_format, point_format)
+
+
+def test_decoder_child_ends_when_the_reader_closes_without_writing(tmp_path):
+    write_cloud(tmp_path / "in.laz")
+    with open_point_cloud(tmp_path / "in.laz", CFG) as source:
+        pid = source.decoder_pid
+        assert child_is_running(pid)
+    with pytest.raises(ChildProcessError):
+        child_is_running(pid)
+
+
+def test_decoder_child_ends_on_an_exception_in_the_block(tmp_path):
+    write_cloud(tmp_path / "in.laz")
+    with pytest.raises(KeyError), open_point_cloud(tmp_path / "in.laz", CFG) as source:
+        pid = source.decoder_pid
+        raise KeyError("a stage failed")
+    with pytest.raises(ChildProcessError):
+        child_is_running(pid)
+
+
+def test_one_reader_writes_twice_and_then_ends_its_child(tmp_path):
+    write_cloud(tmp_path / "in.laz")
+    with open_point_cloud(tmp_path / "in.laz", CFG) as source:
+        pid = source.decoder_pid
+        for seed, name in ((1, "a.laz"), (2, "b.las")):
+            classification, storey = labels(seed=seed)
+            source.write_labelled(tmp_path / name, classification, storey)
+            np.testing.assert_array_equal(laspy.read(tmp_path / name).classification, classification)
+        assert child_is_running(pid)
+    with pytest.raises(ChildProcessError):
+        child_is_running(pid)
+
+
+def test_time_limit_applies_per_phase_not_to_the_wait(tmp_path):
+    write_cloud(tmp_path / "in.laz")
+    cfg = IngestConfig(laz_time_limit_s=2.0)
+    with open_point_cloud(tmp_path / "in.laz", cfg) as source:
+        time.sleep(2.5)  # the pipeline runs longer than one phase may take
+        source.write_labelled(tmp_path / "out.laz", *labels())
+    assert len(laspy.read(tmp_path / "out.laz").points) == N
+
+
+def test_killed_decoder_child_gives_invalid_point_cloud_and_writes_nothing(tmp_path):
+    source_dir, out_dir = tmp_path / "in", tmp_path / "out"
+    source_dir.mkdir()
+    out_dir.mkdir()
+    write_cloud(source_dir / "in.laz")
+    with open_point_cloud(source_dir / "in.laz", CFG) as source:
+        os.kill(source.decoder_pid, signal.SIGKILL)
+        with pytest.raises(InvalidPointCloud, match="could not be written .decoder killed by SIGKILL"):
+            source.write_labelled(out_dir / "labelled.laz", *labels())
+    assert list(out_dir.iterdir()) == []
+
+
+def test_corrupt_laz_fails_fast_when_opened(tmp_path):
+    hostile = laz_corrupt_chunk_table(tmp_path)
+    start = time.perf_counter()
+    with pytest.raises(InvalidPointCloud, match="could not be decoded"), open_point_cloud(hostile.path, CFG):
+        pass
+    assert time.perf_counter() - start < 10.0

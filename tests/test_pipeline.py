@@ -19,8 +19,7 @@ from app.graph.types import load_npz
 from app.synth import SUITE, generate, write_scan
 
 #: two storeys, one flight along -y with a U-turn landing, rotated and georeferenced
-SPEC = SUITE["minus_y_landing"].replace(density_per_m2=250.0, rotation_deg=12.0,
-                                        offset_m=(85000.0, 445000.0, 3.0))
+SPEC = SUITE["minus_y_landing"].replace(rotation_deg=12.0, offset_m=(85000.0, 445000.0, 3.0))
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +32,14 @@ def processed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, pip
 
 
 def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=300, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "app.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )
 
 
 def test_labelled_laz_keeps_every_point_in_input_order_with_labels(processed) -> None:
@@ -94,24 +99,36 @@ def test_process_into_the_database_stores_labels_storeys_stairs_and_graph(proces
     scan_path, _, _ = processed
     result = pipeline.process(scan_path, None, database_url=clean_db, name="synthetic two storeys")
     with psycopg.connect(clean_db) as connection:
-        counts = dict(connection.execute(
-            "SELECT class, count(*) FROM octonav.leaves WHERE building_id = %s AND occupied GROUP BY class",
-            (result.building_id,)).fetchall())
-        empty = connection.execute("SELECT count(*) FROM octonav.leaves WHERE building_id = %s AND NOT occupied",
-                                   (result.building_id,)).fetchone()[0]
-        storeys = connection.execute("SELECT number, landing FROM octonav.storeys WHERE building_id = %s "
-                                     "ORDER BY position", (result.building_id,)).fetchall()
-        stairs = connection.execute("SELECT bottom_storey, top_storey FROM octonav.stairs WHERE building_id = %s",
-                                    (result.building_id,)).fetchall()
-        nodes = connection.execute("SELECT count(*) FROM octonav.graph_nodes WHERE building_id = %s",
-                                   (result.building_id,)).fetchone()[0]
+        counts = dict(
+            connection.execute(
+                "SELECT class, count(*) FROM octonav.leaves WHERE building_id = %s AND occupied "
+                "GROUP BY class",
+                (result.building_id,),
+            ).fetchall()
+        )
+        empty = connection.execute(
+            "SELECT count(*) FROM octonav.leaves WHERE building_id = %s AND NOT occupied",
+            (result.building_id,),
+        ).fetchone()[0]
+        storeys = connection.execute(
+            "SELECT number, landing FROM octonav.storeys WHERE building_id = %s ORDER BY position",
+            (result.building_id,),
+        ).fetchall()
+        stairs = connection.execute(
+            "SELECT bottom_storey, top_storey FROM octonav.stairs WHERE building_id = %s",
+            (result.building_id,),
+        ).fetchall()
+        nodes = connection.execute(
+            "SELECT count(*) FROM octonav.graph_nodes WHERE building_id = %s", (result.building_id,)
+        ).fetchone()[0]
         # the leaves inside a 1 m box on the storey-0 floor, found with the 3D box operator
         x0, y0 = result.octree.frame.origin[:2] + 2.0
         z0 = result.enrichment.storeys.storeys[0].floor_z_m
         boxed = connection.execute(
             "SELECT class FROM octonav.leaves WHERE building_id = %s AND occupied AND "
             "geom &&& ST_3DMakeBox(ST_MakePoint(%s, %s, %s), ST_MakePoint(%s, %s, %s))",
-            (result.building_id, x0, y0, z0 - 0.05, x0 + 1, y0 + 1, z0 + 0.05)).fetchall()
+            (result.building_id, x0, y0, z0 - 0.05, x0 + 1, y0 + 1, z0 + 0.05),
+        ).fetchall()
     expected = np.bincount(result.enrichment.leaf_class, minlength=256)
     assert counts == {code: int(expected[code]) for code in np.flatnonzero(expected)}
     assert empty == len(result.octree.empty)

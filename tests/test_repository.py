@@ -214,11 +214,18 @@ def test_unknown_building_is_not_found(clean_db: str) -> None:
 
 
 def test_a_landing_shares_the_number_of_the_storey_below(clean_db: str, tiny_octree: Octree) -> None:
-    storeys = [{"number": 0, "floor_z": 0.0}, {"number": 0, "floor_z": 1.5, "landing": True},
-               {"number": 1, "floor_z": 3.0}]
+    storeys = [
+        {"number": 0, "floor_z": 0.0},
+        {"number": 0, "floor_z": 1.5, "landing": True},
+        {"number": 1, "floor_z": 3.0},
+    ]
     building_id = _save(clean_db, tiny_octree, storeys=storeys)
     with transaction(clean_db) as connection:
-        rows = connection.execute(text(
-            "SELECT position, number, landing FROM octonav.storeys WHERE building_id = :b ORDER BY position"),
-            {"b": building_id}).all()
+        rows = connection.execute(
+            text(
+                "SELECT position, number, landing FROM octonav.storeys WHERE building_id = :b "
+                "ORDER BY position"
+            ),
+            {"b": building_id},
+        ).all()
     assert [tuple(r) for r in rows] == [(0, 0, False), (1, 0, True), (2, 1, False)]

@@ -358,3 +358,36 @@ def test_route_from_dir_speaks_input_coordinates(tmp_path) -> None:
     box = [*stair_in.min(axis=0), *stair_in.max(axis=0)]
     closed = route_from_dir(tmp_path, start_in.tolist(), goal_in.tolist(), "person", [box])
     assert closed["properties"]["reachable"] is False
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(min_value=0, max_value=2**32 - 1),
+    st.floats(min_value=0.0, max_value=0.4),
+)
+def test_search_lengths_match_networkx_on_random_rooms(seed: int, wall_share: float) -> None:
+    """Unsmoothed routes are exact shortest paths: networkx's Dijkstra on the same filtered graph agrees."""
+    import networkx as nx
+
+    rng = np.random.default_rng(seed)
+    walkable = np.zeros((24, 16), bool)
+    walkable[1:-1, 1:-1] = rng.random((22, 14)) >= wall_share
+    layer = Layer(walkable, np.zeros(walkable.shape), 0, NODE_FLOOR)
+    router = Router(grid_graph([layer]))
+    tiny = ActorProfile("narrow", 0.2, 1.0, 0.2, True, 1.0, 1.0)
+    pg = router.profile_graph(tiny)
+    coo = pg.csr.tocoo()
+    reference = nx.Graph()
+    reference.add_weighted_edges_from(zip(coo.row.tolist(), coo.col.tolist(), coo.data.tolist(), strict=True))
+    nodes = np.flatnonzero(pg.node_allowed)
+    if len(nodes) == 0:  # walls everywhere: nothing to route on
+        return
+    for a, b in rng.choice(nodes, size=(4, 2)):
+        xyz = router.graph.node_xyz
+        try:
+            route = router.route(xyz[a], xyz[b], tiny, smooth=False)
+        except NoRoute:
+            assert not (reference.has_node(a) and reference.has_node(b) and nx.has_path(reference, a, b))
+            continue
+        expected = 0.0 if a == b else nx.dijkstra_path_length(reference, int(a), int(b))
+        assert route.length_m == pytest.approx(expected, abs=1e-6)

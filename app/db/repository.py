@@ -106,8 +106,11 @@ def _replace_leaves(connection: Connection, building_id: int, batches: list[list
             f"{partition}_{token}_geom_idx",
             staging,
         )
-        run("CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied", f"{partition}_{token}_geom_gist",
-            staging)
+        run(
+            "CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied",
+            f"{partition}_{token}_geom_gist",
+            staging,
+        )
         # building_id statistics tell the planner the partition is all one building, so it picks the box
         # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
         run("ANALYZE octonav.{} (building_id)", staging)
@@ -228,8 +231,15 @@ def save_building(
         if storeys:
             # every row names every column: a multi-row insert takes its columns from the first row
             defaults = {"ceiling_z": None, "landing": False, "area_m2": None}
-            rows = [{**defaults, **_plain(storey, _STOREY_COLUMNS), "position": position,
-                     "building_id": building_id} for position, storey in enumerate(storeys)]
+            rows = [
+                {
+                    **defaults,
+                    **_plain(storey, _STOREY_COLUMNS),
+                    "position": position,
+                    "building_id": building_id,
+                }
+                for position, storey in enumerate(storeys)
+            ]
             connection.execute(insert(tables.storeys), rows)
         if stairs:
             statement = insert(tables.stairs).values(

@@ -70,3 +70,59 @@ def assign_classes(n: int, *, is_floor: np.ndarray, is_ceiling: np.ndarray, is_w
     for code, name in PRECEDENCE:
         classes[masks[name]] = code
     return classes
+
+
+def slab_structure(ijk: np.ndarray, in_slab: np.ndarray, is_surface: np.ndarray, *, slab_cells: int
+                   ) -> np.ndarray:
+    """Slab leaves that belong to the slab: a floor or ceiling leaf lies in their own column nearby.
+
+    The leaves between a ceiling and the floor above it are slab structure (the edge round a stairwell, the
+    slab's faces), except inside the stairwell hole, where the handrails of the flight and the posts of the
+    balustrade pass through the slab's height with no slab above or below them.
+
+    Parameters
+    ----------
+    ijk : (n, 3) int
+        Deepest-level cells of the full leaves.
+    in_slab : (n,) bool
+        Leaves inside the height of a slab (:func:`app.enrich.storeys.slab_leaves`).
+    is_surface : (n,) bool
+        Floor and ceiling leaves.
+    slab_cells : int
+        Largest slab thickness in leaves: the floor above or the ceiling below lies this close.
+
+    Returns
+    -------
+    (n,) bool
+        The ``in_slab`` leaves with a surface leaf at most ``slab_cells`` rows above or below in their column.
+
+    Raises
+    ------
+    ValueError
+        If the array shapes disagree.
+
+    Examples
+    --------
+    >>> ijk = np.array([[0, 0, 10], [0, 0, 12], [1, 0, 11], [1, 0, 0]])
+    >>> slab_structure(ijk, np.array([True, False, True, False]), np.array([False, True, False, True]),
+    ...                slab_cells=4).tolist()
+    [True, False, False, False]
+    """
+    n = ijk.shape[0]
+    if ijk.shape != (n, 3) or not in_slab.shape == is_surface.shape == (n,):
+        raise ValueError(f"slab_structure needs ijk (n, 3) and (n,) masks; got {ijk.shape}, {in_slab.shape}, "
+                         f"{is_surface.shape}")
+    keep = np.zeros(n, dtype=bool)
+    if not in_slab.any() or not is_surface.any():
+        return keep
+    cells = ijk.astype(np.int64) - [ijk[:, axis].min() for axis in range(3)]
+    rows = int(cells[:, 2].max()) + 2 * slab_cells + 2
+    # one key per leaf, column-major then height: neighbours in a column are neighbours in the sorted keys
+    key = ((cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]) * rows + cells[:, 2] + slab_cells + 1)
+    surface = np.sort(key[is_surface])
+    query = key[in_slab]
+    above = surface[np.minimum(np.searchsorted(surface, query), len(surface) - 1)]
+    below = surface[np.maximum(np.searchsorted(surface, query) - 1, 0)]
+    near = (np.abs(above - query) <= slab_cells) | (np.abs(query - below) <= slab_cells)
+    keep[in_slab] = near
+    return keep

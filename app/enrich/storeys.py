@@ -318,3 +318,37 @@ def _trajectory_votes(
     height_m = trajectory[found, 2] - bin_z[surface[found]]
     ok = (height_m >= cfg.trajectory_height_min_m) & (height_m <= cfg.trajectory_height_max_m)
     return np.bincount(surface[found][ok], minlength=index.nk)
+
+
+def slab_leaves(ijk: np.ndarray, storeys: tuple[Storey, ...], *, frame: OctreeFrame,
+                max_slab_thickness_m: float) -> np.ndarray:
+    """Leaves inside the slab under an upper storey's floor (stairwell edges, slab faces): structure.
+
+    Parameters
+    ----------
+    ijk : (n, 3) int
+        Deepest-level cells of the full leaves.
+    storeys : tuple of Storey
+        As detected; landings and the lowest storey have no slab below them in a scan.
+
+    Returns
+    -------
+    (n,) bool
+        True for leaves whose centre lies between ``max_slab_thickness_m`` and one leaf below the floor of a
+        real storey above the lowest one.
+
+    Examples
+    --------
+    >>> frame = OctreeFrame(origin=np.zeros(3), leaf_size_m=0.1, depth=6)
+    >>> cells = np.array([[0, 0, 5], [0, 0, 28], [0, 0, 26], [0, 0, 30]])
+    >>> s = (Storey(0, 0.5, 2.6, False, 50.0), Storey(1, 3.05, 5.6, False, 50.0))
+    >>> slab_leaves(cells, s, frame=frame, max_slab_thickness_m=0.5).tolist()
+    [False, True, True, False]
+    """
+    z_m = frame.origin[2] + (ijk[:, 2] + 0.5) * frame.leaf_size_m
+    inside = np.zeros(ijk.shape[0], bool)
+    for storey in storeys[1:]:
+        if not storey.landing:
+            inside |= (z_m >= storey.floor_z_m - max_slab_thickness_m) & (
+                z_m < storey.floor_z_m - frame.leaf_size_m)
+    return inside

@@ -129,30 +129,31 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         k_next = int(np.floor((above.floor_z_m - origin_z_m) / leaf_size_m)) if above else k_top + 1
         in_storey = slab_leaves[(slab_k >= k_floor - 1) & (slab_k < k_next)]
         slab = ijk.take(in_storey, axis=0).astype(np.int64) - lo
-        full, reaches = _column_cover(local, slab, shape, k_floor, height_cells, leaf_size_m, cfg)
+        full, reaches, tall = _column_cover(local, slab, shape, k_floor, height_cells, leaf_size_m, cfg)
         walls = [_face_intervals(local[:, a], full if a == 0 else full.T, height_cells, leaf_size_m, cfg)
                  for a in (0, 1)]
         floor_columns = np.zeros(shape, dtype=bool)
         on_floor = slab[:, 2] <= k_floor + 1
         floor_columns[slab[on_floor, 0], slab[on_floor, 1]] = True
-        found[s.number] = (pick, local, height_cells, full, reaches, floor_columns, walls)
+        found[s.number] = (pick, local, height_cells, full, reaches, tall, floor_columns, walls)
     lines, candidates = [], []
     for s in storeys:
         if s.landing:
             lines.append(no_lines)
             candidates.append(no_candidates)
             continue
-        pick, local, height_cells, full, reaches, floor_columns, walls = found[s.number]
+        pick, local, height_cells, full, reaches, tall, floor_columns, walls = found[s.number]
         vertical = orientation[pick] == ORIENT_VERTICAL
         segments = _hough_segments(local[vertical, :2], shape, height_cells, leaf_size_m, cfg)
-        wall_columns = _pillar_columns(full, leaf_size_m, cfg)
+        pillars = _pillar_columns(full, leaf_size_m, cfg)
+        by_axis = np.zeros((2, *shape), dtype=bool)  # columns of walls along x = const, y = const
         marked = np.flatnonzero((leaf_storey == s.number) & available)
         occupied = np.zeros(shape, dtype=bool)
         occupied[ijk[marked, 0] - lo[0], ijk[marked, 1] - lo[1]] = True
         used = np.zeros(len(segments), dtype=bool)
         records = []
         for a in (0, 1):
-            others = [found[t.number][6][a] for t in real if t.number != s.number]
+            others = [found[t.number][7][a] for t in real if t.number != s.number]
             main, furniture = _main_walls(walls[a], others, band_cells, offset_cells)
             for (c_lo, c_hi), is_main, is_furniture in zip(walls[a], main, furniture, strict=True):
                 along, matched = _segment_cover(segments, a, c_lo - band_cells, c_hi + band_cells,
@@ -160,14 +161,20 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
                 verified = bool(along.any()) and not is_furniture
                 if verified:
                     used |= matched
-                    _mark_wall(wall_columns, (full, reaches, occupied, floor_columns), a,
+                    _mark_wall(by_axis[a], (full, reaches, tall, occupied, floor_columns), a,
                                (int(c_lo), int(c_hi) + 1), band_cells, along, opening_cells)
                 centre_m = (lo[a] + (c_lo + c_hi + 1) / 2) * leaf_size_m
                 records.append((a, centre_m, (c_hi - c_lo + 1) * leaf_size_m, is_main, verified))
         # every unclaimed leaf of a wall column is wall, whatever its normal: the leaves on the vertical edges
         # of door jambs and wall corners fit horizontal planes, and so do lintel undersides and the leaves
         # where a wall meets the floor or the ceiling
-        is_wall[marked] = wall_columns[ijk[marked, 0] - lo[0], ijk[marked, 1] - lo[1]]
+        cells = ijk.take(marked, axis=0).astype(np.int64) - lo
+        along_wall = by_axis[:, cells[:, 0], cells[:, 1]]
+        in_wall = pillars[cells[:, 0], cells[:, 1]] | along_wall.any(axis=0)
+        for a in (0, 1):
+            pick_a = np.flatnonzero(along_wall[a])
+            in_wall[pick_a] &= ~_thin_attachments(cells[pick_a], cells[~in_wall], a)
+        is_wall[marked] = in_wall
         lines.append(segments[used] + lo[:2])
         candidates.append(np.array(records, dtype=CANDIDATE_DTYPE))
     return WallResult(is_wall, tuple(lines), tuple(candidates))
@@ -267,7 +274,8 @@ def _segment_cover(segments: np.ndarray, axis: int, first: int, last: int, lengt
 
 
 def _column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_floor: int,
-                  height_cells: int, leaf_size_m: float, cfg: WallConfig) -> tuple[np.ndarray, np.ndarray]:
+                  height_cells: int, leaf_size_m: float, cfg: WallConfig
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Full-height columns of one storey, and columns whose leaves reach the ceiling.
 
     ``local`` (p, 3) are the storey's candidate leaves and ``slab`` (q, 3) its floor and ceiling leaves, in
@@ -284,9 +292,11 @@ def _column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k
         The column has a leaf in the ``ceiling_contact_m`` under the ceiling and, with its neighbours, fills
         half of that band (touches the ceiling). A 2 m locker under a 2.2 m dropped ceiling does not; nor do
         stray leaves just under the ceiling.
+    tall : (shape) bool
+        The leaves cover ``min_height_fraction`` of the clear height, touching the ceiling or not.
     """
     if len(local) == 0:
-        return np.zeros(shape, bool), np.zeros(shape, bool)
+        return np.zeros(shape, bool), np.zeros(shape, bool), np.zeros(shape, bool)
     reach = round(cfg.max_wall_thickness_m / leaf_size_m) // 2 + 2
     is_low = slab[:, 2] <= k_floor + height_cells // 2
     floor = _surface_height(shape, slab[is_low, :2], slab[is_low, 2], False, k_floor, reach)
@@ -308,8 +318,8 @@ def _column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k
     # is also full height)
     self_contact = ndimage.binary_dilation(own > 0, np.ones((3, 3), bool))
     touches = (contact >= CONTACT_FILL * contact_cells) & self_contact
-    full = touches & (covered >= cfg.min_height_fraction * (ceiling - floor - 1))
-    return full, touches & (own > 0)
+    tall = covered >= cfg.min_height_fraction * (ceiling - floor - 1)
+    return touches & tall, touches & (own > 0), tall
 
 
 def _neighbourhood_count(i: np.ndarray, j: np.ndarray, k: np.ndarray, shape: tuple[int, int], k_size: int,
@@ -351,12 +361,12 @@ def _surface_height(shape: tuple[int, int], ij: np.ndarray, k: np.ndarray, lowes
     return np.where(image == sentinel, default, image)
 
 
-def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
                axis: int, core: tuple[int, int], band_cells: int, along: np.ndarray,
                opening_cells: int) -> None:
     """Mark the columns of one verified wall in ``wall_columns`` (in place).
 
-    ``columns`` are the storey's (shape) bool images ``full``, ``reaches`` (see :func:`_column_cover`),
+    ``columns`` are the storey's (shape) bool images ``full``, ``reaches``, ``tall`` (see :func:`_column_cover`),
     ``occupied`` (the column holds a leaf still to classify) and ``floor_columns`` (it holds a floor leaf).
     ``core`` [first, stop) are the rows of the wall's faces and the space between them, ``band_cells`` more
     on either side take noisy faces. A cell along the wall is wall where the band is full height, or where
@@ -365,9 +375,11 @@ def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, np.ndarray, 
     are wall, margin columns only when they reach the ceiling themselves: the side of a cupboard standing
     against the wall does not. A door is a gap with floor between the faces (a cupboard stands on the floor
     and hides it): there and at its jambs every occupied core column is wall, since the lintel underside and
-    the jamb faces are all that lies between the faces of a wall.
+    the jamb faces are all that lies between the faces of a wall. In such a gap, core columns that are tall
+    but stop short of the ceiling are wall too: the wall behind the top of a stair flight is hidden by the
+    flight over its last metre, and a stretch of wall between full-height wall is the same wall.
     """
-    full, reaches, occupied, floor_columns = columns
+    full, reaches, tall, occupied, floor_columns = columns
     first, stop = max(core[0] - band_cells, 0), core[1] + band_cells
     band_full = (full[first:stop] if axis == 0 else full[:, first:stop].T).any(axis=0)
     band_reaches = (reaches[first:stop] if axis == 0 else reaches[:, first:stop].T).any(axis=0)
@@ -380,6 +392,18 @@ def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, np.ndarray, 
     wall_columns[section] |= reaches[section]
     section = (slice(*core), wall) if axis == 0 else (wall, slice(*core))
     wall_columns[section] |= full[section]
+    # the wall's top hidden behind the top of a stair flight: tall core columns along full-height stretches
+    # and in the short gaps between them
+    hidden = (band_full | (after - before - 1 <= opening_cells)) & along
+    section = (slice(*core), hidden) if axis == 0 else (hidden, slice(*core))
+    wall_columns[section] |= tall[section]
+    # a few columns of a face that a sparse scan or an occluding baluster left short, between wall columns
+    core_view = wall_columns[slice(*core)] if axis == 0 else wall_columns[:, slice(*core)].T
+    core_occupied = occupied[slice(*core)] if axis == 0 else occupied[:, slice(*core)].T
+    core_view |= ndimage.binary_closing(core_view, structure=np.ones((1, 5), bool)) & core_occupied & along
+    # and what lies between the two faces where both are wall (noise off a jamb's face, say)
+    between = np.logical_or.accumulate(core_view, axis=0) & np.logical_or.accumulate(core_view[::-1], axis=0)[::-1]
+    core_view |= between & core_occupied
     # not along full-height stretches, where the "two faces" may be a wall and a cupboard front against it
     core_floor = floor_columns[slice(*core)] if axis == 0 else floor_columns[:, slice(*core)].T
     floor_between = core_floor.any(axis=0)
@@ -396,3 +420,63 @@ def _pillar_columns(full: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> np
     limit = cfg.max_pillar_side_m / leaf_size_m + 2
     small = [b is not None and max(b[0].stop - b[0].start, b[1].stop - b[1].start) <= limit for b in boxes]
     return np.array([False, *small], dtype=bool)[labels]
+
+
+def _thin_attachments(wall: np.ndarray, other: np.ndarray, axis: int) -> np.ndarray:
+    """(p,) bool: leaves of wall columns that belong to a thin object fixed to the wall's face.
+
+    ``wall`` (p, 3) are the leaves of the columns of walls across ``axis`` (0: walls x = const), ``other``
+    (q, 3) the storey's leaves outside wall columns, both in non-negative cells. A handrail or a balustrade mounted flush on a wall is about one leaf deep: its room
+    side lies in the next column, where nothing lies behind it (one more leaf into the room), and it runs on
+    along the wall or up to the next post (it has another leaf of its own). Where it crosses the wall's
+    column it hides the wall, so the wall-column leaf beside such a room-side leaf is the object's, not the
+    wall's. A cupboard or a table top touching a wall goes deeper into the room and is not thin; a stray
+    noisy leaf beside a face has no neighbour of its own.
+
+    Examples
+    --------
+    >>> wall = np.array([[0, 0, k] for k in range(6)])
+    >>> rail = np.array([[0, 1, 3], [1, 1, 3], [1, 0, 3]])
+    >>> _thin_attachments(wall, rail, 1).tolist()
+    [False, False, False, True, False, False]
+    """
+    attached = np.zeros(len(wall), dtype=bool)
+    if len(wall) == 0 or len(other) == 0:
+        return attached
+    # padded by one cell on every side so that neighbour keys never wrap
+    size = np.maximum(wall.max(axis=0), other.max(axis=0)) + 3
+    # only columns next to a wall column across ``axis`` can hold an attachment: keep the leaves within two
+    # columns of those, so the key sets stay small
+    wall_image, other_image = np.zeros((2, size[0], size[1]), dtype=bool)
+    wall_image[wall[:, 0] + 1, wall[:, 1] + 1] = True
+    other_image[other[:, 0] + 1, other[:, 1] + 1] = True
+    beside_wall = other_image & (np.roll(wall_image, 1, axis=axis) | np.roll(wall_image, -1, axis=axis))
+    zone = ndimage.binary_dilation(beside_wall, np.ones((5, 5), bool))
+    wall_in, other_in = zone[wall[:, 0] + 1, wall[:, 1] + 1], zone[other[:, 0] + 1, other[:, 1] + 1]
+    near_wall, near_other = wall[wall_in], other[other_in]
+    if len(near_wall) == 0 or len(near_other) == 0:
+        return attached
+
+    def key(c: np.ndarray) -> np.ndarray:
+        return ((c[:, 0] + 1) * size[1] + c[:, 1] + 1) * size[2] + c[:, 2] + 1
+
+    def present(c: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        k = key(c)
+        return keys[np.minimum(np.searchsorted(keys, k), len(keys) - 1)] == k
+
+    # sorted by key, the shifted queries come sorted too, which searchsorted answers much faster
+    other_keys = key(near_other)
+    order_other, order_wall = np.argsort(other_keys), np.argsort(key(near_wall))
+    near_other, other_keys, near_wall = near_other[order_other], other_keys[order_other], near_wall[order_wall]
+    all_keys = np.sort(np.concatenate([other_keys, key(near_wall)]))
+    steps = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    own_neighbours = sum(present(near_other + d, other_keys).astype(np.int8) for d in steps)
+    linked_keys = np.sort(key(near_other[own_neighbours >= 1]))
+    if len(linked_keys) == 0:
+        return attached
+    found = np.zeros(len(near_wall), dtype=bool)
+    for d in steps[2 * axis:2 * axis + 2]:
+        beside = near_wall + d
+        found |= present(beside, linked_keys) & ~present(beside + d, all_keys)
+    attached[np.flatnonzero(wall_in)[order_wall]] = found
+    return attached

@@ -39,9 +39,14 @@ _FACE_OFFSETS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.in
 class StoreyLike(Protocol):
     """What the graph reads of a storey (``app.enrich.storeys.Storey`` satisfies it)."""
 
-    number: int
-    floor_z_m: float
-    landing: bool
+    @property
+    def number(self) -> int: ...
+
+    @property
+    def floor_z_m(self) -> float: ...
+
+    @property
+    def landing(self) -> bool: ...
 
 
 def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
@@ -199,7 +204,9 @@ def build_graph(
         cell_m=leaf,
         body_top_m=cfg.body_top_m,
         join_height_m=cfg.join_height_m,
-        passage_below_m=cfg.clearance_cap_m,
+        # a passage whose middle is clearer than the cap by the tolerance still leaves every block >= cap
+        passage_below_m=cfg.clearance_cap_m + cfg.clearance_tolerance_m,
+        tolerance_m=cfg.clearance_tolerance_m,
     )
     boxes = empty_boxes(octree.empty, frame.depth) if any(x.kind == NODE_FLOOR for x in layers) else None
 
@@ -217,6 +224,7 @@ def build_graph(
                 frame,
                 body_bottom_m=cfg.body_bottom_m,
                 multiple=cfg.cut_multiple,
+                max_multiple=block_cells,
             )
             corner, size = cut_blocks(boxes, k_cut, layer.origin_cell, layer.shape, block_cells)
             nodes = subdivide(corner, size, standable, clearance, layer.headroom_m, middles, cfg)

@@ -125,10 +125,17 @@ def passage_middles(free: np.ndarray, *, max_width_cells: int) -> np.ndarray:
     return middles
 
 
-def narrow_lines(free: np.ndarray, *, cell_m: float, below_m: float) -> np.ndarray:
+def narrow_lines(
+    free: np.ndarray, *, cell_m: float, below_m: float, tolerance_m: float | None = None
+) -> np.ndarray:
     """Middles of passages narrower than ``2 * below_m`` (:func:`passage_middles`) and the clearance ridges
     leading into them from both sides, up to ``below_m`` away: where an actor as wide as the passage must
     walk, so the graph keeps these lines at leaf resolution.
+
+    With ``tolerance_m`` (the clearance spread a node may have), a ridge cell is kept only while it is less
+    than ``tolerance_m`` clearer than the clearest passage middle near it: a node on a clearer ridge cell
+    keeps at least the passage's clearance anyway. Without that, every gap between furniture makes ridges
+    that tripled the floor nodes.
 
     Returns
     -------
@@ -140,7 +147,10 @@ def narrow_lines(free: np.ndarray, *, cell_m: float, below_m: float) -> np.ndarr
         return middles
     centre = clearance_m(free, cell_m=cell_m)
     approach = ridge_cells(centre, tolerance_m=0.2 * cell_m) & (centre < below_m)
-    return middles | (approach & ndimage.maximum_filter(middles, size=2 * reach + 1))
+    near = ndimage.maximum_filter(np.where(middles, centre, 0.0), size=2 * reach + 1)
+    if tolerance_m is not None:
+        approach &= centre < near + tolerance_m
+    return middles | (approach & (near > 0))
 
 
 def _overlap(a: Layer, b: Layer) -> tuple[tuple[slice, slice], tuple[slice, slice]] | None:
@@ -170,6 +180,7 @@ def layer_clearances(
     body_top_m: float,
     join_height_m: float,
     passage_below_m: float,
+    tolerance_m: float | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Clearance raster and passage middles of every layer, with the free cells of the layers it meets.
 
@@ -187,6 +198,8 @@ def layer_clearances(
         See :class:`app.config.GraphConfig`.
     passage_below_m : float
         Passages at least twice this wide are not reported.
+    tolerance_m : float, optional
+        See :func:`narrow_lines`.
 
     Returns
     -------
@@ -211,7 +224,8 @@ def layer_clearances(
         out.append(
             (
                 np.where(standable[a], clearance, 0.0).astype(np.float32),
-                narrow_lines(mask, cell_m=cell_m, below_m=passage_below_m) & standable[a],
+                narrow_lines(mask, cell_m=cell_m, below_m=passage_below_m, tolerance_m=tolerance_m)
+                & standable[a],
             )
         )
     return out

@@ -41,18 +41,43 @@ def empty_boxes(empty: EmptyLeaves, depth: int) -> EmptyBoxes:
     return EmptyBoxes(ijk=ijk, size=size, top=ijk[:, 2] + size.astype(np.int32))
 
 
-def cut_row(floor_z_m: float, frame: OctreeFrame, *, body_bottom_m: float, multiple: int) -> int:
+def cut_row(
+    floor_z_m: float,
+    frame: OctreeFrame,
+    *,
+    body_bottom_m: float,
+    multiple: int,
+    max_multiple: int | None = None,
+) -> int:
     """Deepest-level row of the cut above a floor: the first row starting ``body_bottom_m`` or more above the
-    floor whose index divides by ``multiple``.
+    floor whose index divides by ``multiple``; with ``max_multiple``, the row among the next ``max_multiple``
+    ones whose index divides by the largest power of two up to ``max_multiple``.
+
+    An empty leaf of edge ``s`` cells starts at a row divisible by ``s``, so a cut at a row divisible by 8
+    only (the thesis's rule) never meets a leaf larger than 8 cells: half the floors of a building would get
+    0.4 m nodes at most, however open. The walkability of every node comes from the rasters
+    (:func:`subdivide`), not from the cut height, so the cut may sit a little higher where larger leaves
+    start.
 
     Examples
     --------
     >>> f = OctreeFrame(origin=np.zeros(3), leaf_size_m=0.05, depth=8)
     >>> cut_row(1.0, f, body_bottom_m=0.1, multiple=8)     # row 22 starts at 1.1 m; 24 is the next multiple
     24
+    >>> cut_row(1.0, f, body_bottom_m=0.1, multiple=8, max_multiple=32)   # 32 divides by 32
+    32
     """
     first = math.ceil((floor_z_m + body_bottom_m - frame.origin[2]) / frame.leaf_size_m - 1e-9)
-    return -(-first // multiple) * multiple
+    row = -(-first // multiple) * multiple
+    if max_multiple is None or max_multiple <= multiple:
+        return row
+    step = max_multiple
+    while step > multiple:  # the first row with the largest divisor within reach
+        best = -(-first // step) * step
+        if best < first + max_multiple:
+            return best
+        step //= 2
+    return row
 
 
 def cut_blocks(
@@ -128,6 +153,7 @@ def floor_layer(
         headroom_cap_m=cfg.headroom_cap_m,
         support_window_cells=window + 1 - window % 2,
         support_fraction=cfg.support_fraction,
+        blocked_below_m=cfg.min_headroom_m,
     )
 
 
@@ -165,9 +191,9 @@ def subdivide(
 
     A block is kept when all its cells are standable, its headroom spread is within
     ``headroom_tolerance_m`` and either its clearance is at least ``clearance_cap_m`` everywhere or it
-    spreads by at most ``clearance_tolerance_m`` and it holds no middle cell of a narrow passage: the middle
-    line of a door or a gap stays at leaf resolution, so its full width is open to the widest actor that
-    fits.
+    spreads by at most ``clearance_tolerance_m`` and nowhere drops below the clearance of the passage-line
+    cells it holds: the middle line of a door or a gap keeps its full clearance (at leaf resolution where
+    need be), so its full width is open to the widest actor that fits.
 
     Parameters
     ----------
@@ -191,7 +217,7 @@ def subdivide(
             clearance_m,
             np.where(standable, headroom_m, big),
             headroom_m,
-            passage,
+            np.where(passage, clearance_m, -big),
         )
     }
     top = int(size.max()) if size.size else 1
@@ -206,7 +232,7 @@ def subdivide(
             _block_reduce(c_hi, 2, np.maximum),
             _block_reduce(h_lo, 2, np.minimum),
             _block_reduce(h_hi, 2, np.maximum),
-            _block_reduce(in_passage, 2, np.logical_or),
+            _block_reduce(in_passage, 2, np.maximum),
         )
     kept: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     pending = np.zeros((0, 2), dtype=np.int64)
@@ -216,7 +242,9 @@ def subdivide(
             a[at[:, 0] // block, at[:, 1] // block] for a in layers[block]
         )
         uniform = all_w & (h_hi - h_lo <= cfg.headroom_tolerance_m)
-        uniform &= (c_lo >= cfg.clearance_cap_m) | ((c_hi - c_lo <= cfg.clearance_tolerance_m) & ~in_passage)
+        # a block holding a passage line keeps the line's full clearance or is split
+        spread_ok = (c_hi - c_lo <= cfg.clearance_tolerance_m) & (c_lo >= in_passage - 1e-4)
+        uniform &= (c_lo >= cfg.clearance_cap_m) | spread_ok
         keep = all_w if block == 1 else uniform
         kept.append((at[keep], np.full(int(keep.sum()), block), c_lo[keep], h_lo[keep]))
         half = block // 2

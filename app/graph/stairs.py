@@ -10,6 +10,7 @@ further onto those floors, but not past its sides.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Protocol
 
@@ -27,20 +28,36 @@ ASCENT = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1)}
 class FlightLike(Protocol):
     """What the graph reads of a stair flight (``app.enrich.stairs.StairFlight`` satisfies it)."""
 
-    footprint_m: tuple[float, float, float, float]
-    bottom_z_m: float
-    top_z_m: float
-    bottom_storey: int
-    direction: str
-    riser_m: float
+    @property
+    def footprint_m(self) -> tuple[float, float, float, float]: ...
+
+    @property
+    def bottom_z_m(self) -> float: ...
+
+    @property
+    def top_z_m(self) -> float: ...
+
+    @property
+    def bottom_storey(self) -> int: ...
+
+    @property
+    def direction(self) -> str: ...
+
+    @property
+    def riser_m(self) -> float: ...
 
 
 class LandingLike(Protocol):
     """What the graph reads of a landing (``app.enrich.stairs.StairLanding`` satisfies it)."""
 
-    footprint_m: tuple[float, float, float, float]
-    z_m: float
-    storey: int
+    @property
+    def footprint_m(self) -> tuple[float, float, float, float]: ...
+
+    @property
+    def z_m(self) -> float: ...
+
+    @property
+    def storey(self) -> int: ...
 
 
 def footprint_cells(footprint_m: tuple[float, float, float, float], columns: LeafColumns) -> np.ndarray:
@@ -108,8 +125,14 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
         headroom_cap_m=cfg.headroom_cap_m,
         support_window_cells=_support_window(cfg, leaf),
         support_fraction=cfg.support_fraction,
+        blocked_below_m=cfg.min_headroom_m,
+        known_surface=along_run(~beyond).copy(),
     )
-    return layer, along_run(beyond).copy()
+    # beyond the first and last riser the foot stands on the floor: a cell there that holds the edge of a
+    # riser must not lift the node onto the step it has not reached
+    past_ends = along_run(beyond)
+    surface = np.where(past_ends, layer.ref_z_m, layer.surface_z_m).astype(np.float32)
+    return dataclasses.replace(layer, surface_z_m=surface), past_ends.copy()
 
 
 def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
@@ -124,6 +147,8 @@ def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) 
     own[
         margin - tolerance : shape[0] - margin + tolerance, margin - tolerance : shape[1] - margin + tolerance
     ] = True
+    footprint = np.zeros(shape, dtype=bool)
+    footprint[margin : shape[0] - margin, margin : shape[1] - margin] = True
     layer = measure_layer(
         columns,
         kind=NODE_STAIR,
@@ -137,5 +162,7 @@ def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) 
         headroom_cap_m=cfg.headroom_cap_m,
         support_window_cells=_support_window(cfg, leaf),
         support_fraction=cfg.support_fraction,
+        blocked_below_m=cfg.min_headroom_m,
+        known_surface=footprint,
     )
     return layer, np.ones(shape, dtype=bool)

@@ -99,9 +99,16 @@ class Layer:
         return self.own & self.supported & (self.headroom_m >= min_headroom_m)
 
 
-def tolerate_holes(has_surface: np.ndarray, *, window_cells: int, fraction: float) -> np.ndarray:
+def tolerate_holes(
+    has_surface: np.ndarray, *, window_cells: int, fraction: float, blocked: np.ndarray | None = None
+) -> np.ndarray:
     """Standable support: cells with surface leaves, cells whose ``window_cells`` window holds at least
     ``fraction`` surface columns, and remaining gaps with at least six supported neighbours.
+
+    Columns occupied just above the surface (``blocked``: a wall, a cupboard) say nothing about the scan of
+    the floor, which is hidden under them; they are left out of the share. Without that, the floor of a
+    door opening (scanned sparsely, through the opening only) is not supported near its jambs, because
+    half its window lies under the wall, and a 1.2 m door shrinks to 0.75 m.
 
     Parameters
     ----------
@@ -109,8 +116,11 @@ def tolerate_holes(has_surface: np.ndarray, *, window_cells: int, fraction: floa
     window_cells : int
         Odd window side [cells]; 1 disables the window test.
     fraction : float
-        Required share of surface columns in the window; outside the raster counts as no surface. Above
-        4/9, a cell beside a clean edge (four of nine columns of a 9-cell window) does not grow the edge.
+        Required share of surface columns among the window's columns that are not ``blocked``; outside the
+        raster counts as no surface. Above 4/9, a cell beside a clean edge (four of nine columns of a 9-cell
+        window) does not grow the edge.
+    blocked : (nx, ny) bool, optional
+        Columns occupied just above the surface; none by default.
 
     Returns
     -------
@@ -124,8 +134,12 @@ def tolerate_holes(has_surface: np.ndarray, *, window_cells: int, fraction: floa
     """
     supported = has_surface.copy()
     if window_cells > 1:
-        share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
-        supported |= share >= fraction - 1e-6
+        counted = np.ones(has_surface.shape, bool) if blocked is None else ~blocked | has_surface
+        hits = ndimage.uniform_filter(
+            (has_surface & counted).astype(np.float32), size=window_cells, mode="constant"
+        )
+        total = ndimage.uniform_filter(counted.astype(np.float32), size=window_cells, mode="constant")
+        supported |= hits >= (fraction - 1e-6) * np.maximum(total, 1e-6)
     neighbours = ndimage.uniform_filter(supported.astype(np.float32), size=3, mode="constant") * 9
     return supported | (neighbours >= 6 - 1e-4)
 
@@ -185,6 +199,8 @@ def measure_layer(
     headroom_cap_m: float,
     support_window_cells: int,
     support_fraction: float,
+    blocked_below_m: float = 0.0,
+    known_surface: np.ndarray | None = None,
 ) -> Layer:
     """Surface, support and headroom of every cell of one layer's window.
 
@@ -209,6 +225,12 @@ def measure_layer(
         Occupancy lower than ``body_bottom_m`` above the surface is ignored; headroom is capped [m].
     support_window_cells, support_fraction
         See :func:`tolerate_holes`.
+    blocked_below_m : float
+        Columns with less headroom than this are ``blocked`` for :func:`tolerate_holes` [m].
+    known_surface : (nx, ny) bool, optional
+        Cells known to be walking surface whatever the scan density (a stair footprint measured by the stair
+        stage): supported even where sparse points leave a hole beside a riser, whose window sees the
+        tread below outside the band.
 
     Returns
     -------
@@ -258,8 +280,18 @@ def measure_layer(
 
     has_surface = has_surface.reshape(nx, ny)
     supported = (
-        tolerate_holes(has_surface, window_cells=support_window_cells, fraction=support_fraction) & own
+        tolerate_holes(
+            has_surface,
+            window_cells=support_window_cells,
+            fraction=support_fraction,
+            # beyond its own cells a stair layer's window sees other surfaces (the flight below a landing),
+            # which are not holes in its own scan
+            blocked=(headroom.reshape(nx, ny) < blocked_below_m) | ~own,
+        )
+        & own
     )
+    if known_surface is not None:
+        supported |= known_surface & own
     headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
     return Layer(
         kind=kind,

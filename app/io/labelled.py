@@ -11,6 +11,8 @@ from __future__ import annotations
 import copy
 import os
 import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import laspy
@@ -20,9 +22,7 @@ from laspy.header import Version
 from app.config import IngestConfig
 from app.constants import STOREY_DIMENSION
 from app.errors import InvalidPointCloud
-from app.io.header import validate_header
-from app.io.las import LAZ_BACKENDS
-from app.io.laz_sandbox import run_sandboxed
+from app.io.las import LAZ_BACKENDS, open_point_cloud
 
 #: legacy point format -> LAS 1.4 format with the same dimensions (GPS time, RGB, wave packets)
 FORMAT_14_FOR_LEGACY = {0: 6, 1: 6, 2: 7, 3: 7, 4: 9, 5: 10}
@@ -30,7 +30,14 @@ FORMAT_14_FOR_LEGACY = {0: 6, 1: 6, 2: 7, 3: 7, 4: 9, 5: 10}
 SCAN_ANGLE_STEP_DEG = 0.006
 
 
-def _output_header(source: laspy.LasHeader) -> laspy.LasHeader:
+def output_header(source: laspy.LasHeader) -> laspy.LasHeader:
+    """The labelled file's header for input ``source``: LAS 1.4, formats 0-5 converted, ``storey`` added.
+
+    Raises
+    ------
+    InvalidPointCloud
+        The input already has a ``storey`` dimension that is not int16.
+    """
     header = copy.deepcopy(source)
     point_format = laspy.PointFormat(FORMAT_14_FOR_LEGACY.get(source.point_format.id, source.point_format.id))
     # the extra dimensions of the input are kept as they are (laspy.convert does the same)
@@ -47,50 +54,94 @@ def _output_header(source: laspy.LasHeader) -> laspy.LasHeader:
     return header
 
 
-def write_labelled_points(source: Path, destination: Path, classification: np.ndarray, storey: np.ndarray,
-                          chunk_points: int, compress: bool) -> int:
-    """Copy ``source`` chunk by chunk to ``destination`` with new labels; return points written.
+def to_output_points(chunk: laspy.ScaleAwarePointRecord, header: laspy.LasHeader
+                     ) -> laspy.ScaleAwarePointRecord:
+    """One chunk of input records in the format of ``header`` (from :func:`output_header`), labels unset."""
+    points = laspy.ScaleAwarePointRecord.zeros(len(chunk), header=header)
+    source, output = chunk.array.dtype, points.array.dtype
+    if all(output.fields.get(name) == field for name, field in source.fields.items()):
+        # a 1.4 input record is the leading part of the output record: one byte copy, not laspy's copy per
+        # dimension and bit field (20 times faster)
+        output_bytes = points.array.view(np.uint8).reshape(len(chunk), output.itemsize)
+        output_bytes[:, :source.itemsize] = chunk.array.view(np.uint8).reshape(len(chunk), source.itemsize)
+    else:
+        points.copy_fields_from(chunk)
+    if chunk.point_format.id < 6:
+        points.scan_angle = np.rint(chunk.scan_angle_rank / SCAN_ANGLE_STEP_DEG).astype(np.int16)
+    return points
 
-    Runs in this process for LAS input and in the LAZ sandbox child for LAZ input.
+
+def write_output_points(source_header: laspy.LasHeader, header: laspy.LasHeader,
+                        points: Iterable[laspy.ScaleAwarePointRecord], destination: Path,
+                        classification: np.ndarray, storey: np.ndarray, compress: bool) -> int:
+    """Set the labels of output ``points`` (chunks in order, from :func:`to_output_points`) and write them.
+
+    Returns the points written. Runs in the LAZ sandbox child for LAZ input, which converts its decoded
+    records once and may write them several times.
     """
     written = 0
-    with laspy.open(source, laz_backend=LAZ_BACKENDS) as reader:
-        legacy = reader.header.point_format.id < 6
-        header = _output_header(reader.header)
-        with laspy.open(destination, mode="w", header=header, do_compress=compress,
-                        laz_backend=LAZ_BACKENDS if compress else None) as writer:
-            for chunk in reader.chunk_iterator(chunk_points):
-                end = written + len(chunk)
-                points = laspy.ScaleAwarePointRecord.zeros(len(chunk), header=header)
-                points.copy_fields_from(chunk)
-                if legacy:
-                    points.scan_angle = np.rint(chunk.scan_angle_rank / SCAN_ANGLE_STEP_DEG).astype(np.int16)
-                points.classification = classification[written:end]
-                points[STOREY_DIMENSION] = storey[written:end]
-                writer.write_points(points)
-                written = end
-            if reader.header.evlrs:
-                writer.write_evlrs(reader.header.evlrs)
+    with laspy.open(destination, mode="w", header=header, do_compress=compress,
+                    laz_backend=LAZ_BACKENDS if compress else None) as writer:
+        for chunk in points:
+            end = written + len(chunk)
+            chunk.classification = classification[written:end]
+            chunk[STOREY_DIMENSION] = storey[written:end]
+            writer.write_points(chunk)
+            written = end
+        # after the points: laspy reads the EVLRs of a non-seekable input only once its points are read
+        if source_header.evlrs:
+            writer.write_evlrs(source_header.evlrs)
     return written
 
 
-def _check_labels(classification: np.ndarray, storey: np.ndarray, point_count: int) -> None:
+def write_labelled_points(source: Path, destination: Path, classification: np.ndarray, storey: np.ndarray,
+                          chunk_points: int, compress: bool) -> int:
+    """Copy ``source`` chunk by chunk to ``destination`` with new labels; return points written."""
+    with laspy.open(source, laz_backend=LAZ_BACKENDS) as reader:
+        header = output_header(reader.header)
+        points = (to_output_points(chunk, header) for chunk in reader.chunk_iterator(chunk_points))
+        return write_output_points(reader.header, header, points, destination, classification, storey,
+                                   compress)
+
+
+def check_labels(classification: np.ndarray, storey: np.ndarray, point_count: int) -> None:
+    """Raise ValueError unless the label arrays are uint8 and int16 of shape (point_count,)."""
     for name, array, dtype in (("classification", classification, np.uint8), ("storey", storey, np.int16)):
         if array.shape != (point_count,) or array.dtype != dtype:
             raise ValueError(f"{name} must be {np.dtype(dtype)} of shape ({point_count},), "
                              f"got {array.dtype} of shape {array.shape}")
 
 
+@contextmanager
+def atomic_output(out_path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``out_path``; renamed to it only if the block completes."""
+    handle, temporary_name = tempfile.mkstemp(dir=out_path.parent, prefix=f".{out_path.name}.", suffix=".tmp")
+    os.close(handle)
+    temporary = Path(temporary_name)
+    try:
+        yield temporary
+        # mkstemp creates 0600; a finished output gets the usual permissions (0666 less the umask)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
+        os.replace(temporary, out_path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
 def write_labelled(input_path: str | Path, out_path: str | Path, classification: np.ndarray,
                    storey: np.ndarray, cfg: IngestConfig) -> None:
-    """Write every input point with its label and storey to ``out_path`` (LAZ if it ends in ``.laz``).
+    """Read ``input_path`` and write every point with its label and storey to ``out_path``.
+
+    A pipeline that has already read the input writes through its
+    :meth:`~app.io.las.PointCloudReader.write_labelled` instead, which does not decode the input again.
 
     Parameters
     ----------
     input_path : str or Path
-        The LAS/LAZ file the labels belong to (validated again; LAZ is decoded in the sandbox).
+        The LAS/LAZ file the labels belong to (validated as by :func:`~app.io.las.read_point_cloud`).
     out_path : str or Path
-        Destination; written completely or not at all.
+        Destination, LAZ if it ends in ``.laz``; written completely or not at all.
     classification : ndarray of uint8, shape (n,)
         Class code per input point (:class:`~app.constants.LeafClass`).
     storey : ndarray of int16, shape (n,)
@@ -105,32 +156,5 @@ def write_labelled(input_path: str | Path, out_path: str | Path, classification:
     InvalidPointCloud
         The input cannot be read or decoded.
     """
-    input_path, out_path = Path(input_path), Path(out_path)
-    header = validate_header(input_path, cfg)
-    _check_labels(classification, storey, header.point_count)
-    compress = out_path.suffix.lower() == ".laz"
-    handle, temporary_name = tempfile.mkstemp(dir=out_path.parent, prefix=f".{out_path.name}.", suffix=".tmp")
-    os.close(handle)
-    temporary = Path(temporary_name)
-    try:
-        if header.compressed:
-            with tempfile.TemporaryDirectory(prefix="octonav-labels-") as scratch:
-                labels = Path(scratch) / "labels.npz"
-                np.savez(labels, classification=classification, storey=storey)
-                result = run_sandboxed(input_path, "label", [str(input_path.resolve()), str(temporary),
-                                                             str(labels), str(cfg.chunk_points),
-                                                             str(int(compress))], cfg)
-            written = int(result["points_written"])
-        else:
-            written = write_labelled_points(input_path, temporary, classification, storey, cfg.chunk_points,
-                                            compress)
-        if written != header.point_count:
-            raise InvalidPointCloud(f"{input_path}: read {written} points but the header claims "
-                                    f"{header.point_count}")
-        # mkstemp creates 0600; a finished output gets the usual permissions (0666 less the umask)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, out_path)
-    finally:
-        temporary.unlink(missing_ok=True)
+    with open_point_cloud(input_path, cfg) as source:
+        source.write_labelled(out_path, classification, storey)

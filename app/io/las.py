@@ -3,18 +3,19 @@
 Uncompressed LAS is decoded in this process once :func:`~app.io.header.validate_header` has proven that
 every record lies inside the file. LAZ is decoded in a limited child process (:mod:`app.io.laz_sandbox`)
 that streams float64 coordinates through a pipe straight into this process's array.
+:func:`open_point_cloud` keeps that child (and its decoded point records) until ``labelled.laz`` is written,
+so the file is decoded only once.
 """
 
 from __future__ import annotations
 
 import hashlib
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
 
 import laspy
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from app.config import IngestConfig
 from app.errors import InvalidPointCloud
 from app.io.header import AXES, LasHeaderInfo, check_extent, validate_header
-from app.io.laz_sandbox import decode_xyz_sandboxed
+from app.io.laz_sandbox import LazDecoder
 
 #: lazrs decodes LAZ chunks on all cores when the parallel backend is there, else on one
 LAZ_BACKENDS = tuple(b for b in (laspy.LazBackend.LazrsParallel, laspy.LazBackend.Lazrs) if b.is_available())
@@ -66,42 +67,47 @@ def reading_errors(path: Path) -> Iterator[None]:
         raise InvalidPointCloud(f"{path}: could not be read ({type(error).__name__}: {message})") from error
 
 
-def _xyz_blocks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
-    """Yield (k, 3) float64 blocks of scaled coordinates, at most ``chunk_points`` rows each."""
-    with laspy.open(path, laz_backend=LAZ_BACKENDS) as reader:
-        scales, offsets = reader.header.scales, reader.header.offsets
-        for chunk in reader.chunk_iterator(chunk_points):
-            block = np.empty((len(chunk), 3), dtype=np.float64)
-            # overflow to inf is reported by check_points, with the file name, not as a warning
-            with np.errstate(over="ignore", invalid="ignore"):
-                for axis, name in enumerate(AXES.upper()):
-                    # same arithmetic as laspy's scaled view (X * scale + offset), without temporaries
-                    np.multiply(chunk[name], scales[axis], out=block[:, axis])
-                    block[:, axis] += offsets[axis]
-            yield block
+def _scaled_xyz(chunk: laspy.ScaleAwarePointRecord, scales: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(k, 3) float64 scaled coordinates of one chunk of records."""
+    block = np.empty((len(chunk), 3), dtype=np.float64)
+    # overflow to inf is reported by check_points, with the file name, not as a warning
+    with np.errstate(over="ignore", invalid="ignore"):
+        for axis, name in enumerate(AXES.upper()):
+            # same arithmetic as laspy's scaled view (X * scale + offset), without temporaries
+            np.multiply(chunk[name], scales[axis], out=block[:, axis])
+            block[:, axis] += offsets[axis]
+    return block
 
 
-def decode_xyz_to_stream(source: Path, out: BinaryIO, chunk_points: int) -> int:
-    """Write the scaled coordinates of ``source`` to ``out`` as raw float64 x, y, z; return points written.
+def decode_records(source: Path, chunk_points: int, send_xyz: Callable[[np.ndarray], None], *, keep: bool
+                   ) -> tuple[laspy.LasHeader, list[laspy.ScaleAwarePointRecord]]:
+    """Decode ``source`` chunk by chunk, passing each chunk's (k, 3) float64 coordinates to ``send_xyz``.
 
-    This runs inside the LAZ sandbox child, ``out`` being the pipe the parent reads into its array.
+    This runs inside the LAZ sandbox child, and in this process for uncompressed LAS. Returns laspy's header
+    and, with ``keep``, the raw point records in file order (what
+    :func:`~app.io.labelled.to_output_points` converts), else an empty list.
     """
-    points_written = 0
-    for block in _xyz_blocks(source, chunk_points):
-        out.write(block.data.cast("B"))
-        points_written += len(block)
-    out.flush()
-    return points_written
+    records = []
+    with laspy.open(source, laz_backend=LAZ_BACKENDS) as reader:
+        for chunk in reader.chunk_iterator(chunk_points):
+            send_xyz(_scaled_xyz(chunk, reader.header.scales, reader.header.offsets))
+            if keep:
+                records.append(chunk)
+    return reader.header, records
 
 
 def _decode_in_process(path: Path, header: LasHeaderInfo, chunk_points: int) -> np.ndarray:
     xyz = np.empty((header.point_count, 3), dtype=np.float64)
     points_read = 0
-    with reading_errors(path):
+
+    def store(block: np.ndarray) -> None:
+        nonlocal points_read
         # laspy never yields more than the header's count, so the slices always fit
-        for block in _xyz_blocks(path, chunk_points):
-            xyz[points_read:points_read + len(block)] = block
-            points_read += len(block)
+        xyz[points_read:points_read + len(block)] = block
+        points_read += len(block)
+
+    with reading_errors(path):
+        decode_records(path, chunk_points, store, keep=False)
     return xyz[:points_read]
 
 
@@ -150,14 +156,109 @@ def read_xyz_checked(path: str | Path, cfg: IngestConfig, *, min_z_extent_m: flo
     return _decode_checked(path, header, cfg, min_z_extent_m), header
 
 
-def _decode_checked(path: Path, header: LasHeaderInfo, cfg: IngestConfig,
-                    min_z_extent_m: float) -> np.ndarray:
-    if header.compressed:
-        xyz = decode_xyz_sandboxed(path, header.point_count, cfg)
+def _decode_checked(path: Path, header: LasHeaderInfo, cfg: IngestConfig, min_z_extent_m: float,
+                    decoder: LazDecoder | None = None) -> np.ndarray:
+    if decoder is not None:
+        xyz = decoder.read_xyz(header.point_count)
+    elif header.compressed:
+        with LazDecoder(path, cfg, keep_points=False) as once:
+            xyz = once.read_xyz(header.point_count)
     else:
         xyz = _decode_in_process(path, header, cfg.chunk_points)
     check_points(path, xyz, header, cfg, min_z_extent_m)
     return xyz
+
+
+def _read_validated(path: Path, header: LasHeaderInfo, cfg: IngestConfig,
+                    decoder: LazDecoder | None) -> PointCloud:
+    # hashing overlaps decoding (hashlib and the decoders release the GIL; LAZ decodes in another process)
+    with ThreadPoolExecutor(max_workers=1) as pool, reading_errors(path):
+        digest = pool.submit(file_sha256, path)
+        xyz = _decode_checked(path, header, cfg, cfg.min_z_extent_m, decoder)
+        sha256 = digest.result()
+    return PointCloud(xyz=xyz, header=header, sha256=sha256)
+
+
+class PointCloudReader:
+    """A validated point cloud kept open to be written out again with labels (from :func:`open_point_cloud`).
+
+    Attributes
+    ----------
+    cloud : PointCloud
+        Coordinates, header and hash, validated exactly as by :func:`read_point_cloud`.
+    """
+
+    def __init__(self, path: Path, cloud: PointCloud, cfg: IngestConfig, decoder: LazDecoder | None) -> None:
+        self.path, self.cloud, self._cfg, self._decoder = path, cloud, cfg, decoder
+
+    @property
+    def decoder_pid(self) -> int | None:
+        """Process id of the LAZ sandbox child that holds the decoded points; None for uncompressed LAS."""
+        return self._decoder.pid if self._decoder is not None else None
+
+    def write_labelled(self, out_path: str | Path, classification: np.ndarray, storey: np.ndarray) -> None:
+        """Write every point with its label and storey to ``out_path`` (LAZ if it ends in ``.laz``).
+
+        LAZ input is not decoded again: the sandbox child that decoded it encodes its kept point records,
+        under the same memory and time limits. See :func:`app.io.labelled.write_labelled` for the output.
+
+        Parameters
+        ----------
+        out_path : str or Path
+            Destination; written completely or not at all.
+        classification : ndarray of uint8, shape (n,)
+            Class code per input point (:class:`~app.constants.LeafClass`).
+        storey : ndarray of int16, shape (n,)
+            Storey number per input point, ``NO_STOREY`` (-1) for none.
+
+        Raises
+        ------
+        ValueError
+            The label arrays do not match the input's point count or dtypes.
+        InvalidPointCloud
+            The points cannot be written (the sandbox child failed, or the LAS input changed).
+        """
+        # imported here: the writer module imports this one for its file-to-file wrapper
+        from app.io.labelled import atomic_output, check_labels, write_labelled_points
+
+        out_path = Path(out_path)
+        point_count = self.cloud.header.point_count
+        check_labels(classification, storey, point_count)
+        compress = out_path.suffix.lower() == ".laz"
+        with atomic_output(out_path) as temporary:
+            if self._decoder is not None:
+                written = self._decoder.write_labelled(temporary, classification, storey, compress)
+            else:
+                # the file is read again: validate its header again before laspy sizes anything from it
+                validate_header(self.path, self._cfg)
+                with reading_errors(self.path):
+                    written = write_labelled_points(self.path, temporary, classification, storey,
+                                                    self._cfg.chunk_points, compress)
+            if written != point_count:
+                raise InvalidPointCloud(f"{self.path}: wrote {written} points but the header claims "
+                                        f"{point_count}")
+
+
+@contextmanager
+def open_point_cloud(path: str | Path, cfg: IngestConfig) -> Iterator[PointCloudReader]:
+    """Read and validate a LAS/LAZ file, keeping it open for :meth:`PointCloudReader.write_labelled`.
+
+    LAZ is decoded once, in the sandbox child, which keeps the point records until the context closes
+    (they count against ``cfg.laz_memory_limit_bytes``); the child is ended on exit, also on an exception.
+
+    >>> with open_point_cloud(input_path, cfg) as source:  # doctest: +SKIP
+    ...     classification, storey = label(source.cloud.xyz)
+    ...     source.write_labelled(out_dir / "labelled.laz", classification, storey)
+
+    Raises
+    ------
+    InvalidPointCloud
+        As :func:`read_point_cloud`.
+    """
+    path = Path(path)
+    header = validate_header(path, cfg)  # before hashing: a hostile header is refused without reading it all
+    with LazDecoder(path, cfg, keep_points=True) if header.compressed else nullcontext() as decoder:
+        yield PointCloudReader(path, _read_validated(path, header, cfg, decoder), cfg, decoder)
 
 
 def read_point_cloud(path: str | Path, cfg: IngestConfig) -> PointCloud:
@@ -182,9 +283,4 @@ def read_point_cloud(path: str | Path, cfg: IngestConfig) -> PointCloud:
     """
     path = Path(path)
     header = validate_header(path, cfg)  # before hashing: a hostile header is refused without reading it all
-    # hashing overlaps decoding (hashlib and the decoders release the GIL; LAZ decodes in another process)
-    with ThreadPoolExecutor(max_workers=1) as pool, reading_errors(path):
-        digest = pool.submit(file_sha256, path)
-        xyz = _decode_checked(path, header, cfg, cfg.min_z_extent_m)
-        sha256 = digest.result()
-    return PointCloud(xyz=xyz, header=header, sha256=sha256)
+    return _read_validated(path, header, cfg, None)

@@ -1,13 +1,19 @@
-"""Run LAZ decoding of untrusted files in a child process with an address-space and a wall-clock limit.
+"""Decode untrusted LAZ files in a child process with an address-space and a wall-clock limit.
 
 One corrupted byte in a LAZ chunk table makes lazrs reserve gigabytes; under a memory limit the allocation
 failure aborts the process, which no ``try`` can catch. The child takes that fall: the parent only sees an
 exit status and turns it into :class:`~app.errors.InvalidPointCloud`.
 
-Child protocol: :func:`main` with ``MEMORY_LIMIT_BYTES COMMAND ARGS...``. ``decode`` streams raw float64
-x, y, z triples on stdout, which the parent reads straight into its preallocated array while the child
-decodes the next chunk (no temporary file); ``label`` prints one JSON object. On a Python error the child
-writes one ``Type: message`` line on stderr and exits 1.
+The child decodes the file once and keeps its point records, so writing ``labelled.laz`` later only encodes.
+Protocol (:func:`main` with ``MEMORY_LIMIT_BYTES SOURCE CHUNK_POINTS KEEP``), int64 counts little-endian:
+
+* stdout: frames ``count, count x (x, y, z) float64``, which the parent reads straight into its array while
+  the child decodes the next chunk, then the count ``END_OF_POINTS``;
+* then, per request: stdin carries one JSON line ``{"destination": ..., "compress": ...}``, n classification
+  bytes and n int16 storeys; the child writes the labelled file and answers the points written on stdout;
+* EOF on stdin (the parent closed the reader, or died) ends the child.
+
+On a Python error the child writes one ``Type: message`` line on stderr and exits 1.
 """
 
 from __future__ import annotations
@@ -17,12 +23,15 @@ import json
 import os
 import resource
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, cast
+from typing import NoReturn, cast
 
 import numpy as np
 
@@ -35,6 +44,11 @@ _REASON_CHARS = 200
 # not ``-m app.io.laz_sandbox``: importing the ``app.io`` package already imports this module, and runpy
 # would then execute it a second time
 _CHILD_MAIN = "import sys; from app.io.laz_sandbox import main; sys.exit(main(sys.argv[1:]))"
+_COUNT = struct.Struct("<q")
+END_OF_POINTS = -1
+_XYZ_BYTES = 3 * 8
+#: an idle child exits at once on EOF; this only bounds the wait for one that does not
+_EXIT_WAIT_S = 10.0
 
 
 def _child_env() -> dict[str, str]:
@@ -53,130 +67,203 @@ def _last_line(text: str) -> str:
     return lines[-1][:_REASON_CHARS] if lines else "no message"
 
 
-def _start(command: str, args: list[str], cfg: IngestConfig, stderr) -> subprocess.Popen:
-    argv = [sys.executable, "-c", _CHILD_MAIN, str(cfg.laz_memory_limit_bytes), command, *args]
-    return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=stderr,
-                            env=_child_env())
+def _read_exactly(stream: io.BufferedIOBase, view: memoryview) -> bool:
+    """Fill ``view`` from ``stream``; False if the stream ends first."""
+    filled = 0
+    while filled < len(view) and (n := stream.readinto(view[filled:])):
+        filled += n
+    return filled == len(view)
 
 
-def _raise_for_status(path: Path, returncode: int, stderr: str, timed_out: bool, cfg: IngestConfig) -> None:
-    if timed_out:
-        raise InvalidPointCloud(f"{path}: LAZ point data could not be decoded within ingest.laz_time_limit_s "
-                                f"= {cfg.laz_time_limit_s} s")
-    if returncode < 0:
-        name = signal.Signals(-returncode).name
-        raise InvalidPointCloud(f"{path}: LAZ point data could not be decoded (decoder killed by {name}, "
-                                f"memory limit {cfg.laz_memory_limit_bytes} bytes: {_last_line(stderr)})")
-    if returncode != 0:
-        raise InvalidPointCloud(f"{path}: LAZ point data could not be decoded ({_last_line(stderr)})")
+def _read_count(stream: io.BufferedIOBase) -> int | None:
+    raw = bytearray(_COUNT.size)
+    return _COUNT.unpack(raw)[0] if _read_exactly(stream, memoryview(raw)) else None
 
 
-def decode_xyz_sandboxed(path: Path, point_count: int, cfg: IngestConfig) -> np.ndarray:
-    """Decode the coordinates of a LAZ file in the limited child.
+class LazDecoder:
+    """The limited child holding one decoded LAZ file; a context manager that ends the child on exit.
 
-    Returns
-    -------
-    ndarray of float64, shape (k, 3)
-        The points the child decoded, k <= ``point_count`` (the caller compares k with the header).
-
-    Raises
-    ------
-    InvalidPointCloud
-        "... could not be decoded ..." when the child fails, crashes, is killed, runs out of time or
-        sends more than ``point_count`` points.
+    Every phase (decoding, each write) gets ``cfg.laz_time_limit_s`` of wall-clock time; the idle wait
+    between phases is not limited, so a long pipeline between reading and writing is fine.
     """
-    xyz = np.empty((point_count, 3), dtype=np.float64)
-    buffer = xyz.data.cast("B")
-    received = 0
-    # stderr goes to a file: a pipe nobody reads while stdout streams could fill up and stall the child
-    with tempfile.TemporaryFile() as stderr:
-        child = _start("decode", [str(path.resolve()), str(cfg.chunk_points)], cfg, stderr)
-        expired = threading.Event()
 
+    def __init__(self, path: Path, cfg: IngestConfig, *, keep_points: bool) -> None:
+        self.path, self._cfg = path, cfg
+        # stderr goes to a file: a pipe nobody reads while stdout streams could fill up and stall the child
+        self._stderr = tempfile.TemporaryFile()
+        argv = [sys.executable, "-c", _CHILD_MAIN, str(cfg.laz_memory_limit_bytes), str(path.resolve()),
+                str(cfg.chunk_points), str(int(keep_points))]
+        self._child = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                       stderr=self._stderr, env=_child_env())
+        self._stdout = cast(io.BufferedReader, self._child.stdout)
+        self._expired = threading.Event()
+        self.point_count = 0
+
+    @property
+    def pid(self) -> int:
+        """Process id of the child."""
+        return self._child.pid
+
+    def __enter__(self) -> LazDecoder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc_info: object) -> None:
+        # after an error nothing the child holds is needed: do not wait for it to finish converting
+        self.close(kill=exc_type is not None)
+
+    def close(self, *, kill: bool = False) -> None:
+        """End the child: EOF on its stdin, then a kill if it does not exit promptly (or at once)."""
+        if kill:
+            self._child.kill()
+        try:
+            if self._child.stdin is not None:
+                self._child.stdin.close()
+        except BrokenPipeError:  # the child is already gone
+            pass
+        try:
+            self._child.wait(timeout=_EXIT_WAIT_S)
+        except subprocess.TimeoutExpired:
+            self._child.kill()
+            self._child.wait()
+        finally:
+            self._stdout.close()
+            self._stderr.close()
+
+    @contextmanager
+    def _time_limit(self) -> Iterator[None]:
         def expire() -> None:
-            expired.set()
-            child.kill()
+            self._expired.set()
+            self._child.kill()
 
-        timer = threading.Timer(cfg.laz_time_limit_s, expire)
+        timer = threading.Timer(self._cfg.laz_time_limit_s, expire)
         timer.start()
         try:
-            stream = cast(io.BufferedReader, child.stdout)
-            with stream:
-                while received < len(buffer) and (n := stream.readinto(buffer[received:])):
-                    received += n
-                overflow = received == len(buffer) and bool(stream.read(1))
-            if overflow:
-                child.kill()
-            returncode = child.wait()
+            yield
         finally:
             timer.cancel()
-            child.kill()  # no-op once it has exited; ends it if this thread was interrupted
-            child.wait()
-        stderr.seek(0)
-        message = stderr.read().decode("utf-8", errors="replace")
-    _raise_for_status(path, returncode, message, expired.is_set(), cfg)
-    if overflow or received % (3 * xyz.itemsize):
-        raise InvalidPointCloud(f"{path}: LAZ point data could not be decoded (decoder output does not match "
-                                f"the {point_count} points of the header)")
-    return xyz[: received // (3 * xyz.itemsize)]
+
+    def _fail(self, action: str) -> NoReturn:
+        """Raise for a child whose output ended early: it crashed, failed, was killed or timed out."""
+        returncode = self._child.wait()
+        self._stderr.seek(0)
+        reason = _last_line(self._stderr.read().decode("utf-8", errors="replace"))
+        if self._expired.is_set():
+            raise InvalidPointCloud(f"{self.path}: LAZ point data could not be {action} within "
+                                    f"ingest.laz_time_limit_s = {self._cfg.laz_time_limit_s} s")
+        if returncode < 0:
+            name = signal.Signals(-returncode).name
+            limit = self._cfg.laz_memory_limit_bytes
+            raise InvalidPointCloud(f"{self.path}: LAZ point data could not be {action} (decoder killed by "
+                                    f"{name}, memory limit {limit} bytes: {reason})")
+        raise InvalidPointCloud(f"{self.path}: LAZ point data could not be {action} ({reason})")
+
+    def read_xyz(self, point_count: int) -> np.ndarray:
+        """Receive the decoded coordinates; call once, first.
+
+        Returns
+        -------
+        ndarray of float64, shape (k, 3)
+            The points the child decoded, k <= ``point_count`` (the caller compares k with the header).
+
+        Raises
+        ------
+        InvalidPointCloud
+            "... could not be decoded ..." when the child fails, crashes, is killed, runs out of time or
+            sends more than ``point_count`` points.
+        """
+        xyz = np.empty((point_count, 3), dtype=np.float64)
+        buffer = xyz.data.cast("B")
+        received = 0
+        with self._time_limit():
+            while (count := _read_count(self._stdout)) != END_OF_POINTS:
+                if count is None:
+                    self._fail("decoded")
+                end = received + count * _XYZ_BYTES
+                if count <= 0 or end > len(buffer):
+                    self._child.kill()
+                    raise InvalidPointCloud(f"{self.path}: LAZ point data could not be decoded (decoder "
+                                            f"output does not match the {point_count} points of the header)")
+                if not _read_exactly(self._stdout, buffer[received:end]):
+                    self._fail("decoded")
+                received = end
+        self.point_count = received // _XYZ_BYTES
+        return xyz[: self.point_count]
+
+    def write_labelled(self, destination: Path, classification: np.ndarray, storey: np.ndarray,
+                       compress: bool) -> int:
+        """Have the child write its kept points with these labels to ``destination``; return points written.
+
+        Raises
+        ------
+        InvalidPointCloud
+            "... could not be written ..." when the child fails, crashes, is killed or runs out of time.
+        """
+        stdin = cast(io.BufferedWriter, self._child.stdin)
+        request = json.dumps({"destination": str(destination), "compress": compress}) + "\n"
+        with self._time_limit():
+            try:
+                stdin.write(request.encode())
+                stdin.write(np.ascontiguousarray(classification, dtype=np.uint8).data)
+                stdin.write(np.ascontiguousarray(storey, dtype="<i2").data)
+                stdin.flush()
+            except BrokenPipeError:
+                pass  # the child died; its status tells why
+            written = _read_count(self._stdout)
+            if written is None:
+                self._fail("written")
+        return written
 
 
-def run_sandboxed(path: Path, command: str, args: list[str], cfg: IngestConfig) -> dict[str, Any]:
-    """Run ``command`` (see :func:`_run_command`) in the limited child and return its JSON result.
-
-    Raises
-    ------
-    InvalidPointCloud
-        "... could not be decoded ..." when the child fails, crashes, is killed or runs out of time.
-    """
-    child = _start(command, args, cfg, subprocess.PIPE)
-    try:
-        stdout, stderr = child.communicate(timeout=cfg.laz_time_limit_s)
-        timed_out = False
-    except subprocess.TimeoutExpired:
-        child.kill()
-        stdout, stderr = child.communicate()
-        timed_out = True
-    _raise_for_status(path, child.returncode, stderr.decode("utf-8", errors="replace"), timed_out, cfg)
-    try:
-        return json.loads(stdout.decode().strip().splitlines()[-1])
-    except (ValueError, IndexError):
-        raise InvalidPointCloud(f"{path}: LAZ point data could not be decoded (the decoder gave no "
-                                "result)") from None
+def _receive(stream: io.BufferedIOBase, dtype: str, count: int) -> np.ndarray:
+    array = np.empty(count, dtype=dtype)
+    if not _read_exactly(stream, array.data.cast("B")):
+        raise EOFError("labels cut short")
+    return array
 
 
-def _run_command(command: str, args: list[str]) -> dict[str, Any] | None:
+def _serve(source: Path, chunk_points: int, keep_points: bool) -> None:
     # imported here: the parent side of this module must not depend on the reader and writer modules
-    if command == "decode":
-        from app.io.las import decode_xyz_to_stream
+    from app.io.labelled import output_header, to_output_points, write_output_points
+    from app.io.las import decode_records
 
-        source, chunk_points = args
-        decode_xyz_to_stream(Path(source), sys.stdout.buffer, int(chunk_points))
-        return None
-    if command == "label":
-        from app.io.labelled import write_labelled_points
+    out, requests = sys.stdout.buffer, cast(io.BufferedReader, sys.stdin.buffer)
 
-        source, destination, labels_path, chunk_points, compress = args
-        with np.load(labels_path) as labels:
-            written = write_labelled_points(Path(source), Path(destination), labels["classification"],
-                                            labels["storey"], int(chunk_points), compress == "1")
-        return {"points_written": written}
-    raise ValueError(f"unknown sandbox command {command!r}")
+    def send(xyz: np.ndarray) -> None:
+        out.write(_COUNT.pack(len(xyz)))
+        out.write(xyz.data.cast("B"))
+
+    source_header, records = decode_records(source, chunk_points, send, keep=keep_points)
+    out.write(_COUNT.pack(END_OF_POINTS))
+    out.flush()
+    # converted while the parent runs its stages, so a write only sets labels and encodes; chunk by chunk,
+    # each input chunk is freed as soon as its output chunk exists
+    header = output_header(source_header)
+    for index, chunk in enumerate(records):
+        records[index] = to_output_points(chunk, header)
+    point_count = sum(len(r) for r in records)
+    while line := requests.readline():
+        request = json.loads(line)
+        if not keep_points:
+            raise ValueError("this decoder did not keep the points")
+        classification = _receive(requests, "u1", point_count)
+        storey = _receive(requests, "<i2", point_count)
+        written = write_output_points(source_header, header, records, Path(request["destination"]),
+                                      classification, storey, bool(request["compress"]))
+        out.write(_COUNT.pack(written))
+        out.flush()
 
 
 def main(argv: list[str]) -> int:
-    """Child entry point: apply the memory limit, run the command, report its result."""
-    memory_limit_bytes, command, *args = argv
+    """Child entry point: apply the memory limit, decode, then serve write requests until EOF."""
+    memory_limit_bytes, source, chunk_points, keep_points = argv
     limit = int(memory_limit_bytes)
     _, hard = resource.getrlimit(resource.RLIMIT_AS)
     if hard != resource.RLIM_INFINITY:
         limit = min(limit, hard)
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
-        result = _run_command(command, args)
+        _serve(Path(source), int(chunk_points), keep_points == "1")
     except Exception as error:  # the child reports every failure as one line; the parent classifies it
         print(f"{type(error).__name__}: {error}".replace("\n", " "), file=sys.stderr)
         return 1
-    if result is not None:
-        print(json.dumps(result))
     return 0

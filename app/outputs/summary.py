@@ -35,27 +35,37 @@ def stair_records(enrichment: Enrichment, frame: LocalFrame) -> list[dict[str, A
         ring = frame.to_input(corners)[:, :2]
         dx, dy = _DIRECTIONS[flight.direction]
         azimuth = math.degrees(math.atan2(dy, dx) + frame.rotation_rad) % 360.0
-        records.append({
-            "id": index,
-            "footprint": _round(ring),
-            "bottom_z": round(flight.bottom_z_m + z0, 3),
-            "top_z": round(flight.top_z_m + z0, 3),
-            "bottom_storey": int(flight.bottom_storey),
-            "top_storey": int(flight.top_storey),
-            "direction": flight.direction,
-            "ascent_azimuth_deg": round(azimuth, 2),
-            "riser_m": round(flight.riser_m, 3),
-            "tread_m": round(flight.tread_m, 3),
-            "width_m": round(flight.width_m, 3),
-            "pitch_deg": round(flight.pitch_deg, 2),
-            "leaves": int(flight.n_leaves),
-        })
+        records.append(
+            {
+                "id": index,
+                "footprint": _round(ring),
+                "bottom_z": round(flight.bottom_z_m + z0, 3),
+                "top_z": round(flight.top_z_m + z0, 3),
+                "bottom_storey": int(flight.bottom_storey),
+                "top_storey": int(flight.top_storey),
+                "direction": flight.direction,
+                "ascent_azimuth_deg": round(azimuth, 2),
+                "riser_m": round(flight.riser_m, 3),
+                "tread_m": round(flight.tread_m, 3),
+                "width_m": round(flight.width_m, 3),
+                "pitch_deg": round(flight.pitch_deg, 2),
+                "leaves": int(flight.n_leaves),
+            }
+        )
     return records
 
 
-def build_summary(*, input_path: Path, cloud: PointCloud, trajectory_path: Path | None, frame: LocalFrame,
-                  octree: Octree, enrichment: Enrichment, config: PipelineConfig,
-                  timings_s: dict[str, float]) -> dict[str, Any]:
+def build_summary(
+    *,
+    input_path: Path,
+    cloud: PointCloud,
+    trajectory_path: Path | None,
+    frame: LocalFrame,
+    octree: Octree,
+    enrichment: Enrichment,
+    config: PipelineConfig,
+    timings_s: dict[str, float],
+) -> dict[str, Any]:
     """Assemble the JSON-able summary of one run (see ARCHITECTURE.md "CLI contract")."""
     z0 = float(frame.origin[2])
     header = cloud.header

@@ -1,0 +1,304 @@
+"""Multi-storey routing for an actor profile on a building's navigation graph.
+
+One :class:`NavGraph` serves every profile: :class:`Router` filters it per profile (clearance, headroom,
+stairs, step) into a cached sparse graph, snaps query points to the storey under them, finds the shortest
+path (to the nearest of several targets if asked) with A* in compiled code (:mod:`app.routing.search`),
+removes closed space (boxes or polygons, e.g. a fire zone) and pulls the path taut on the clearance rasters
+so it runs straight where the body fits instead of zig-zagging through node centres. Local frame throughout.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from app.errors import NoRoute, OutsideBuilding
+from app.graph.types import NODE_FLOOR, NODE_STAIR, NavGraph, load_npz
+from app.profiles import ActorProfile
+from app.routing.closures import Closure, closed_mask
+from app.routing.profile_graph import (
+    ProfileGraph,
+    csr_rows,
+    filter_for_profile,
+    symmetric_csr,
+    with_corner_edges,
+)
+from app.routing.search import shortest_path
+from app.routing.smoothing import Sight, drop_collinear, pull_string, tighten
+from app.routing.steps import turn_by_turn
+
+#: a query point may lie this far above the walking surface it is snapped to (a hand on a rail, an eye)
+SNAP_ABOVE_SURFACE_M = 2.5
+#: or this far below it (a floor height read off a drawing)
+SNAP_BELOW_SURFACE_M = 0.3
+#: a point this close to walkable space counts as on it (walls are drawn from scanned faces)
+SNAP_HORIZONTAL_TOLERANCE_M = 0.10
+#: how far along the walkable surface a point may be moved to reach space where the actor fits
+SNAP_SEARCH_M = 1.5
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route for one actor; ``xyz`` (k, 3) float64 local vertices on the walking surface."""
+
+    xyz: np.ndarray
+    vertex_kind: np.ndarray
+    """(k,) int8 NODE_FLOOR / NODE_STAIR of the surface under each vertex."""
+    vertex_storey: np.ndarray
+    """(k,) int16 storey of each vertex (stairs: the lower storey of the flight)."""
+    length_m: float
+    storeys: tuple[int, ...]
+    """Storeys whose floors the route walks on, in order."""
+    uses_stairs: bool
+    min_clearance_m: float
+    walking_time_s: float
+    steps: tuple[str, ...]
+    target_index: int
+    """Which of the requested targets the route reaches (0 for a single target)."""
+
+
+class Router:
+    """Routes on one building's :class:`NavGraph` for any profile; filtered graphs are cached per profile.
+
+    Each profile's graph is filtered once, with its landmark distances, so a query is one A* search in
+    compiled code (:func:`app.routing.search.shortest_path`) plus smoothing on the rasters.
+    """
+
+    def __init__(self, graph: NavGraph) -> None:
+        self.graph = graph
+        self._profiles: dict[ActorProfile, ProfileGraph] = {}
+        self._sight = Sight(graph)
+        self._edges = with_corner_edges(graph)
+        self._tree = cKDTree(graph.node_xyz[:, :2])
+        self._max_half_m = float(graph.node_size_m.max(initial=0.0)) / 2
+
+    @functools.cached_property
+    def _full_csr(self) -> csr_matrix:
+        """Every walkable node and edge, for snapping along the surface (never through walls)."""
+        e = self._edges
+        return symmetric_csr(e.src, e.dst, e.length_m, self.graph.n_nodes)
+
+    def profile_graph(self, profile: ActorProfile) -> ProfileGraph:
+        """The graph filtered for ``profile`` (cached)."""
+        if profile not in self._profiles:
+            self._profiles[profile] = filter_for_profile(self.graph, self._edges, profile)
+        return self._profiles[profile]
+
+    def snap(
+        self, xyz: np.ndarray, profile: ActorProfile, closed: np.ndarray | None = None
+    ) -> tuple[int, bool]:
+        """Nearest node where ``profile`` fits, on the walkable surface under the point ``xyz`` (3,).
+
+        Returns the node index and whether the point itself lies on that node's footprint.
+
+        Raises
+        ------
+        OutsideBuilding
+            No walkable surface lies under the point (outside the building, in a wall or an obstacle).
+        NoRoute
+            The surface under the point has no space for the actor within ``SNAP_SEARCH_M``.
+        """
+        g = self.graph
+        point = np.asarray(xyz, np.float64)
+        near = np.asarray(
+            self._tree.query_ball_point(point[:2], self._max_half_m + SNAP_HORIZONTAL_TOLERANCE_M, p=np.inf),
+            np.int64,
+        )
+        offset = np.abs(g.node_xyz[near, :2] - point[:2]).max(axis=1) - g.node_size_m[near] / 2
+        below = point[2] - g.node_xyz[near, 2]
+        keep = (
+            (offset <= SNAP_HORIZONTAL_TOLERANCE_M)
+            & (below >= -SNAP_BELOW_SURFACE_M)
+            & (below <= SNAP_ABOVE_SURFACE_M)
+        )
+        if not keep.any():
+            lo, hi = g.node_xyz.min(axis=0), g.node_xyz.max(axis=0)
+            inside = bool(
+                np.all(point[:2] >= lo[:2])
+                and np.all(point[:2] <= hi[:2])
+                and lo[2] - SNAP_BELOW_SURFACE_M <= point[2] <= hi[2] + SNAP_ABOVE_SURFACE_M
+            )
+            where = "in a wall or an obstacle" if inside else "outside the building"
+            raise OutsideBuilding(
+                f"point ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) is {where}: "
+                f"no walkable surface under it"
+            )
+        near, offset, below = near[keep], offset[keep], below[keep]
+        # the highest surface below the point is the one it stands on; the closest footprint among those
+        top = np.flatnonzero(below <= below.min() + 0.05)
+        pick = top[np.argmin(offset[top])]
+        node = int(near[pick])
+        usable = self.profile_graph(profile).node_allowed
+        if closed is not None:
+            usable = usable & ~closed
+        if usable[node]:
+            return node, bool(offset[pick] <= 0)
+        distance = dijkstra(self._full_csr, indices=node, limit=SNAP_SEARCH_M)
+        distance[~usable] = np.inf
+        if not np.isfinite(distance).any():
+            raise NoRoute(
+                f"no space for a {profile.name} (width {profile.width_m} m, height "
+                f"{profile.height_m} m) within {SNAP_SEARCH_M} m of ({point[0]:.2f}, {point[1]:.2f},"
+                f" {point[2]:.2f})"
+            )
+        return int(np.argmin(distance)), False
+
+    def route(
+        self,
+        start_xyz: np.ndarray,
+        targets_xyz: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...] = (),
+        *,
+        smooth: bool = True,
+    ) -> Route:
+        """Shortest route from ``start_xyz`` (3,) to the nearest of ``targets_xyz`` ((3,) or (t, 3)).
+
+        ``smooth=False`` keeps every node centre of the graph path (for comparisons).
+
+        Raises
+        ------
+        OutsideBuilding
+            A query point is outside the building or inside a wall.
+        NoRoute
+            No target can be reached by ``profile`` (the message says why).
+        """
+        g, pg = self.graph, self.profile_graph(profile)
+        targets = np.atleast_2d(np.asarray(targets_xyz, np.float64))
+        closed, csr, row = None, pg.csr, pg.row
+        if closures:
+            closed = closed_mask(
+                g.node_xyz,
+                g.node_size_m.astype(np.float64) / 2,
+                closures,
+                radius_m=profile.radius_m,
+                height_m=profile.height_m,
+            )
+            e = pg.edge_index[
+                ~(closed[self._edges.src[pg.edge_index]] | closed[self._edges.dst[pg.edge_index]])
+            ]
+            csr = symmetric_csr(self._edges.src[e], self._edges.dst[e], self._edges.length_m[e], g.n_nodes)
+            row = csr_rows(csr)
+        start, start_on = self.snap(start_xyz, profile, closed)
+        snapped = self._snap_targets(targets, profile, closed)
+        goals = np.array(
+            sorted({n for n, _ in snapped if n >= 0 and pg.component[n] == pg.component[start]}), np.int64
+        )
+        if len(goals) == 0:
+            raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
+        path = shortest_path(csr, row, g.node_xyz, pg.landmarks, start, goals)
+        if path is None:
+            raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
+        if len(path) == 1:  # both points on one node: still a line from one to the other
+            path = path * 2
+        target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])
+        end_on = snapped[target_index][1]
+        return self._finish(
+            path,
+            profile,
+            closures,
+            start_xyz if start_on else None,
+            targets[target_index] if end_on else None,
+            target_index,
+            smooth,
+        )
+
+    def _snap_targets(
+        self, targets: np.ndarray, profile: ActorProfile, closed: np.ndarray | None
+    ) -> list[tuple[int, bool]]:
+        """Snap every target; with several, one without space for the actor is skipped (node -1)."""
+        if len(targets) == 1:
+            return [self.snap(targets[0], profile, closed)]
+        snapped = []
+        for target in targets:
+            try:
+                snapped.append(self.snap(target, profile, closed))
+            except NoRoute:
+                snapped.append((-1, False))
+        if all(n < 0 for n, _ in snapped):
+            raise NoRoute(f"none of the {len(targets)} targets has space for a {profile.name}")
+        return snapped
+
+    def _reason(self, start: int, goal: int, profile: ActorProfile) -> str:
+        g = self.graph
+        if not profile.stairs_allowed and g.node_storey[start] != g.node_storey[goal]:
+            return (
+                f"the target is on storey {g.node_storey[goal]} and a {profile.name} cannot use stairs "
+                f"(no ramp or lift reaches it)"
+            )
+        return (
+            f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
+            f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
+        )
+
+    def _finish(
+        self,
+        path: list[int],
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+        start_xy: np.ndarray | None,
+        end_xy: np.ndarray | None,
+        target_index: int,
+        smooth: bool,
+    ) -> Route:
+        g = self.graph
+        nodes = np.asarray(path, np.int64)
+        xyz = g.node_xyz[nodes].copy()
+        # the route begins and ends at the query points themselves when they stand on usable space
+        if start_xy is not None:
+            xyz[0, :2] = np.asarray(start_xy)[:2]
+        if end_xy is not None:
+            xyz[-1, :2] = np.asarray(end_xy)[:2]
+        layer = g.node_layer[nodes]
+        if smooth:
+            keep = drop_collinear(xyz, layer)
+            # a merged leg runs through the node footprints it replaced: their least clearance bounds it
+            legs = np.minimum.reduceat(g.node_clearance_m[nodes], keep)[:-1]
+            legs = np.minimum(legs, g.node_clearance_m[nodes[keep[1:]]])
+            xyz, nodes, layer = xyz[keep], nodes[keep], layer[keep]
+            keep, segment_clearance = pull_string(self._sight, layer, xyz, legs, profile, closures)
+            xyz, nodes, layer = xyz[keep], nodes[keep], layer[keep]
+            segment_clearance = tighten(self._sight, layer, xyz, segment_clearance, profile, closures)
+        else:
+            clearance = g.node_clearance_m[nodes].astype(float)
+            segment_clearance = list(np.minimum(clearance[:-1], clearance[1:]))
+        kind, storey = g.node_kind[nodes], g.node_storey[nodes]
+        seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        on_stairs = (kind[:-1] == NODE_STAIR) | (kind[1:] == NODE_STAIR)
+        time_s = float(
+            np.sum(np.where(on_stairs, seg / profile.stair_speed_mps, seg / profile.walking_speed_mps))
+        )
+        floor_storeys = storey[kind == NODE_FLOOR]
+        visited = tuple(int(s) for i, s in enumerate(floor_storeys) if i == 0 or s != floor_storeys[i - 1])
+        min_clearance = (
+            float(min(segment_clearance)) if segment_clearance else float(g.node_clearance_m[nodes].min())
+        )
+        return Route(
+            xyz=xyz,
+            vertex_kind=kind,
+            vertex_storey=storey,
+            length_m=float(seg.sum()),
+            storeys=visited,
+            uses_stairs=bool(np.any(kind == NODE_STAIR)),
+            min_clearance_m=min_clearance,
+            walking_time_s=time_s,
+            steps=turn_by_turn(xyz, kind, storey),
+            target_index=target_index,
+        )
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_router(path: str, _mtime_ns: int) -> Router:
+    return Router(load_npz(Path(path)))
+
+
+def load_router(graph_path: Path) -> Router:
+    """The router of ``graph_path`` (``DIR/graph.npz``), cached per process until the file changes."""
+    path = Path(graph_path).resolve()
+    return _cached_router(str(path), path.stat().st_mtime_ns)
