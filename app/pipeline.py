@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from app.enrich import normals as normals_stage
 from app.enrich import obstacles, stairs, storeys, walls
 from app.graph import build_graph, save_npz
 from app.graph.types import NavGraph
-from app.io import labelled, las, trajectory
+from app.io import las, trajectory
 from app.octree import build as octree_build
 from app.octree import neighbours
 from app.octree.types import Octree
@@ -222,87 +223,90 @@ def process(
     ctx = ctx or BuildContext(stage_order=STAGES)
     input_path = Path(input_path)
 
-    # Step 1: read and validate everything before any output exists.
-    with ctx.stage("read"):
-        cloud = las.read_point_cloud(input_path, config.ingest)
-        traj_path = trajectory_path or trajectory.find_trajectory(input_path)
-        traj_xyz = trajectory.read_trajectory(traj_path, config.ingest) if traj_path else None
+    # the LAZ decoder child keeps the decoded points until labelled.laz is written; the stack ends it on any
+    # exit, also on errors
+    with ExitStack() as open_input:
+        # Step 1: read and validate everything before any output exists.
+        with ctx.stage("read"):
+            source = open_input.enter_context(las.open_point_cloud(input_path, config.ingest))
+            cloud = source.cloud
+            traj_path = trajectory_path or trajectory.find_trajectory(input_path)
+            traj_xyz = trajectory.read_trajectory(traj_path, config.ingest) if traj_path else None
 
-    # Step 2: Manhattan alignment into the local frame.
-    with ctx.stage("align"):
-        origin = cloud.xyz.min(axis=0)
-        rotation = align.estimate_rotation(cloud.xyz - origin, config.align) if config.align.enabled else 0.0
-        frame = LocalFrame(origin=origin, rotation_rad=rotation)
-        local = frame.to_local(cloud.xyz)
-        traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
+        # Step 2: Manhattan alignment into the local frame.
+        with ctx.stage("align"):
+            origin = cloud.xyz.min(axis=0)
+            enabled = config.align.enabled
+            rotation = align.estimate_rotation(cloud.xyz - origin, config.align) if enabled else 0.0
+            frame = LocalFrame(origin=origin, rotation_rad=rotation)
+            local = frame.to_local(cloud.xyz)
+            traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
 
-    # Step 3: linear octree of full and empty space.
-    with ctx.stage("octree"):
-        octree = octree_build.build_octree(local, config.octree)
-    del local
+        # Step 3: linear octree of full and empty space.
+        with ctx.stage("octree"):
+            octree = octree_build.build_octree(local, config.octree)
+        del local
 
-    # Steps 4-8: semantic enrichment.
-    enrichment = enrich(octree, traj_local, config, ctx)
+        # Steps 4-8: semantic enrichment.
+        enrichment = enrich(octree, traj_local, config, ctx)
 
-    # Step 9: the navigation graph on walkable space (profiles filter it at query time).
-    with ctx.stage("graph"):
-        graph = build_graph(
-            octree,
-            enrichment.leaf_class,
-            enrichment.storeys.storeys,
-            enrichment.stairs.flights,
-            enrichment.stairs.landings,
-            cfg=config.graph,
-        )
+        # Step 9: the navigation graph on walkable space (profiles filter it at query time).
+        with ctx.stage("graph"):
+            graph = build_graph(
+                octree,
+                enrichment.leaf_class,
+                enrichment.storeys.storeys,
+                enrichment.stairs.flights,
+                enrichment.stairs.landings,
+                cfg=config.graph,
+            )
 
-    # Step 10: outputs, in input coordinates.
-    with ctx.stage("write"):
-        summary = summary_output.build_summary(
-            input_path=input_path,
-            cloud=cloud,
-            trajectory_path=traj_path,
-            frame=frame,
+        # Step 10: outputs, in input coordinates.
+        with ctx.stage("write"):
+            summary = summary_output.build_summary(
+                input_path=input_path,
+                cloud=cloud,
+                trajectory_path=traj_path,
+                frame=frame,
+                octree=octree,
+                enrichment=enrichment,
+                config=config,
+                timings_s=ctx.timings_s,
+            )
+            # the database save runs on the server while this process writes labelled.laz
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                saved = (
+                    pool.submit(
+                        save_to_database,
+                        database_url,
+                        name or input_path.stem,
+                        organisation,
+                        cloud,
+                        frame,
+                        octree,
+                        enrichment,
+                        graph,
+                        summary,
+                    )
+                    if database_url is not None
+                    else None
+                )
+                if out_dir is not None:
+                    out_dir.mkdir(parents=True, exist_ok=True)
+                    classification, storey = per_point_labels(octree.point_leaf, enrichment)
+                    source.write_labelled(out_dir / "labelled.laz", classification, storey)
+                    save_npz(graph, out_dir / GRAPH_FILE)
+                building_id = saved.result() if saved is not None else None
+            if building_id is not None:
+                summary["building_id"] = building_id
+        summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
+        if out_dir is not None:
+            (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        return ProcessResult(
+            summary=summary,
+            building_id=building_id,
             octree=octree,
             enrichment=enrichment,
-            config=config,
-            timings_s=ctx.timings_s,
+            graph=graph,
+            frame=frame,
         )
-        # the database save runs on the server while this process writes labelled.laz
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            saved = (
-                pool.submit(
-                    save_to_database,
-                    database_url,
-                    name or input_path.stem,
-                    organisation,
-                    cloud,
-                    frame,
-                    octree,
-                    enrichment,
-                    graph,
-                    summary,
-                )
-                if database_url is not None
-                else None
-            )
-            if out_dir is not None:
-                out_dir.mkdir(parents=True, exist_ok=True)
-                classification, storey = per_point_labels(octree.point_leaf, enrichment)
-                labelled.write_labelled(
-                    input_path, out_dir / "labelled.laz", classification, storey, config.ingest
-                )
-                save_npz(graph, out_dir / GRAPH_FILE)
-            building_id = saved.result() if saved is not None else None
-        if building_id is not None:
-            summary["building_id"] = building_id
-    summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
-    if out_dir is not None:
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return ProcessResult(
-        summary=summary,
-        building_id=building_id,
-        octree=octree,
-        enrichment=enrichment,
-        graph=graph,
-        frame=frame,
-    )

@@ -391,3 +391,44 @@ def test_search_lengths_match_networkx_on_random_rooms(seed: int, wall_share: fl
             continue
         expected = 0.0 if a == b else nx.dijkstra_path_length(reference, int(a), int(b))
         assert route.length_m == pytest.approx(expected, abs=1e-6)
+
+
+def test_route_starts_at_a_standable_query_point_whose_node_is_too_tight() -> None:
+    # a coarse node's clearance is the least over its footprint: here the start's node is marked too
+    # tight for a person although the raster cell under the point has room, so the search starts from a
+    # neighbour; the route must still begin at the point itself and run straight to the visible goal
+    graph = grid_graph([room((6.0, 4.0))])
+    start, goal = np.array([1.01, 1.02, 0.0]), np.array([5.2, 3.1, 0.0])
+    own = np.flatnonzero(np.abs(graph.node_xyz[:, :2] - start[:2]).max(axis=1) <= CELL_M / 2)
+    clearance = graph.node_clearance_m.copy()
+    clearance[own] = 0.1
+    graph = NavGraph(
+        **{
+            **graph.__dict__,
+            "node_clearance_m": clearance,
+            "edge_clearance_m": np.minimum(clearance[graph.edge_src], clearance[graph.edge_dst]),
+        }
+    )
+    router = Router(graph)
+    node, stands = router.snap(start, PERSON)
+    assert stands and node not in own
+    route = router.route(start, goal, PERSON)
+    assert route.xyz[0, :2].tolist() == start[:2].tolist()
+    assert route.xyz[-1, :2].tolist() == goal[:2].tolist()
+    assert len(route.xyz) == 2
+    assert route.length_m == pytest.approx(np.linalg.norm(goal - start), rel=1e-9)
+
+
+def test_a_point_the_body_does_not_fit_at_moves_only_to_the_nearest_cell_where_it_fits() -> None:
+    layer = room((6.0, 4.0))
+    router = Router(grid_graph([layer]))
+    start, goal = np.array([1.02, 0.12, 0.0]), np.array([5.0, 2.0, 0.0])
+    _, stands = router.snap(start, FIREFIGHTER)
+    assert not stands
+    route = router.route(start, goal, FIREFIGHTER)
+    moved_m = np.linalg.norm(route.xyz[0, :2] - start[:2])
+    # the nearest cell centre with room for the body, by brute force over the raster
+    ix, iy = np.nonzero(router.graph.clearance_rasters[0].clearance_m >= FIREFIGHTER.radius_m - 1e-6)
+    centres = (np.column_stack([ix, iy]) + 0.5) * CELL_M
+    assert moved_m == pytest.approx(np.linalg.norm(centres - start[:2], axis=1).min(), abs=1e-9)
+    assert wall_distance_m(layer, route.xyz[:1, :2])[0] >= FIREFIGHTER.radius_m - CELL_M

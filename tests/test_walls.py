@@ -304,3 +304,49 @@ def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
                           cfg=WallConfig())
     assert (label == 5).sum() > 0 and not result.is_wall[label == 5].any()
     assert result.is_wall[(label == 4) & (ijk[:, 0] >= 82) & (orient == ORIENT_VERTICAL)].mean() > 0.95
+
+
+def test_wall_top_hidden_over_a_short_stretch_is_wall():
+    # behind the top of a stair flight the wall's last 0.4 m under the ceiling is hidden over 0.4 m of its
+    # length: the stretch is tall but misses the ceiling, between full-height wall on both sides
+    cells, orient = shell((0.0, 0.0, 0.05), (8.0, 0.2, 2.75), skip=("-y", "-z", "+z"))
+    hidden = (cells[:, 0] >= 60) & (cells[:, 0] < 68) & (cells[:, 2] * LEAF_M >= 2.35)
+    walls = room_walls()
+    walls[2] = (cells[~hidden], orient[~hidden])
+    result, ijk, orient_out, label = run(walls)
+    stretch = (label == 2) & (ijk[:, 0] >= 60) & (ijk[:, 0] < 68)
+    assert stretch.sum() > 100 and result.is_wall[stretch].all()
+
+
+def test_short_gap_of_sparse_face_columns_is_wall():
+    # three columns of the face hold only a few low leaves (a sparse scan, balusters in front): still wall
+    cells, orient = shell((0.0, 0.0, 0.05), (8.0, 0.2, 2.75), skip=("-y", "-z", "+z"))
+    sparse = (cells[:, 0] >= 70) & (cells[:, 0] < 73) & ((cells[:, 2] % 6 != 0) | (cells[:, 2] > 20))
+    walls = room_walls()
+    walls[2] = (cells[~sparse], orient[~sparse])
+    result, ijk, orient_out, label = run(walls)
+    columns = (label == 2) & (ijk[:, 0] >= 70) & (ijk[:, 0] < 73)
+    assert columns.sum() >= 9 and result.is_wall[columns].all()
+
+
+def test_noise_between_the_faces_of_a_thick_wall_is_wall():
+    # a 0.4 m wall; noise off a face leaves a few leaves inside it at mid height
+    wall = shell((3.0, 1.0, 0.05), (3.4, 5.0, 2.75))
+    inside = np.array([[63, j, k] for j in range(30, 70, 7) for k in (20, 30)], np.int32)
+    result, ijk, orient, label = run([wall, (inside, np.full(len(inside), ORIENT_OTHER, np.int8))])
+    assert (label == 1).sum() == len(inside) and result.is_wall[label == 1].all()
+    assert share_wall(result, label, 0, orient) == 1.0
+
+
+def test_handrail_flush_on_a_wall_is_not_wall():
+    # a 5 cm handrail fixed flush on the wall's face at 0.9 m: it lies in the face's column and one leaf
+    # into the room, and it hides the face behind it
+    rail_k, rail_i = 18, (3, 4)
+    walls = room_walls()
+    cells, orient = walls[0]
+    behind = (cells[:, 2] == rail_k) & (cells[:, 1] >= 20) & (cells[:, 1] < 100) & (cells[:, 0] == rail_i[0])
+    walls[0] = (cells[~behind], orient[~behind])
+    rail = np.array([[i, j, rail_k] for i in rail_i for j in range(20, 100)], np.int32)
+    result, ijk, orient_out, label = run(walls + [(rail, np.full(len(rail), ORIENT_VERTICAL, np.int8))])
+    assert (label == 4).sum() == len(rail) and not result.is_wall[label == 4].any()
+    assert share_wall(result, label, 0, orient_out) == 1.0

@@ -12,7 +12,10 @@ gap (lintels over doors, the wall above a cupboard): cupboards, stairs and table
 (thesis Fig. 3.10). In a door (a gap with floor between the wall's faces) every leaf between the faces is
 wall: lintel underside and jambs. Small free-standing full-height footprints are pillars and count as wall.
 Columns are chosen on the leaves with vertical or unknown normals; once chosen, every unclaimed leaf in them
-is wall, whatever its normal (wall edges, corners and lintel undersides fit horizontal planes).
+is wall, whatever its normal (wall edges, corners and lintel undersides fit horizontal planes), except where a
+thin object such as a handrail fixed flush on the wall crosses the wall's column. Between full-height
+stretches, a short stretch that is tall but misses the ceiling (the top hidden behind a stair flight) and a
+few sparse columns of a face are wall too, and so is what lies between the faces.
 """
 
 from __future__ import annotations
@@ -48,10 +51,18 @@ CONTACT_FILL = 0.5  # sparse scans leave a third of 5 cm cells empty, so half th
 class StoreyLike(Protocol):
     """What the wall stage reads of a storey (``app.enrich.storeys.Storey`` satisfies it)."""
 
-    number: int
-    floor_z_m: float
-    ceiling_z_m: float
-    landing: bool
+    @property
+    def number(self) -> int: ...
+
+    @property
+    def floor_z_m(self) -> float: ...
+
+    @property
+    def ceiling_z_m(self) -> float: ...
+
+    @property
+    def landing(self) -> bool: ...
+
 
 
 @dataclass(frozen=True)
@@ -366,7 +377,8 @@ def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
                opening_cells: int) -> None:
     """Mark the columns of one verified wall in ``wall_columns`` (in place).
 
-    ``columns`` are the storey's (shape) bool images ``full``, ``reaches``, ``tall`` (see :func:`_column_cover`),
+    ``columns`` are the storey's (shape) bool images ``full``, ``reaches``, ``tall`` (see
+    :func:`_column_cover`),
     ``occupied`` (the column holds a leaf still to classify) and ``floor_columns`` (it holds a floor leaf).
     ``core`` [first, stop) are the rows of the wall's faces and the space between them, ``band_cells`` more
     on either side take noisy faces. A cell along the wall is wall where the band is full height, or where
@@ -392,18 +404,20 @@ def _mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
     wall_columns[section] |= reaches[section]
     section = (slice(*core), wall) if axis == 0 else (wall, slice(*core))
     wall_columns[section] |= full[section]
-    # the wall's top hidden behind the top of a stair flight: tall core columns along full-height stretches
-    # and in the short gaps between them
-    hidden = (band_full | (after - before - 1 <= opening_cells)) & along
+    # the wall's top hidden behind the top of a stair flight: tall core columns in a short gap between
+    # full-height stretches (not along them, where a tall locker's side may pair with the wall's face)
+    hidden = ~band_full & (after - before - 1 <= opening_cells) & along
     section = (slice(*core), hidden) if axis == 0 else (hidden, slice(*core))
     wall_columns[section] |= tall[section]
     # a few columns of a face that a sparse scan or an occluding baluster left short, between wall columns
     core_view = wall_columns[slice(*core)] if axis == 0 else wall_columns[:, slice(*core)].T
     core_occupied = occupied[slice(*core)] if axis == 0 else occupied[:, slice(*core)].T
     core_view |= ndimage.binary_closing(core_view, structure=np.ones((1, 5), bool)) & core_occupied & along
-    # and what lies between the two faces where both are wall (noise off a jamb's face, say)
-    between = np.logical_or.accumulate(core_view, axis=0) & np.logical_or.accumulate(core_view[::-1], axis=0)[::-1]
-    core_view |= between & core_occupied
+    # and what lies between the two faces along full-height stretches (noise off a jamb's face, say), not in
+    # a door, where a doorstop stands between the jambs
+    below = np.logical_or.accumulate(core_view, axis=0)
+    between = below & np.logical_or.accumulate(core_view[::-1], axis=0)[::-1]
+    core_view |= between & core_occupied & band_full
     # not along full-height stretches, where the "two faces" may be a wall and a cupboard front against it
     core_floor = floor_columns[slice(*core)] if axis == 0 else floor_columns[:, slice(*core)].T
     floor_between = core_floor.any(axis=0)
@@ -426,9 +440,10 @@ def _thin_attachments(wall: np.ndarray, other: np.ndarray, axis: int) -> np.ndar
     """(p,) bool: leaves of wall columns that belong to a thin object fixed to the wall's face.
 
     ``wall`` (p, 3) are the leaves of the columns of walls across ``axis`` (0: walls x = const), ``other``
-    (q, 3) the storey's leaves outside wall columns, both in non-negative cells. A handrail or a balustrade mounted flush on a wall is about one leaf deep: its room
-    side lies in the next column, where nothing lies behind it (one more leaf into the room), and it runs on
-    along the wall or up to the next post (it has another leaf of its own). Where it crosses the wall's
+    (q, 3) the storey's leaves outside wall columns, both in non-negative cells. A handrail or a balustrade
+    mounted flush on a wall is about one leaf deep: its room side lies in the next column, where nothing lies
+    behind it (one more leaf into the room), and it runs on along the wall or up to the next post (it has
+    another leaf of its own). Where it crosses the wall's
     column it hides the wall, so the wall-column leaf beside such a room-side leaf is the object's, not the
     wall's. A cupboard or a table top touching a wall goes deeper into the room and is not thin; a stray
     noisy leaf beside a face has no neighbour of its own.
@@ -467,7 +482,8 @@ def _thin_attachments(wall: np.ndarray, other: np.ndarray, axis: int) -> np.ndar
     # sorted by key, the shifted queries come sorted too, which searchsorted answers much faster
     other_keys = key(near_other)
     order_other, order_wall = np.argsort(other_keys), np.argsort(key(near_wall))
-    near_other, other_keys, near_wall = near_other[order_other], other_keys[order_other], near_wall[order_wall]
+    near_other, other_keys = near_other[order_other], other_keys[order_other]
+    near_wall = near_wall[order_wall]
     all_keys = np.sort(np.concatenate([other_keys, key(near_wall)]))
     steps = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
     own_neighbours = sum(present(near_other + d, other_keys).astype(np.int8) for d in steps)

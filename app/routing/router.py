@@ -10,6 +10,7 @@ so it runs straight where the body fits instead of zig-zagging through node cent
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +42,8 @@ SNAP_BELOW_SURFACE_M = 0.3
 SNAP_HORIZONTAL_TOLERANCE_M = 0.10
 #: how far along the walkable surface a point may be moved to reach space where the actor fits
 SNAP_SEARCH_M = 1.5
+#: cells nearest a point where the body does not fit that are tried as the route's end
+NEAREST_FIT_TRIES = 8
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,10 @@ class Router:
     ) -> tuple[int, bool]:
         """Nearest node where ``profile`` fits, on the walkable surface under the point ``xyz`` (3,).
 
-        Returns the node index and whether the point itself lies on that node's footprint.
+        Returns the node index and whether the actor can stand at the point itself: its cell on the
+        clearance raster of that node's layer is walkable with clearance >= width / 2 and headroom >=
+        height. A node's clearance is the least over its footprint, so a point may stand where its own node
+        is too tight; the route then still begins at the point and searches from the nearest usable node.
 
         Raises
         ------
@@ -137,8 +143,10 @@ class Router:
         usable = self.profile_graph(profile).node_allowed
         if closed is not None:
             usable = usable & ~closed
+        layer = int(g.node_layer[node])
+        stands = self._sight.fits_at(layer, point, profile)
         if usable[node]:
-            return node, bool(offset[pick] <= 0)
+            return node, stands
         distance = dijkstra(self._full_csr, indices=node, limit=SNAP_SEARCH_M)
         distance[~usable] = np.inf
         if not np.isfinite(distance).any():
@@ -147,7 +155,8 @@ class Router:
                 f"{profile.height_m} m) within {SNAP_SEARCH_M} m of ({point[0]:.2f}, {point[1]:.2f},"
                 f" {point[2]:.2f})"
             )
-        return int(np.argmin(distance)), False
+        moved = int(np.argmin(distance))
+        return moved, stands and int(g.node_layer[moved]) == layer
 
     def route(
         self,
@@ -195,16 +204,14 @@ class Router:
         path = shortest_path(csr, row, g.node_xyz, pg.landmarks, start, goals)
         if path is None:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
-        if len(path) == 1:  # both points on one node: still a line from one to the other
-            path = path * 2
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])
         end_on = snapped[target_index][1]
         return self._finish(
             path,
             profile,
             closures,
-            start_xyz if start_on else None,
-            targets[target_index] if end_on else None,
+            (start_xyz, start_on),
+            (targets[target_index], end_on),
             target_index,
             smooth,
         )
@@ -237,24 +244,62 @@ class Router:
             f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
         )
 
+    def _with_query_points(
+        self,
+        nodes: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+        start: tuple[np.ndarray, bool],
+        end: tuple[np.ndarray, bool],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Node centres of the path with the query points (or the nearest cells where the body fits to
+        points it does not fit at) added as its ends.
+
+        ``start`` and ``end`` are a query point (3,) and whether the actor stands at it. An end point joins
+        the path when the body fits in a straight line from it to the end node's centre (no wall, step or
+        closure between), so string pulling then starts from the point itself. A point the body does not
+        fit at moves to the nearest such cell no farther than the node centre.
+        Returns the (k,) node of each vertex (an end point takes its end node's) and the (k, 3) vertices.
+        """
+        g, sight = self.graph, self._sight
+        xyz = g.node_xyz[nodes].copy()
+        for index, (point, stands) in ((0, start), (-1, end)):
+            node, layer = int(nodes[index]), int(g.node_layer[nodes[index]])
+            reach_m = math.dist(np.asarray(point)[:2], xyz[index, :2])
+            candidates = (
+                np.asarray(point)[None, :2]
+                if stands
+                else sight.nearest_fits(layer, point, profile, reach_m)[:NEAREST_FIT_TRIES]
+            )
+            at = next(
+                (
+                    c
+                    for c in (sight.on_surface(layer, xy, xyz[index, 2]) for xy in candidates)
+                    if math.dist(c[:2], xyz[index, :2]) > 1e-9
+                    and sight.line_of_sight(layer, c, xyz[index], profile, closures) is not None
+                ),
+                None,
+            )
+            if at is None:  # the node centre is as near as the body can get
+                continue
+            where = 0 if index == 0 else len(nodes)
+            nodes, xyz = np.insert(nodes, where, node), np.insert(xyz, where, at, axis=0)
+        if len(nodes) == 1:  # both ends on one node centre: still a line from one to the other
+            nodes, xyz = np.repeat(nodes, 2), np.repeat(xyz, 2, axis=0)
+        return nodes, xyz
+
     def _finish(
         self,
         path: list[int],
         profile: ActorProfile,
         closures: tuple[Closure, ...],
-        start_xy: np.ndarray | None,
-        end_xy: np.ndarray | None,
+        start: tuple[np.ndarray, bool],
+        end: tuple[np.ndarray, bool],
         target_index: int,
         smooth: bool,
     ) -> Route:
         g = self.graph
-        nodes = np.asarray(path, np.int64)
-        xyz = g.node_xyz[nodes].copy()
-        # the route begins and ends at the query points themselves when they stand on usable space
-        if start_xy is not None:
-            xyz[0, :2] = np.asarray(start_xy)[:2]
-        if end_xy is not None:
-            xyz[-1, :2] = np.asarray(end_xy)[:2]
+        nodes, xyz = self._with_query_points(np.asarray(path, np.int64), profile, closures, start, end)
         layer = g.node_layer[nodes]
         if smooth:
             keep = drop_collinear(xyz, layer)

@@ -39,6 +39,29 @@ class Sight:
             )
         return self._fit_cache[key]
 
+    def fits_at(self, raster_id: int, xy: np.ndarray, profile: ActorProfile) -> bool:
+        """Whether ``profile`` fits on the layer's raster cell under ``xy`` (2,): walkable, clearance at
+        least width / 2, headroom at least the height. False off the raster."""
+        raster = self.graph.clearance_rasters[raster_id]
+        i, j = np.floor((np.asarray(xy)[:2] - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        inside = 0 <= i < raster.shape[0] and 0 <= j < raster.shape[1]
+        return bool(inside and self.fits(raster_id, profile)[i, j])
+
+    def nearest_fits(
+        self, raster_id: int, xy: np.ndarray, profile: ActorProfile, within_m: float
+    ) -> np.ndarray:
+        """(m, 2) centres of the layer's cells where ``profile`` fits within ``within_m`` of ``xy`` (2,),
+        nearest first (a point the body does not fit at moves no farther than it must)."""
+        raster = self.graph.clearance_rasters[raster_id]
+        lo = np.floor((np.asarray(xy)[:2] - within_m - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        hi = np.ceil((np.asarray(xy)[:2] + within_m - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        lo, hi = np.maximum(lo, 0), np.minimum(hi, raster.shape)
+        ix, iy = np.nonzero(self.fits(raster_id, profile)[lo[0] : hi[0], lo[1] : hi[1]])
+        centres = raster.origin_xy_m + (np.column_stack([ix + lo[0], iy + lo[1]]) + 0.5) * raster.cell_m
+        distance = np.linalg.norm(centres - np.asarray(xy)[:2], axis=1)
+        order = np.argsort(distance, kind="stable")
+        return centres[order[distance[order] <= within_m]]
+
     def on_surface(self, raster_id: int, xy: np.ndarray, fallback_z: float) -> np.ndarray:
         """(3,) point at ``xy`` on the layer's walking surface (``fallback_z`` off the raster)."""
         raster = self.graph.clearance_rasters[raster_id]
