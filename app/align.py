@@ -64,6 +64,9 @@ def estimate_rotation(xyz: np.ndarray, cfg: AlignConfig) -> float:
     x, y, z = np.array(xyz[::stride].T, dtype=np.float64, order="C")
     if x.shape[0] < _MIN_VOXEL_POINTS:
         return 0.0
+    # the angle does not depend on where the cloud sits: work near the origin (georeferenced input is large)
+    x -= x.min()
+    y -= y.min()
     # A plane clipped by an oblique voxel is pulled towards the voxel axes; the second pass measures the
     # small residual in a frame already aligned to the first estimate, where that pull vanishes.
     first_deg = _wall_azimuth_deg(x, y, z, cfg)

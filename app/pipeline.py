@@ -237,7 +237,7 @@ def process(
         with ctx.stage("align"):
             origin = cloud.xyz.min(axis=0)
             enabled = config.align.enabled
-            rotation = align.estimate_rotation(cloud.xyz - origin, config.align) if enabled else 0.0
+            rotation = align.estimate_rotation(cloud.xyz, config.align) if enabled else 0.0
             frame = LocalFrame(origin=origin, rotation_rad=rotation)
             local = frame.to_local(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None

@@ -35,6 +35,7 @@ from app.octree.morton import sort_codes  # noqa: E402
 from app.octree.neighbours import concatenated_leaves, face_neighbours, full_face_neighbours  # noqa: E402
 from app.octree.types import Octree  # noqa: E402
 from app.synth import generate, large_spec  # noqa: E402
+from app.timing import BuildContext  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "octree.json"
 TARGET_BUILD_POINTS_PER_S = 2_000_000
@@ -73,7 +74,7 @@ def timed(timings: dict[str, dict[str, float]], name: str, func: Callable[[], T]
     return result
 
 
-def copy_leaves(octree: Octree, n_points: int) -> float | str:
+def copy_leaves(octree: Octree, n_points: int) -> dict[str, float] | str:
     """Seconds to store the building's leaves with the repository's COPY, or why it was skipped.
 
     The benchmark building is removed again afterwards (its leaves cascade), so the database is left as found.
@@ -91,6 +92,7 @@ def copy_leaves(octree: Octree, n_points: int) -> float | str:
         upgrade_head(url)
     except (ImportError, OctonavError) as error:
         return f"skipped: {type(error).__name__}: {error}"
+    ctx = BuildContext()
     start = time.perf_counter()
     building_id = save_building(
         url,
@@ -101,11 +103,16 @@ def copy_leaves(octree: Octree, n_points: int) -> float | str:
         origin_xyz=(0.0, 0.0, 0.0),
         rotation_deg=0.0,
         octree=octree,
+        ctx=ctx,
     )
     seconds = time.perf_counter() - start
     with transaction(url) as connection:
         connection.execute(delete(tables.buildings).where(tables.buildings.c.id == building_id))
-    return seconds
+    return {
+        "save_s": seconds,
+        "copy_s": ctx.timings_s["db: COPY leaves"],
+        "index_s": ctx.timings_s["db: index leaves"],
+    }
 
 
 def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
@@ -170,8 +177,10 @@ def run(n_points: int, seed: int, with_copy: bool) -> dict[str, Any]:
     }
     for key in ("build_read_to_leaves", "floor_read_keys_sort", "build_laz_to_leaves"):
         result[key].update({f"points_per_{kind}": n / result[key][kind] for kind in ("wall_s", "cpu_s")})
-    if isinstance(copy, float):
-        result.update(copy_s=copy, copy_rows_per_s=n_leaves / copy)
+    if isinstance(copy, dict):
+        result.update(
+            copy, copy_rows_per_s=n_leaves / copy["copy_s"], save_rows_per_s=n_leaves / copy["save_s"]
+        )
     else:
         result["copy"] = copy
     return result
@@ -208,8 +217,12 @@ def report(result: dict[str, Any]) -> bool:
         met.append(result["copy_rows_per_s"] >= TARGET_COPY_ROWS_PER_S)
         verdict = "ok" if met[-1] else "BELOW TARGET"
         print(
-            f"{'COPY leaves (save_building)':34s} {result['copy_s']:8.3f} {'':8s}  "
+            f"{'COPY leaves (binary COPY)':34s} {result['copy_s']:8.3f} {'':8s}  "
             f"{result['copy_rows_per_s'] / 1e3:7.0f} k rows/s  target >= 300: {verdict}"
+        )
+        print(
+            f"{'save_building (COPY + indexes)':34s} {result['save_s']:8.3f} {'':8s}  "
+            f"{result['save_rows_per_s'] / 1e3:7.0f} k rows/s  (index builds {result['index_s']:.2f} s)"
         )
     else:
         print(f"COPY leaves: {result['copy']}")

@@ -161,7 +161,13 @@ def summary(values: list[float]) -> dict[str, float]:
     }
 
 
-def main() -> None:
+#: targets of the routing issue
+TARGET_P95_MS = 20.0
+TARGET_NODE_REDUCTION = 5.0
+TARGET_LENGTH_RATIO = 1.05
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--pairs", type=int, default=300)
     parser.add_argument("--ratio-sources", type=int, default=6)
@@ -216,7 +222,19 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "routing.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))
+    cut = report["latency"]["octree_cut"]
+    checks = {
+        f"route query p95 {cut['p95_ms']} ms <= {TARGET_P95_MS:g} ms": cut["p95_ms"] <= TARGET_P95_MS,
+        f"floor nodes {report['nodes']['floor_reduction']}x fewer than the uniform grid >= "
+        f"{TARGET_NODE_REDUCTION:g}x": report["nodes"]["floor_reduction"] >= TARGET_NODE_REDUCTION,
+        f"length ratio max {report['length_ratio_vs_reference']['octree_cut']['p100']} <= "
+        f"{TARGET_LENGTH_RATIO:g}": report["length_ratio_vs_reference"]["octree_cut"]["p100"]
+        <= TARGET_LENGTH_RATIO,
+    }
+    for text, met in checks.items():
+        print(f"{text}: {'met' if met else 'MISSED'}")
+    return 0 if all(checks.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -71,7 +71,10 @@ def print_table(rows: list[dict], console: Console) -> None:
             f"{r['rotation_deg']:.0f}",
             "y" if r["trajectory"] else "n",
             f"{r['storeys']['found']}/{r['storeys']['true']} (+{r['storeys']['false']})",
-            *(f"{c[k]['f1']:.3f}" for k in ("floor", "ceiling", "wall", "stair", "obstacle")),
+            *(
+                f"{c[k]['f1']:.3f}" if c[k]["support"] else "-"
+                for k in ("floor", "ceiling", "wall", "stair", "obstacle")
+            ),
             f"{r['flights']['detected']}/{r['flights']['true']}",
             f"{r['rotation_error_deg']:.2f}",
             f"{r['points']:,}",

@@ -70,11 +70,12 @@ def test_face_neighbours_of_a_subset_of_leaves(seed):
 
 
 @settings(max_examples=20, deadline=None)
-@given(st.integers(0, 100_000), st.integers(1, 200))
-def test_full_face_neighbours_equal_brute_force(seed, n_points):
+@given(st.integers(0, 100_000), st.integers(1, 200), st.sampled_from([0, 10**9]))
+def test_full_face_neighbours_equal_brute_force(seed, n_points, dense_max_cells):
+    """Both lookups (sorted-code search and dense grid) against pairwise face contact."""
     octree = random_octree(seed, n_points, 1)
     codes = octree.full.codes
-    neighbours = full_face_neighbours(codes)
+    neighbours = full_face_neighbours(codes, dense_max_cells=dense_max_cells)
     expected = np.full((codes.size, 6), -1)
     for src, dst, direction in brute_force_contacts(codes, np.full(codes.size, octree.frame.depth),
                                                     octree.frame.depth):

@@ -22,6 +22,7 @@ from app.db.graph_repository import copy_graph
 from app.errors import NotFound
 from app.graph.types import NavGraph
 from app.octree.types import Octree
+from app.timing import BuildContext
 
 _STOREY_COLUMNS = ("number", "floor_z", "ceiling_z", "landing", "area_m2")
 _STAIR_COLUMNS = (
@@ -62,7 +63,9 @@ def _expect_shape(name: str, array: np.ndarray | None, shape: tuple[int, ...]) -
         raise ValueError(f"{name} must have shape {shape} (one row per full leaf), got {np.shape(array)}")
 
 
-def _replace_leaves(connection: Connection, building_id: int, batches: list[list[CopyColumn]]) -> None:
+def _replace_leaves(
+    connection: Connection, building_id: int, batches: list[list[CopyColumn]], ctx: BuildContext
+) -> None:
     """Swap in a freshly loaded and indexed partition ``octonav.leaves_<building_id>``.
 
     The new partition is a plain table created in this transaction: COPY into it writes no WAL (with
@@ -93,34 +96,36 @@ def _replace_leaves(connection: Connection, building_id: int, batches: list[list
                 sql.Literal(building_id),
             )
         )
-        copy_binary(cursor, staging, batches)
-        cursor.execute("SET LOCAL maintenance_work_mem = '256MB'")
-        run(
-            "ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY (building_id, level, code)",
-            staging,
-            f"{partition}_{token}_pkey",
-        )
-        run(
-            "CREATE INDEX {} ON octonav.{} USING brin (geom brin_geometry_inclusion_ops_3d) "
-            "WITH (pages_per_range = 32)",
-            f"{partition}_{token}_geom_idx",
-            staging,
-        )
-        run(
-            "CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied",
-            f"{partition}_{token}_geom_gist",
-            staging,
-        )
-        # building_id statistics tell the planner the partition is all one building, so it picks the box
-        # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
-        run("ANALYZE octonav.{} (building_id)", staging)
-        run("DROP TABLE IF EXISTS octonav.{}", partition)
-        run("ALTER TABLE octonav.{} RENAME TO {}", staging, partition)
-        cursor.execute(
-            sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
-                sql.Identifier(partition), sql.Literal(building_id)
+        with ctx.stage("db: COPY leaves"):
+            copy_binary(cursor, staging, batches)
+        with ctx.stage("db: index leaves"):
+            cursor.execute("SET LOCAL maintenance_work_mem = '256MB'")
+            run(
+                "ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY (building_id, level, code)",
+                staging,
+                f"{partition}_{token}_pkey",
             )
-        )
+            run(
+                "CREATE INDEX {} ON octonav.{} USING brin (geom brin_geometry_inclusion_ops_3d) "
+                "WITH (pages_per_range = 32)",
+                f"{partition}_{token}_geom_idx",
+                staging,
+            )
+            run(
+                "CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied",
+                f"{partition}_{token}_geom_gist",
+                staging,
+            )
+            # building_id statistics tell the planner the partition is all one building, so it picks the box
+            # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
+            run("ANALYZE octonav.{} (building_id)", staging)
+            run("DROP TABLE IF EXISTS octonav.{}", partition)
+            run("ALTER TABLE octonav.{} RENAME TO {}", staging, partition)
+            cursor.execute(
+                sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
+                    sql.Identifier(partition), sql.Literal(building_id)
+                )
+            )
 
 
 def _footprint_wkt(footprint: Any) -> str | None:
@@ -155,6 +160,7 @@ def save_building(
     srid: int | None = None,
     georeference: dict[str, Any] | None = None,
     graph: NavGraph | None = None,
+    ctx: BuildContext | None = None,
 ) -> int:
     """Store one processed building and its leaves, storeys, stairs and graph in ONE transaction.
 
@@ -175,6 +181,8 @@ def save_building(
         Other keys of storey and stair dicts are ignored (they live in ``summary``).
     graph : NavGraph, optional
         The navigation graph; its nodes, edges and clearance rasters replace the building's old ones.
+    ctx : BuildContext, optional
+        Receives the seconds of the leaves' COPY, their index builds and the graph's COPY.
 
     Returns
     -------
@@ -188,6 +196,7 @@ def save_building(
     DatabaseUnavailable
         If the database cannot be reached. Any failure leaves the database as it was.
     """
+    ctx = ctx or BuildContext()
     n_full = len(octree.full)
     _expect_shape("leaf_class", leaf_class, (n_full,))
     _expect_shape("leaf_storey", leaf_storey, (n_full,))
@@ -227,6 +236,7 @@ def save_building(
             leaf_batches(
                 building_id, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
             ),
+            ctx,
         )
         if storeys:
             # every row names every column: a multi-row insert takes its columns from the first row
@@ -256,7 +266,8 @@ def save_building(
             ]
             connection.execute(statement, rows)
         if graph is not None:
-            copy_graph(connection, building_id, graph)
+            with ctx.stage("db: COPY graph"):
+                copy_graph(connection, building_id, graph)
     return building_id
 
 

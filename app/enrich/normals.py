@@ -18,6 +18,8 @@ is decomposed in float32.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -85,7 +87,8 @@ def _fit_blocks(
     n = packed.shape[0] - (neighbours is not None)
     normals = np.empty((n, 3), dtype=np.float32)
     planarity = np.empty(n, dtype=np.float32)
-    for start in range(0, n, LEAF_CHUNK):
+
+    def fit(start: int) -> None:
         block = slice(start, min(start + LEAF_CHUNK, n))
         sums = packed[block].copy()
         if neighbours is not None:
@@ -96,6 +99,10 @@ def _fit_blocks(
         # one contiguous row per quantity: the fit's elementwise passes then run at full speed
         columns = np.ascontiguousarray(sums.T)
         normals[block], planarity[block] = _fit_block(columns[0], columns[1:4], columns[4:], min_points)
+
+    # numpy releases the GIL in these elementwise passes, so blocks fit in parallel on every core
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        list(pool.map(fit, range(0, n, LEAF_CHUNK)))
     return normals, planarity
 
 

@@ -9,12 +9,14 @@ as *its* equal-or-larger neighbour in the opposite direction, so reversing those
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from app.constants import MAX_OCTREE_DEPTH
-from app.octree.morton import BITS_PER_LEVEL, deepest_range, sort_codes, step
+from app.octree.morton import BITS_PER_LEVEL, decode, deepest_range, sort_codes, step
 from app.octree.types import Octree
 
 FACE_DIRECTIONS = ((0, -1), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1))
@@ -119,13 +121,23 @@ def _edges_from_keys(keys: np.ndarray, index_bits: int) -> FaceEdges:
     )
 
 
-def full_face_neighbours(full_codes: np.ndarray) -> np.ndarray:
+#: largest bounding box (in deepest-level cells) for which full_face_neighbours uses a dense lookup grid
+#: (int32, so 64 M cells = 256 MiB); beyond it the sorted-code search serves, which needs no such memory
+DENSE_LOOKUP_MAX_CELLS = 64 * 1024**2
+
+
+def full_face_neighbours(
+    full_codes: np.ndarray, *, dense_max_cells: int = DENSE_LOOKUP_MAX_CELLS
+) -> np.ndarray:
     """Same-level face neighbours among full leaves (the six cells sharing a face with each leaf).
 
     Parameters
     ----------
     full_codes : (n,) int64
         Strictly increasing codes, all at one level (``FullLeaves.codes``).
+    dense_max_cells : int
+        Bounding boxes of up to this many cells are answered from a dense index grid (one gather per
+        direction, faster on a building); larger ones by binary search over the sorted codes.
 
     Returns
     -------
@@ -137,11 +149,38 @@ def full_face_neighbours(full_codes: np.ndarray) -> np.ndarray:
     --------
     >>> full_face_neighbours(np.array([0, 1, 2])).tolist()
     [[-1, 1, -1, 2, -1, -1], [0, -1, -1, -1, -1, -1], [-1, -1, 0, -1, -1, -1]]
+    >>> full_face_neighbours(np.array([0, 1, 2]), dense_max_cells=0).tolist()
+    [[-1, 1, -1, 2, -1, -1], [0, -1, -1, -1, -1, -1], [-1, -1, 0, -1, -1, -1]]
     """
     full_codes = np.asarray(full_codes, dtype=np.int64)
     neighbours = np.full((full_codes.shape[0], 6), -1, dtype=np.int64)
     if full_codes.size == 0:
         return neighbours
+    cells = decode(full_codes).astype(np.int64)
+    low = cells.min(axis=0) - 1  # a one-cell margin keeps every neighbour lookup inside the grid
+    shape = cells.max(axis=0) - low + 2
+    if int(np.prod(shape)) <= dense_max_cells:
+        strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+        flat = (cells - low) @ strides
+        grid = np.full(int(np.prod(shape)), -1, dtype=np.int32)
+        grid[flat] = np.arange(full_codes.shape[0], dtype=np.int32)
+
+        def look(direction: int) -> None:
+            axis, sign = FACE_DIRECTIONS[direction]
+            neighbours[:, direction] = grid[flat + sign * strides[axis]]
+
+        # the six gathers are independent and numpy releases the GIL in them: one thread per core
+        with ThreadPoolExecutor(max_workers=min(6, os.cpu_count() or 1)) as pool:
+            list(pool.map(look, range(6)))
+        return neighbours
+    # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
+    # the root cube lands on a code beyond the cube's range, which no leaf has.
+    for direction, (axis, sign) in enumerate(FACE_DIRECTIONS):
+        across, inside = step(full_codes, MAX_OCTREE_DEPTH, axis, sign)
+        position = np.minimum(np.searchsorted(full_codes, across), full_codes.shape[0] - 1)
+        hit = inside & (full_codes[position] == across)
+        neighbours[hit, direction] = position[hit]
+    return neighbours
     # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
     # the root cube lands on a code beyond the cube's range, which no leaf has.
     for direction, (axis, sign) in enumerate(FACE_DIRECTIONS):
