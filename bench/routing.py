@@ -20,7 +20,7 @@ import numpy as np
 
 from app import pipeline
 from app.errors import NoRoute
-from app.graph.types import EDGE_FLOOR, EDGE_STAIR, EDGE_TRANSITION, NODE_FLOOR, NavGraph, load_npz
+from app.graph.types import NODE_FLOOR, NavGraph, assemble_graph, load_npz
 from app.profiles import load_profile
 from app.routing import Router
 from app.synth import BuildingSpec, generate, write_scan
@@ -68,29 +68,17 @@ def uniform_graph(graph: NavGraph, max_step_m: float) -> NavGraph:
                 keep = v >= 0
                 src.append(u[keep])
                 dst.append(v[keep])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    step = np.abs(node_xyz[src, 2] - node_xyz[dst, 2])
-    near = step <= max_step_m
-    src, dst, step = np.minimum(src, dst)[near], np.maximum(src, dst)[near], step[near]
-    node_clearance, node_headroom = np.concatenate(clearance), np.concatenate(headroom)
-    edge_kind = np.where(
-        kinds[src] != kinds[dst], EDGE_TRANSITION, np.where(kinds[src] == NODE_FLOOR, EDGE_FLOOR, EDGE_STAIR)
-    ).astype(np.int8)
-    return NavGraph(
+    return assemble_graph(
         node_xyz=node_xyz,
         node_storey=storeys,
         node_kind=kinds,
         node_size_m=np.full(len(node_xyz), cell, np.float32),
-        node_clearance_m=node_clearance,
-        node_headroom_m=node_headroom,
+        node_clearance_m=np.concatenate(clearance),
+        node_headroom_m=np.concatenate(headroom),
         node_layer=node_layer,
-        edge_src=src,
-        edge_dst=dst,
-        edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
-        edge_kind=edge_kind,
-        edge_step_m=step.astype(np.float32),
-        edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
-        edge_headroom_m=np.minimum(node_headroom[src], node_headroom[dst]),
+        pair_a=np.concatenate(src),
+        pair_b=np.concatenate(dst),
+        max_step_m=max_step_m,
         clearance_rasters=graph.clearance_rasters,
         leaf_size_m=graph.leaf_size_m,
     )

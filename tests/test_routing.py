@@ -14,13 +14,11 @@ from scipy import ndimage
 
 from app.errors import NoRoute, OutsideBuilding
 from app.graph.types import (
-    EDGE_FLOOR,
-    EDGE_STAIR,
-    EDGE_TRANSITION,
     NODE_FLOOR,
     NODE_STAIR,
     ClearanceRaster,
     NavGraph,
+    assemble_graph,
     save_npz,
 )
 from app.outputs.route_geojson import route_from_dir
@@ -80,31 +78,18 @@ def grid_graph(layers: list[Layer], headroom_m: float = 2.5) -> NavGraph:
                 ok = (u >= 0) & (v >= 0)
                 src.append(u[ok])
                 dst.append(v[ok])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    step = np.abs(node_xyz[src, 2] - node_xyz[dst, 2])
-    near = step <= 0.25
-    src, dst, step = np.minimum(src, dst)[near], np.maximum(src, dst)[near], step[near]
-    both_stair = (node_kind[src] == NODE_STAIR) & (node_kind[dst] == NODE_STAIR)
-    edge_kind = np.where(
-        node_kind[src] != node_kind[dst], EDGE_TRANSITION, np.where(both_stair, EDGE_STAIR, EDGE_FLOOR)
-    ).astype(np.int8)
     node_clearance = np.concatenate([clearance[layer.walkable] for layer in layers]).astype(np.float32)
-    headroom = np.full(len(node_xyz), headroom_m, np.float32)
-    return NavGraph(
+    return assemble_graph(
         node_xyz=node_xyz,
         node_storey=np.array(storey, np.int16),
         node_kind=node_kind,
         node_size_m=np.full(len(node_xyz), CELL_M, np.float32),
         node_clearance_m=node_clearance,
-        node_headroom_m=headroom,
+        node_headroom_m=np.full(len(node_xyz), headroom_m, np.float32),
         node_layer=np.array(node_layer, np.int16),
-        edge_src=src,
-        edge_dst=dst,
-        edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
-        edge_kind=edge_kind,
-        edge_step_m=step.astype(np.float32),
-        edge_clearance_m=np.minimum(node_clearance[src], node_clearance[dst]),
-        edge_headroom_m=np.minimum(headroom[src], headroom[dst]),
+        pair_a=np.concatenate(src),
+        pair_b=np.concatenate(dst),
+        max_step_m=0.25,
         clearance_rasters=tuple(rasters),
         leaf_size_m=CELL_M,
     )

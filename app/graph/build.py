@@ -22,13 +22,11 @@ from app.graph.clearance import layer_clearances
 from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer, subdivide
 from app.graph.stairs import FlightLike, LandingLike, flight_layer, landing_layer
 from app.graph.types import (
-    EDGE_FLOOR,
-    EDGE_STAIR,
-    EDGE_TRANSITION,
     NODE_FLOOR,
     NODE_STAIR,
     ClearanceRaster,
     NavGraph,
+    assemble_graph,
 )
 from app.graph.walkable import Layer, drop_pockets, leaf_columns
 from app.octree.types import Octree
@@ -276,13 +274,7 @@ def build_graph(
                 if b != a and (other.kind == NODE_FLOOR or b > a)
             ]
     src, dst = _unique_edges(np.concatenate(pairs), n_nodes)
-    step = np.abs(xyz[src, 2] - xyz[dst, 2])
-    keep = step <= cfg.max_step_m
-    src, dst, step = src[keep], dst[keep], step[keep]
-    edge_kind = np.where(
-        kind[src] != kind[dst], EDGE_TRANSITION, np.where(kind[src] == NODE_STAIR, EDGE_STAIR, EDGE_FLOOR)
-    ).astype(np.int8)
-    return NavGraph(
+    return assemble_graph(
         node_xyz=xyz,
         node_storey=cat("storey", np.int16),
         node_kind=kind,
@@ -290,13 +282,9 @@ def build_graph(
         node_clearance_m=clear,
         node_headroom_m=head,
         node_layer=cat("layer", np.int16),
-        edge_src=src,
-        edge_dst=dst,
-        edge_length_m=np.linalg.norm(xyz[src] - xyz[dst], axis=1).astype(np.float32),
-        edge_kind=edge_kind,
-        edge_step_m=step.astype(np.float32),
-        edge_clearance_m=np.minimum(clear[src], clear[dst]),
-        edge_headroom_m=np.minimum(head[src], head[dst]),
+        pair_a=src,
+        pair_b=dst,
+        max_step_m=cfg.max_step_m,
         clearance_rasters=tuple(rasters),
         leaf_size_m=float(leaf),
     )

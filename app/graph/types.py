@@ -107,6 +107,63 @@ _NODE_EDGE_FIELDS = tuple(f.name for f in fields(NavGraph) if f.name.startswith(
 _RASTER_ARRAYS = ("origin_xy_m", "clearance_m", "surface_z_m", "headroom_m")
 
 
+def assemble_graph(
+    *,
+    node_xyz: np.ndarray,
+    node_storey: np.ndarray,
+    node_kind: np.ndarray,
+    node_size_m: np.ndarray,
+    node_clearance_m: np.ndarray,
+    node_headroom_m: np.ndarray,
+    node_layer: np.ndarray,
+    pair_a: np.ndarray,
+    pair_b: np.ndarray,
+    max_step_m: float,
+    clearance_rasters: tuple[ClearanceRaster, ...],
+    leaf_size_m: float,
+) -> NavGraph:
+    """A NavGraph from its nodes and candidate node pairs; every edge attribute follows from its ends.
+
+    Parameters
+    ----------
+    pair_a, pair_b : (e,) int
+        Unique unordered node pairs that touch; those whose ends differ in height by more than
+        ``max_step_m`` [m] are dropped.
+
+    Returns
+    -------
+    NavGraph
+        Edges with ``src < dst``; a floor-stair pair is a transition; length, step, clearance and headroom
+        of an edge come from its two nodes.
+    """
+    src, dst = np.minimum(pair_a, pair_b).astype(np.int64), np.maximum(pair_a, pair_b).astype(np.int64)
+    step = np.abs(node_xyz[src, 2] - node_xyz[dst, 2])
+    keep = step <= max_step_m
+    src, dst, step = src[keep], dst[keep], step[keep]
+    kind_src, kind_dst = node_kind[src], node_kind[dst]
+    edge_kind = np.where(
+        kind_src != kind_dst, EDGE_TRANSITION, np.where(kind_src == NODE_STAIR, EDGE_STAIR, EDGE_FLOOR)
+    ).astype(np.int8)
+    return NavGraph(
+        node_xyz=node_xyz,
+        node_storey=node_storey,
+        node_kind=node_kind,
+        node_size_m=node_size_m,
+        node_clearance_m=node_clearance_m,
+        node_headroom_m=node_headroom_m,
+        node_layer=node_layer,
+        edge_src=src,
+        edge_dst=dst,
+        edge_length_m=np.linalg.norm(node_xyz[src] - node_xyz[dst], axis=1).astype(np.float32),
+        edge_kind=edge_kind,
+        edge_step_m=step.astype(np.float32),
+        edge_clearance_m=np.minimum(node_clearance_m[src], node_clearance_m[dst]),
+        edge_headroom_m=np.minimum(node_headroom_m[src], node_headroom_m[dst]),
+        clearance_rasters=clearance_rasters,
+        leaf_size_m=leaf_size_m,
+    )
+
+
 def save_npz(graph: NavGraph, path: Path) -> None:
     """Write ``graph`` to one compressed ``.npz`` file (``DIR/graph.npz``); :func:`load_npz` reads it back."""
     arrays: dict[str, np.ndarray] = {name: getattr(graph, name) for name in _NODE_EDGE_FIELDS}
