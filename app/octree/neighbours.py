@@ -181,11 +181,3 @@ def full_face_neighbours(
         hit = inside & (full_codes[position] == across)
         neighbours[hit, direction] = position[hit]
     return neighbours
-    # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
-    # the root cube lands on a code beyond the cube's range, which no leaf has.
-    for direction, (axis, sign) in enumerate(FACE_DIRECTIONS):
-        across, inside = step(full_codes, MAX_OCTREE_DEPTH, axis, sign)
-        position = np.minimum(np.searchsorted(full_codes, across), full_codes.shape[0] - 1)
-        hit = inside & (full_codes[position] == across)
-        neighbours[hit, direction] = position[hit]
-    return neighbours
