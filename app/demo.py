@@ -12,6 +12,7 @@ from app import pipeline
 from app import synth as synthetic
 from app.db.settings import database_url
 from app.errors import OctonavError
+from app.graph.types import NODE_FLOOR
 from app.outputs.route_geojson import route_from_dir
 
 #: the demo building: two furnished storeys joined by a straight flight
@@ -26,7 +27,7 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
     roomiest floor node of each storey, the start the one farthest from the goal.
     """
     graph = result.graph
-    floor = graph.node_kind == 0
+    floor = graph.node_kind == NODE_FLOOR
     lowest, highest = int(graph.node_storey[floor].min()), int(graph.node_storey[floor].max())
 
     def roomiest(storey: int) -> np.ndarray:

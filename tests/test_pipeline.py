@@ -15,7 +15,7 @@ import pytest
 from app import pipeline
 from app.constants import STOREY_DIMENSION, LeafClass
 from app.evaluate import evaluate_dir
-from app.graph.types import load_npz
+from app.graph.types import NODE_STAIR, load_npz
 from app.synth import SUITE, generate, write_scan
 
 #: two storeys, one flight along -y with a U-turn landing, rotated and georeferenced
@@ -80,7 +80,7 @@ def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
     graph = load_npz(out_dir / pipeline.GRAPH_FILE)
     assert len(graph.node_xyz) == len(result.graph.node_xyz) > 100
     assert set(np.unique(graph.node_storey).tolist()) >= {0, 1}
-    assert np.any(graph.node_kind == 1)  # stair nodes
+    assert np.any(graph.node_kind == NODE_STAIR)
 
 
 def test_evaluate_scores_the_run_against_the_truth(processed) -> None:
