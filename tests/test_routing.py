@@ -417,3 +417,30 @@ def test_a_point_the_body_does_not_fit_at_moves_only_to_the_nearest_cell_where_i
     centres = (np.column_stack([ix, iy]) + 0.5) * CELL_M
     assert moved_m == pytest.approx(np.linalg.norm(centres - start[:2], axis=1).min(), abs=1e-9)
     assert wall_distance_m(layer, route.xyz[:1, :2])[0] >= FIREFIGHTER.radius_m - CELL_M
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_sight_lines_in_one_batch_match_lines_tested_one_by_one(seed: int) -> None:
+    # lines of one batch must not leak into each other (a step or a wall at the seam between two lines)
+    graph = grid_graph(two_storeys())
+    router = Router(graph)
+    rng = np.random.default_rng(seed)
+    closure = BoxClosure(np.array([2.0, 1.0, -1.0]), np.array([2.6, 1.6, 3.0]))
+    boxes = ([0.3, 0.3, 3.7, 2.7], [4.05, 0.3, 6.95, 0.9], [7.3, 0.3, 10.7, 2.7])  # walkable part per layer
+    for layer, (x0, y0, x1, y1) in enumerate(boxes):
+        a, b = (
+            np.column_stack([rng.uniform(x0, x1, 12), rng.uniform(y0, y1, 12), np.zeros(12)]) for _ in "ab"
+        )
+        a[-3:, :2] = rng.uniform(-0.5, 11.5, (3, 2))  # some lines leave the layer or the raster
+        b[:4, :2] = a[:4, :2] + rng.uniform(-0.4, 0.4, (4, 2))  # short lines too
+        for closures in ((), (closure,)):
+            batch = router._sight.sight_lines(layer, a, b, PERSON, closures)
+            alone = [
+                router._sight.line_of_sight(layer, p, q, PERSON, closures) for p, q in zip(a, b, strict=True)
+            ]
+            assert [None if math.isnan(c) else c for c in batch] == alone
+    stair = router._sight.sight_lines(1, np.array([[4.1, 0.6, 0.0]]), np.array([[6.9, 0.6, 0.0]]), PERSON, ())
+    assert np.isfinite(stair).all()  # risers of 0.15 m are within a person's step
+    wall = router._sight.sight_lines(0, np.array([[1.0, 1.5, 0.0]]), np.array([[5.0, 1.5, 0.0]]), PERSON, ())
+    assert np.isnan(wall).all()  # the ground floor ends at x = 4 m

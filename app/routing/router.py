@@ -79,6 +79,7 @@ class Router:
         self._sight = Sight(graph)
         self._edges = with_corner_edges(graph)
         self._tree = cKDTree(graph.node_xyz[:, :2])
+        self._xyz_t = np.ascontiguousarray(graph.node_xyz.T, np.float64)
         self._max_half_m = float(graph.node_size_m.max(initial=0.0)) / 2
 
     @functools.cached_property
@@ -201,7 +202,7 @@ class Router:
         )
         if len(goals) == 0:
             raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
-        path = shortest_path(csr, row, g.node_xyz, pg.landmarks, start, goals)
+        path = shortest_path(csr, row, self._xyz_t, pg.landmarks, start, goals)
         if path is None:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])

@@ -39,15 +39,25 @@ def landmark_distances(csr: csr_matrix, seeds: np.ndarray, count: int) -> np.nda
     return np.where(np.isfinite(distance), distance, FAR_M)
 
 
-def heuristic(xyz: np.ndarray, landmarks: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """(n,) lower bound of the distance from every node to the nearest of ``goals`` (0 at each goal)."""
-    h = np.full(len(xyz), np.inf)
+def heuristic(xyz_t: np.ndarray, landmarks: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """(n,) lower bound of the distance from every node to the nearest of ``goals`` (0 at each goal).
+
+    ``xyz_t`` (3, n) float64 node positions by coordinate (contiguous rows: the passes over all nodes
+    run on contiguous memory, in place where they can; this runs on every query).
+    """
+    h = np.full(xyz_t.shape[1], np.inf)
     for goal in goals:
-        bound = np.sqrt(((xyz - xyz[goal]) ** 2).sum(axis=1))
+        delta = xyz_t - xyz_t[:, goal, None]
+        delta *= delta
+        bound = np.sqrt(delta.sum(axis=0))
         to_goal = landmarks[:, goal]
         usable = to_goal < FAR_M
         if usable.any():
-            bound = np.maximum(bound, np.abs(landmarks[usable] - to_goal[usable, None]).max(axis=0))
+            spread = (
+                landmarks - to_goal[:, None] if usable.all() else landmarks[usable] - to_goal[usable, None]
+            )
+            np.abs(spread, out=spread)
+            np.maximum(bound, spread.max(axis=0), out=bound)
         np.minimum(h, bound, out=h)
     return h
 
@@ -61,20 +71,20 @@ def _walk_back(predecessors: np.ndarray, node: int) -> list[int]:
 
 
 def shortest_path(
-    csr: csr_matrix, row: np.ndarray, xyz: np.ndarray, landmarks: np.ndarray, start: int, goals: np.ndarray
+    csr: csr_matrix, row: np.ndarray, xyz_t: np.ndarray, landmarks: np.ndarray, start: int, goals: np.ndarray
 ) -> list[int] | None:
     """Nodes of a shortest path from ``start`` to the nearest of ``goals``, or None when none is reachable.
 
     Parameters
     ----------
     csr : (n, n) symmetric CSR of edge lengths, int32 indices; row : (nnz,) source node of each entry
-    xyz : (n, 3) float64 node positions; landmarks : (k, n) from :func:`landmark_distances`
+    xyz_t : (3, n) float64 node positions by coordinate; landmarks : (k, n) from :func:`landmark_distances`
     start : int; goals : (g,) int64
 
     Every goal has ``h = 0``, so its reduced distance is its true distance less ``h(start)``: the first goal
     within the limit is the nearest one.
     """
-    h = heuristic(xyz, landmarks, goals)
+    h = heuristic(xyz_t, landmarks, goals)
     reduced = csr.data - h.take(row)
     reduced += h.take(csr.indices)
     np.maximum(reduced, MIN_REDUCED_M, out=reduced)
