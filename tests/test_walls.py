@@ -111,13 +111,16 @@ def test_cupboard_against_wall_is_furniture_wall_behind_is_wall():
     assert above.sum() > 0 and result.is_wall[above].all()
 
 
-def test_tall_locker_under_dropped_ceiling_is_not_wall():
-    # 2.05 m locker, ceiling at 2.2 m: it covers 93 % of the height, only the gap to the ceiling tells
+@pytest.mark.parametrize("locker_x0", [2.0, 0.25], ids=["free_standing", "two_cells_from_the_wall"])
+def test_tall_locker_under_dropped_ceiling_is_not_wall(locker_x0):
+    # a 2.05 m locker under a 2.2 m ceiling covers 93 % of the height: only the gap to the ceiling tells. Two
+    # cells from the wall's face the wall touches the ceiling, the locker does not, and it may not borrow
+    # the wall's contact
     ceiling_k = 44
     z1 = ceiling_k * LEAF_M
     parts = [shell((0, 0, 0.05), (0.2, 6.0, z1), skip=("-x", "-z", "+z")),
              shell((7.8, 0, 0.05), (8.0, 6.0, z1), skip=("+x", "-z", "+z")),
-             shell((2.0, 2.0, 0.05), (2.6, 3.2, 2.05), skip=("-z",))]
+             shell((locker_x0, 2.0, 0.05), (locker_x0 + 0.6, 3.2, 2.05), skip=("-z",))]
     storeys = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=z1, landing=False, area_m2=48.0),)
     result, ijk, orient, label = run(parts, storeys=storeys, ceiling_k=ceiling_k)
     assert not result.is_wall[label == 2].any()
@@ -267,20 +270,6 @@ def test_wall_leaves_with_horizontal_normals_are_wall():
     orient = np.where(tilted, ORIENT_HORIZONTAL, orient).astype(np.int8)
     result, ijk, orient_out, label = run([(cells, orient)])
     assert tilted.sum() > 50 and result.is_wall[(label == 0) & (orient_out == ORIENT_HORIZONTAL)].all()
-
-
-def test_locker_side_two_cells_from_a_wall_under_a_dropped_ceiling_is_not_wall():
-    # a 2.05 m locker under a 2.2 m ceiling, its side 2 cells from the wall's face: the wall touches the
-    # ceiling, the locker does not, and it may not borrow the wall's contact
-    ceiling_k = 44
-    z1 = ceiling_k * LEAF_M
-    parts = [shell((0, 0, 0.05), (0.2, 6.0, z1), skip=("-x", "-z", "+z")),
-             shell((7.8, 0, 0.05), (8.0, 6.0, z1), skip=("+x", "-z", "+z")),
-             shell((0.25, 2.0, 0.05), (0.85, 3.2, 2.05), skip=("-z",))]
-    storeys = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=z1, landing=False, area_m2=48.0),)
-    result, ijk, orient, label = run(parts, storeys=storeys, ceiling_k=ceiling_k)
-    assert not result.is_wall[label == 2].any()
-    assert share_wall(result, label, 0, orient) == 1.0
 
 
 def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
