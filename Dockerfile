@@ -7,7 +7,7 @@ WORKDIR /srv/octonav
 # dependencies first, so code edits do not reinstall them
 COPY pyproject.toml README.md ./
 COPY app/__init__.py app/__init__.py
-RUN pip install -e .
+RUN pip install -e '.[service]'
 
 # an editable install keeps migrations/ and sql/ beside the package, where app.db.migrate finds them
 COPY alembic.ini ./
@@ -15,6 +15,7 @@ COPY migrations migrations
 COPY sql sql
 COPY app app
 
-RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out && chown octonav out
+RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out data && chown octonav out data
+ENV OCTONAV_DATA_DIR=/srv/octonav/data
 USER octonav
 CMD ["octonav", "--help"]

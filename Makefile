@@ -9,12 +9,14 @@ PY := $(VENV)/bin/python
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # The embedded database needs the server and PostGIS; with DATABASE_URL set they are not needed.
 APT_PACKAGES := python3-venv $(if $(DATABASE_URL),,postgresql-15 postgresql-15-postgis-3)
+# The viewer's browser test drives headless Chromium; only `make test` needs it.
+TEST_APT_PACKAGES := chromium fonts-dejavu-core
 
 .PHONY: system-packages venv db test demo bench lint clean distclean
 
 system-packages:
 	@missing=""; \
-	for package in $(APT_PACKAGES); do \
+	for package in $(APT_PACKAGES) $(EXTRA_APT_PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' "$$package" 2>/dev/null | grep -q "ok installed" || missing="$$missing $$package"; \
 	done; \
 	if [ -n "$$missing" ]; then \
@@ -39,6 +41,7 @@ db: venv
 	$(PY) -m app.db.migrate
 
 test: db
+	@$(MAKE) --no-print-directory system-packages EXTRA_APT_PACKAGES="$(TEST_APT_PACKAGES)"
 	$(VENV)/bin/pytest -q
 
 demo: db
@@ -46,7 +49,7 @@ demo: db
 
 # Every benchmark runs; the target fails at the end when any of them missed one of its targets.
 bench: db
-	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/suite.py; do \
+	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/api.py bench/suite.py; do \
 	  echo "== $$script"; $(PY) "$$script" || missed="$$missed $$script"; \
 	done; \
 	if [ -n "$$missed" ]; then echo "targets missed in:$$missed" >&2; exit 1; fi
@@ -63,4 +66,4 @@ clean:
 
 distclean: clean
 	@if [ -x $(PY) ]; then $(PY) -m app.db.embedded destroy || true; fi
-	rm -rf $(VENV) .pgdata
+	rm -rf $(VENV) .pgdata .octonav-data

@@ -1,5 +1,20 @@
-# Production-like stack: PostGIS and the octonav processing image.
-#   docker compose up --build      # migrates, then processes the demo building into PostGIS
+# Production-like stack: PostGIS, the REST API, queue workers, and a one-shot demo.
+#   docker compose up --build -d db api worker        # API on http://localhost:8000/docs
+#   docker compose run --rm api octonav keys create --org brigade-north
+#   docker compose up --scale worker=3 -d worker       # more workers (any machine that reaches db + data)
+# Uploads and outputs live in the `data` volume, which every api and worker container mounts: workers on
+# other machines need the same storage (NFS or similar) at OCTONAV_DATA_DIR.
+x-octonav: &octonav
+  build: .
+  environment:
+    DATABASE_URL: postgresql://octonav:octonav@db:5432/octonav
+    OCTONAV_DATA_DIR: /srv/octonav/data
+  volumes:
+    - data:/srv/octonav/data
+  depends_on:
+    db:
+      condition: service_healthy
+
 services:
   db:
     image: postgis/postgis:15-3.4
@@ -15,20 +30,34 @@ services:
       timeout: 3s
       retries: 30
 
-  # one-shot job: migrate, then run the whole chain on the bundled synthetic building into the database
-  #   docker compose run --rm octonav octonav process /srv/octonav/in/scan.laz --out /srv/octonav/out/scan --db auto
-  octonav:
-    build: .
-    command: ["sh", "-c", "python -m app.db.migrate && exec octonav demo --dir /srv/octonav/out/demo"]
-    environment:
-      DATABASE_URL: postgresql://octonav:octonav@db:5432/octonav
-    volumes:
-      - ./in:/srv/octonav/in:ro
-      - outputs:/srv/octonav/out
+  # migrates to head, then serves /v1 (OpenAPI at /docs)
+  api:
+    <<: *octonav
+    command: ["sh", "-c", "python -m app.db.migrate && exec octonav serve --host 0.0.0.0 --port 8000"]
+    ports:
+      - "8000:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://localhost:8000/readyz')"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+
+  # procrastinate workers: processing jobs plus the periodic batch tasks (stalled-job recovery, purge,
+  # re-processing of flagged buildings)
+  worker:
+    <<: *octonav
+    command: ["octonav", "worker", "--concurrency", "1"]
     depends_on:
-      db:
+      api:
         condition: service_healthy
+
+  # one-shot job: the whole chain on the bundled synthetic building into the database
+  #   docker compose run --rm demo
+  demo:
+    <<: *octonav
+    profiles: ["demo"]
+    command: ["sh", "-c", "python -m app.db.migrate && exec octonav demo --dir /srv/octonav/data/demo"]
 
 volumes:
   pgdata:
-  outputs:
+  data:

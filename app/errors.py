@@ -64,3 +64,27 @@ class DatabaseUnavailable(OctonavError, ConnectionError):
     """The PostgreSQL/PostGIS database could not be reached or set up."""
 
     code = "database_unavailable"
+
+
+class Unauthorized(OctonavError, PermissionError):
+    """A request without a valid API key."""
+
+    code = "unauthorized"
+
+
+class PayloadTooLarge(InvalidPointCloud):
+    """An upload over the configured byte limit, or a point cloud over the point cap."""
+
+    code = "payload_too_large"
+
+
+class UnsupportedMediaType(InvalidPointCloud):
+    """An upload whose content is not a LAS/LAZ file (its first bytes are not ``LASF``)."""
+
+    code = "unsupported_media_type"
+
+
+class Conflict(OctonavError, RuntimeError):
+    """The request clashes with the current state (e.g. a building that is still being processed)."""
+
+    code = "conflict"

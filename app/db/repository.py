@@ -313,9 +313,10 @@ def delete_building(url: str, building_id: int) -> None:
 
 
 def count_rows(url: str) -> dict[str, int]:
-    """Row count of every octonav table (for tests and health checks)."""
+    """Row count of each table holding a building's data (for tests and health checks)."""
+    building_tables = (tables.buildings, tables.leaves, tables.storeys, tables.stairs)
     with transaction(url) as connection:
         return {
             table.name: int(connection.execute(select(func.count()).select_from(table)).scalar_one())
-            for table in tables.metadata.sorted_tables
+            for table in building_tables
         }

@@ -74,6 +74,8 @@ buildings = Table(
     Column("srid", Integer),
     Column("georeference", JSONB),
     Column("summary", JSONB),
+    Column("source_path", Text),
+    Column("reprocess_requested", Boolean, nullable=False, server_default=text("false")),
     Column("created_at", DateTime(timezone=True), nullable=False, server_default=func.now()),
     Column("updated_at", DateTime(timezone=True), nullable=False, server_default=func.now()),
     UniqueConstraint("organisation", "source_sha256", name="buildings_organisation_source_key"),
@@ -136,3 +138,43 @@ stairs = Table(
     Column("width_m", Double),
     PrimaryKeyConstraint("building_id", "id", name="stairs_pkey"),
 )
+
+api_keys = Table(
+    "api_keys",
+    metadata,
+    Column("id", BigInteger, Identity(always=False), primary_key=True),
+    Column("organisation", Text, nullable=False),
+    Column("prefix", Text, nullable=False, unique=True),
+    Column("key_sha256", Text, nullable=False, unique=True),
+    Column("label", Text),
+    Column("created_at", DateTime(timezone=True), nullable=False, server_default=func.now()),
+    Column("revoked_at", DateTime(timezone=True)),
+)
+"""Only the sha256 of a key is stored (migration 0003)."""
+
+jobs = Table(
+    "jobs",
+    metadata,
+    Column("id", BigInteger, Identity(always=False), primary_key=True),
+    Column("organisation", Text, nullable=False),
+    Column("building_id", BigInteger, ForeignKey(f"{SCHEMA}.buildings.id", ondelete="SET NULL")),
+    Column("state", Text, nullable=False, server_default=text("'queued'")),
+    Column("stage", Text),
+    Column("progress_pct", REAL, nullable=False, server_default=text("0")),
+    Column("error_code", Text),
+    Column("error_message", Text),
+    Column("attempts", Integer, nullable=False, server_default=text("0")),
+    Column("name", Text, nullable=False),
+    Column("filename", Text),
+    Column("source_sha256", Text, nullable=False),
+    Column("source_path", Text, nullable=False),
+    Column("source_bytes", BigInteger, nullable=False),
+    Column("trajectory_path", Text),
+    Column("params", JSONB, nullable=False, server_default=text("'{}'::jsonb")),
+    Column("queue_job_id", BigInteger),
+    Column("created_at", DateTime(timezone=True), nullable=False, server_default=func.now()),
+    Column("started_at", DateTime(timezone=True)),
+    Column("finished_at", DateTime(timezone=True)),
+    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=func.now()),
+)
+"""Processing jobs (state queued/running/succeeded/failed); ``queue_job_id`` is the procrastinate job."""
