@@ -240,6 +240,10 @@ class GraphConfig:
     along a wall). [Units: m] [Limit: >= 0]"""
     headroom_tolerance_m: float = 0.1
     """Largest spread of the headroom over a node's footprint. [Units: m] [Limit: >= 0]"""
+    min_actor_half_width_m: float = 0.1
+    """Half the narrowest actor width routed (profiles start at 0.2 m): a passage whose middle is less clear
+    is closed to every actor, so it is not kept at leaf resolution, and floor cells less clear than this may
+    share a node however uneven. [Units: m] [Limit: >= 0]"""
     join_height_m: float = 0.5
     """A stair cell this close in height to a floor (and vice versa) is open space in that floor's clearance,
     so the foot and head of a flight keep their width. [Units: m] [Limit: >= 0]"""

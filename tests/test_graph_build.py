@@ -69,7 +69,13 @@ def test_nodes_avoid_a_table_and_headroom_under_it_is_small():
     assert 0.6 <= under.headroom_m[ix, iy] <= 0.75  # standable for a crawler, not for a person
     assert raster.headroom_m[ix, iy] == 0.0 and np.isnan(raster.surface_z_m[ix, iy])
     near = np.flatnonzero(footprint_overlaps(graph, 0.9, 0.9, 1.9, 1.7))
-    assert near.size and graph.node_clearance_m[near].max() < 0.1 + 1e-6
+    # conservative: no node is clearer than the distance from its cell centres to the table's cell centres
+    inset = (graph.node_size_m[near] - LEAF_M) / 2
+    x, y = graph.node_xyz[near, 0], graph.node_xyz[near, 1]
+    gap_x = np.maximum(0, np.maximum(1.0 - x - inset, x - inset - 1.8)) + LEAF_M / 2
+    gap_y = np.maximum(0, np.maximum(1.0 - y - inset, y - inset - 1.6)) + LEAF_M / 2
+    assert near.size and (graph.node_clearance_m[near] <= np.hypot(gap_x, gap_y) + 1e-6).all()
+    assert graph.node_clearance_m[near].min() < LEAF_M  # the cells touching the table
 
 
 def test_hanging_obstacle_limits_headroom():

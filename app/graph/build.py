@@ -2,10 +2,10 @@
 
 Steps: (1) one layer per storey floor, stair flight and landing with its standable cells and headroom
 (:mod:`app.graph.walkable`); (2) clearance per layer, with the layers each one meets
-(:mod:`app.graph.clearance`); (3) floor nodes from the octree cut (:mod:`app.graph.cut`), stair nodes one per
-standable cell; (4) edges between nodes whose footprints share an xy face, within a layer and between
-layers, when the step between their surfaces is at most ``max_step_m`` (so storeys connect through their
-flights). Edge lengths are 3D centre distances.
+(:mod:`app.graph.clearance`); (3) floor nodes from the octree cut (:mod:`app.graph.cut`) and squares over
+the rest (:mod:`app.graph.cover`), stair nodes one per standable cell; (4) edges between nodes whose
+footprints share an xy face, within a layer and between layers, when the step between their surfaces is at
+most ``max_step_m`` (so storeys connect through their flights). Edge lengths are 3D centre distances.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ import numpy as np
 from app.config import GraphConfig
 from app.errors import InvalidConfig
 from app.graph.clearance import layer_clearances
-from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer, subdivide
+from app.graph.cover import floor_nodes
+from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
 from app.graph.stairs import FlightLike, LandingLike, flight_layer, landing_layer
 from app.graph.types import (
     NODE_FLOOR,
@@ -75,6 +76,7 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
                 cfg.join_height_m,
                 cfg.stair_margin_m,
                 cfg.stair_end_tolerance_m,
+                cfg.min_actor_half_width_m,
             )
             >= 0,
             "tolerances and margins must be >= 0",
@@ -205,6 +207,7 @@ def build_graph(
         # a passage whose middle is clearer than the cap by the tolerance still leaves every block >= cap
         passage_below_m=cfg.clearance_cap_m + cfg.clearance_tolerance_m,
         tolerance_m=cfg.clearance_tolerance_m,
+        min_clearance_m=cfg.min_actor_half_width_m,
     )
     boxes = empty_boxes(octree.empty, frame.depth) if any(x.kind == NODE_FLOOR for x in layers) else None
 
@@ -225,7 +228,7 @@ def build_graph(
                 max_multiple=block_cells,
             )
             corner, size = cut_blocks(boxes, k_cut, layer.origin_cell, layer.shape, block_cells)
-            nodes = subdivide(corner, size, standable, clearance, layer.headroom_m, middles, cfg)
+            nodes = floor_nodes(corner, size, standable, clearance, layer.headroom_m, middles, cfg)
             corner, size, clear, head = nodes.corner, nodes.size, nodes.clearance_m, nodes.headroom_m
         else:
             corner = np.argwhere(standable).astype(np.int64)

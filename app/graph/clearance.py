@@ -58,6 +58,11 @@ def clearance_m(free: np.ndarray, *, cell_m: float, obstacle_offset: np.ndarray 
     return distance[1:-1, 1:-1].astype(np.float32)
 
 
+RUN_SHARE = 0.6
+"""A run's middle is a passage where its clearance is at least this share of half the run (a gap at 45
+degrees to the axes: 0.71)."""
+
+
 def _free_run(free: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     """Cells from each cell back to the last and on to the next non-free cell along ``axis`` (int64 each)."""
     n = free.shape[axis]
@@ -95,7 +100,9 @@ def ridge_cells(clearance: np.ndarray, *, tolerance_m: float) -> np.ndarray:
     return ridge & (centre > 0)
 
 
-def passage_middles(free: np.ndarray, *, max_width_cells: int) -> np.ndarray:
+def passage_middles(
+    free: np.ndarray, *, max_width_cells: int, clearance_cells: np.ndarray | None = None
+) -> np.ndarray:
     """Middle cells of free runs along x or y narrower than ``max_width_cells``: door openings and gaps.
 
     In a Manhattan-aligned building the width of a door or of a gap between obstacles is the length of the
@@ -105,6 +112,10 @@ def passage_middles(free: np.ndarray, *, max_width_cells: int) -> np.ndarray:
     ----------
     free : (nx, ny) bool
     max_width_cells : int
+    clearance_cells : (nx, ny) float, optional
+        Clearance of every cell [cells]. When given, a run's middle counts only where the run sets the
+        clearance: at least ``RUN_SHARE`` of half the run. A notch in a ragged wall face makes a short run
+        along the wall whose middle is a cell from the wall; that is no passage.
 
     Returns
     -------
@@ -117,16 +128,31 @@ def passage_middles(free: np.ndarray, *, max_width_cells: int) -> np.ndarray:
     [False, False, True, True, False, False]
     >>> int(passage_middles(free, max_width_cells=6).sum())
     2
+    >>> notch = np.ones((12, 12), bool); notch[:, 0] = False; notch[[2, 9], 1] = False   # a ragged wall
+    >>> int(passage_middles(notch, max_width_cells=10)[3:9].sum())   # the 6-cell run between the bumps
+    2
+    >>> clear = clearance_m(notch, cell_m=1.0)
+    >>> int(passage_middles(notch, max_width_cells=10, clearance_cells=clear)[3:9].sum())
+    0
     """
     middles = np.zeros(free.shape, dtype=bool)
     for axis in (0, 1):
         back, ahead = _free_run(free, axis)
-        middles |= free & (back + ahead - 1 < max_width_cells) & (np.abs(back - ahead) <= 1)
+        width = back + ahead - 1
+        middle = free & (width < max_width_cells) & (np.abs(back - ahead) <= 1)
+        if clearance_cells is not None:
+            middle &= clearance_cells >= RUN_SHARE * width / 2
+        middles |= middle
     return middles
 
 
 def narrow_lines(
-    free: np.ndarray, *, cell_m: float, below_m: float, tolerance_m: float | None = None
+    free: np.ndarray,
+    *,
+    cell_m: float,
+    below_m: float,
+    tolerance_m: float | None = None,
+    min_clearance_m: float = 0.0,
 ) -> np.ndarray:
     """Middles of passages narrower than ``2 * below_m`` (:func:`passage_middles`) and the clearance ridges
     leading into them from both sides, up to ``below_m`` away: where an actor as wide as the passage must
@@ -135,22 +161,30 @@ def narrow_lines(
     With ``tolerance_m`` (the clearance spread a node may have), a ridge cell is kept only while it is less
     than ``tolerance_m`` clearer than the clearest passage middle near it: a node on a clearer ridge cell
     keeps at least the passage's clearance anyway. Without that, every gap between furniture makes ridges
-    that tripled the floor nodes.
+    that tripled the floor nodes. Passages whose middle is less than ``min_clearance_m`` clear are closed
+    to every actor, so their exact clearance does not matter.
 
     Returns
     -------
     (nx, ny) bool
     """
     reach = round(below_m / cell_m)
-    middles = passage_middles(free, max_width_cells=2 * reach)
+    centre = clearance_m(free, cell_m=cell_m)
+    middles = passage_middles(free, max_width_cells=2 * reach, clearance_cells=centre / cell_m)
+    middles &= centre >= min_clearance_m - 1e-6
     if not middles.any():
         return middles
-    centre = clearance_m(free, cell_m=cell_m)
     approach = ridge_cells(centre, tolerance_m=0.2 * cell_m) & (centre < below_m)
     near = ndimage.maximum_filter(np.where(middles, centre, 0.0), size=2 * reach + 1)
     if tolerance_m is not None:
         approach &= centre < near + tolerance_m
-    return middles | (approach & (near > 0))
+    lines = middles | (approach & (near > 0))
+    # a ridge leads into a passage only when it reaches one; bumps on a ragged wall make short ridges too
+    labels, _ = ndimage.label(lines, structure=np.ones((3, 3), bool))
+    reaches = np.zeros(labels.max() + 1, bool)
+    reaches[labels[middles]] = True
+    reaches[0] = False
+    return reaches[labels]
 
 
 def _overlap(a: Layer, b: Layer) -> tuple[tuple[slice, slice], tuple[slice, slice]] | None:
@@ -181,6 +215,7 @@ def layer_clearances(
     join_height_m: float,
     passage_below_m: float,
     tolerance_m: float | None = None,
+    min_clearance_m: float = 0.0,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Clearance raster and passage middles of every layer, with the free cells of the layers it meets.
 
@@ -199,6 +234,8 @@ def layer_clearances(
     passage_below_m : float
         Passages at least twice this wide are not reported.
     tolerance_m : float, optional
+        See :func:`narrow_lines`.
+    min_clearance_m : float
         See :func:`narrow_lines`.
 
     Returns
@@ -224,7 +261,13 @@ def layer_clearances(
         out.append(
             (
                 np.where(standable[a], clearance, 0.0).astype(np.float32),
-                narrow_lines(mask, cell_m=cell_m, below_m=passage_below_m, tolerance_m=tolerance_m)
+                narrow_lines(
+                    mask,
+                    cell_m=cell_m,
+                    below_m=passage_below_m,
+                    tolerance_m=tolerance_m,
+                    min_clearance_m=min_clearance_m,
+                )
                 & standable[a],
             )
         )

@@ -1,11 +1,10 @@
-"""Floor nodes from the octree cut (thesis 3.3.1).
+"""The octree cut above a storey floor (thesis 3.3.1) and the floor's layer.
 
 The octree is cut at the first leaf row above the body's lowest height whose index divides by
 ``cut_multiple`` (8 in the thesis): there the empty leaves are as large as the free space allows and tile the
 floor. Each cut leaf (split to at most ``max_node_size_m``) is one node when its whole footprint is standable
-and its headroom and clearance are nearly uniform; otherwise it is split into its four xy quadrants, down to
-leaf size (thesis Fig. 3.20), so open space gets few large nodes and only surroundings of obstacles are
-detailed. One pass per block size, vectorised over the blocks of that size.
+and its headroom and clearance are nearly uniform (:func:`app.graph.cover.floor_nodes`), so open space gets
+few large nodes and only surroundings of obstacles are detailed.
 """
 
 from __future__ import annotations
@@ -56,8 +55,8 @@ def cut_row(
     An empty leaf of edge ``s`` cells starts at a row divisible by ``s``, so a cut at a row divisible by 8
     only (the thesis's rule) never meets a leaf larger than 8 cells: half the floors of a building would get
     0.4 m nodes at most, however open. The walkability of every node comes from the rasters
-    (:func:`subdivide`), not from the cut height, so the cut may sit a little higher where larger leaves
-    start.
+    (:func:`app.graph.cover.floor_nodes`), not from the cut height, so the cut may sit a little higher where
+    larger leaves start.
 
     Examples
     --------
@@ -154,106 +153,4 @@ def floor_layer(
         support_window_cells=window + 1 - window % 2,
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
-    )
-
-
-def _block_reduce(values: np.ndarray, block: int, reduce: np.ufunc) -> np.ndarray:
-    nx, ny = values.shape
-    return reduce.reduce(
-        reduce.reduce(values.reshape(nx // block, block, ny // block, block), axis=3), axis=1
-    )
-
-
-@dataclass(frozen=True)
-class FloorNodes:
-    """Floor nodes of one layer: window-local blocks with their footprint minima."""
-
-    corner: np.ndarray
-    """(n, 2) int64, window-local minimum cell."""
-    size: np.ndarray
-    """(n,) int64, edge [cells]."""
-    clearance_m: np.ndarray
-    """(n,) float32."""
-    headroom_m: np.ndarray
-    """(n,) float32."""
-
-
-def subdivide(
-    corner: np.ndarray,
-    size: np.ndarray,
-    standable: np.ndarray,
-    clearance_m: np.ndarray,
-    headroom_m: np.ndarray,
-    passage: np.ndarray,
-    cfg: GraphConfig,
-) -> FloorNodes:
-    """Keep, split or drop cut blocks until every kept block is uniformly walkable (thesis Fig. 3.20).
-
-    A block is kept when all its cells are standable, its headroom spread is within
-    ``headroom_tolerance_m`` and either its clearance is at least ``clearance_cap_m`` everywhere or it
-    spreads by at most ``clearance_tolerance_m`` and nowhere drops below the clearance of the passage-line
-    cells it holds: the middle line of a door or a gap keeps its full clearance (at leaf resolution where
-    need be), so its full width is open to the widest actor that fits.
-
-    Parameters
-    ----------
-    corner : (b, 2) int64 and size : (b,) int64
-        Cut blocks (:func:`cut_blocks`), each aligned to its size; the rasters' shape divides by the largest.
-    standable : (nx, ny) bool
-    clearance_m, headroom_m : (nx, ny) float32
-    passage : (nx, ny) bool
-        Middle cells of narrow passages (:func:`app.graph.clearance.passage_middles`).
-
-    Returns
-    -------
-    FloorNodes
-    """
-    big = np.float32(np.inf)
-    layers = {
-        1: (
-            standable,
-            standable,
-            np.where(standable, clearance_m, big),
-            clearance_m,
-            np.where(standable, headroom_m, big),
-            headroom_m,
-            np.where(passage, clearance_m, -big),
-        )
-    }
-    top = int(size.max()) if size.size else 1
-    block = 1
-    while block < top:  # block statistics per power-of-two size, each from the one below
-        block *= 2
-        any_w, all_w, c_lo, c_hi, h_lo, h_hi, in_passage = layers[block // 2]
-        layers[block] = (
-            _block_reduce(any_w, 2, np.logical_or),
-            _block_reduce(all_w, 2, np.logical_and),
-            _block_reduce(c_lo, 2, np.minimum),
-            _block_reduce(c_hi, 2, np.maximum),
-            _block_reduce(h_lo, 2, np.minimum),
-            _block_reduce(h_hi, 2, np.maximum),
-            _block_reduce(in_passage, 2, np.maximum),
-        )
-    kept: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    pending = np.zeros((0, 2), dtype=np.int64)
-    for block in sorted(layers, reverse=True):
-        at = np.concatenate([pending, corner[size == block]])
-        any_w, all_w, c_lo, c_hi, h_lo, h_hi, in_passage = (
-            a[at[:, 0] // block, at[:, 1] // block] for a in layers[block]
-        )
-        uniform = all_w & (h_hi - h_lo <= cfg.headroom_tolerance_m)
-        # a block holding a passage line keeps the line's full clearance or is split
-        spread_ok = (c_hi - c_lo <= cfg.clearance_tolerance_m) & (c_lo >= in_passage - 1e-4)
-        uniform &= (c_lo >= cfg.clearance_cap_m) | spread_ok
-        keep = all_w if block == 1 else uniform
-        kept.append((at[keep], np.full(int(keep.sum()), block), c_lo[keep], h_lo[keep]))
-        half = block // 2
-        parents = at[any_w & ~keep] if block > 1 else at[:0]
-        pending = (parents[:, None, :] + half * np.array([[0, 0], [0, 1], [1, 0], [1, 1]])).reshape(-1, 2)
-    corners, sizes, clear, head = (np.concatenate(parts) for parts in zip(*kept, strict=True))
-    return FloorNodes(
-        corner=corners.astype(np.int64),
-        size=sizes.astype(np.int64),
-        clearance_m=clear.astype(np.float32),
-        headroom_m=head.astype(np.float32),
     )

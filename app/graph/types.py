@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 NODE_FLOOR = 0
-"""``node_kind`` of a node on a storey floor (an octree cut leaf)."""
+"""``node_kind`` of a node on a storey floor (an octree cut leaf, or a square of leaf cells nearer walls)."""
 NODE_STAIR = 1
 """``node_kind`` of a node on a stair flight or landing (one leaf-size cell)."""
 
@@ -68,7 +68,8 @@ class NavGraph:
     node_kind: np.ndarray
     """(n,) int8, ``NODE_FLOOR`` or ``NODE_STAIR``."""
     node_size_m: np.ndarray
-    """(n,) float32, footprint edge of the node (octree cut leaf size; stairs: leaf size) [m]."""
+    """(n,) float32, edge of the node's square footprint (an octree cut leaf or a square of leaf cells, any
+    whole number of leaves; stairs: leaf size) [m]."""
     node_clearance_m: np.ndarray
     """(n,) float32, min over the footprint of the clearance raster [m] (conservative)."""
     node_headroom_m: np.ndarray
