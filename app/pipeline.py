@@ -34,7 +34,19 @@ from app.timing import BuildContext
 _PIVOT = np.zeros(2)
 #: the navigation graph beside labelled.laz and summary.json
 GRAPH_FILE = "graph.npz"
-STAGES = ("read", "align", "octree", "normals", "storeys", "walls", "stairs", "obstacles", "graph", "write")
+STAGES = (
+    "read",
+    "align",
+    "octree",
+    "normals",
+    "storeys",
+    "walls",
+    "stairs",
+    "obstacles",
+    "labels",
+    "graph",
+    "write",
+)
 
 
 @dataclass(frozen=True)
@@ -48,6 +60,10 @@ class LocalFrame:
 
     def to_local(self, xyz: np.ndarray) -> np.ndarray:
         return align.rotate_about_z(xyz - self.origin, -self.rotation_rad, _PIVOT)
+
+    def to_local_columns(self, xyz: np.ndarray) -> np.ndarray:
+        """:meth:`to_local` with the same values, column-major and faster (for the whole cloud)."""
+        return align.to_local_columns(xyz, self.origin, -self.rotation_rad)
 
     def to_input(self, local: np.ndarray) -> np.ndarray:
         return (
@@ -80,12 +96,21 @@ class ProcessResult:
 
 
 def enrich(
-    octree: Octree, trajectory_local: np.ndarray | None, config: PipelineConfig, ctx: BuildContext
+    octree: Octree,
+    trajectory_local: np.ndarray | None,
+    config: PipelineConfig,
+    ctx: BuildContext,
+    *,
+    face_neighbours: np.ndarray | None = None,
 ) -> Enrichment:
-    """Steps 4-8: normals, storeys, walls, stairs, obstacles on the full leaves of ``octree``."""
+    """Steps 4-8: normals, storeys, walls, stairs, obstacles on the full leaves of ``octree``.
+
+    ``face_neighbours`` are :func:`app.octree.neighbours.full_face_neighbours` of the full leaves when
+    already known (the octree build finds them alongside); found here otherwise.
+    """
     full, frame = octree.full, octree.frame
     with ctx.stage("normals"):
-        face = neighbours.full_face_neighbours(full.codes)
+        face = face_neighbours if face_neighbours is not None else neighbours.full_face_neighbours(full.codes)
         leaf_normals, planarity = normals_stage.leaf_normals(
             full.counts, full.sum_xyz, full.sum_outer, face, min_points=config.normals.min_points
         )
@@ -157,11 +182,15 @@ def per_point_labels(point_leaf: np.ndarray, enrichment: Enrichment) -> tuple[np
     classification : (n,) uint8
     storey : (n,) int16
     """
+    leaf_class = enrichment.leaf_class.astype(np.uint8, copy=False)
+    leaf_storey = enrichment.leaf_storey.astype(np.int16, copy=False)
     in_leaf = point_leaf >= 0
+    if in_leaf.all():  # no denoising (the default): one gather each, on the path to labelled.laz
+        return leaf_class[point_leaf], leaf_storey[point_leaf]
     safe = np.where(in_leaf, point_leaf, 0)
-    classification = np.where(in_leaf, enrichment.leaf_class[safe], np.uint8(LeafClass.UNCLASSIFIED))
-    storey = np.where(in_leaf, enrichment.leaf_storey[safe], np.int16(NO_STOREY))
-    return classification.astype(np.uint8), storey.astype(np.int16)
+    classification = np.where(in_leaf, leaf_class[safe], np.uint8(LeafClass.UNCLASSIFIED))
+    storey = np.where(in_leaf, leaf_storey[safe], np.int16(NO_STOREY))
+    return classification.astype(np.uint8, copy=False), storey.astype(np.int16, copy=False)
 
 
 def save_to_database(
@@ -212,7 +241,8 @@ def process(
 
     Writes ``labelled.laz`` and ``summary.json`` into ``out_dir`` when given, and the building's rows into the
     database when ``database_url`` is given (one transaction). Input is fully validated before anything is
-    written, so bad input leaves no files and no rows.
+    written, so bad input leaves no files and no rows. ``labelled.laz`` is encoded by the LAZ decoder child
+    while the graph is built and saved; an error on the way leaves no ``labelled.laz`` either.
 
     Raises
     ------
@@ -235,20 +265,33 @@ def process(
 
         # Step 2: Manhattan alignment into the local frame.
         with ctx.stage("align"):
-            origin = cloud.xyz.min(axis=0)
+            origin = cloud.mins
             enabled = config.align.enabled
             rotation = align.estimate_rotation(cloud.xyz, config.align) if enabled else 0.0
             frame = LocalFrame(origin=origin, rotation_rad=rotation)
-            local = frame.to_local(cloud.xyz)
+            local = frame.to_local_columns(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
 
         # Step 3: linear octree of full and empty space.
         with ctx.stage("octree"):
-            octree = octree_build.build_octree(local, config.octree)
+            octree, face = octree_build.build_octree_and_neighbours(local, config.octree)
         del local
 
         # Steps 4-8: semantic enrichment.
-        enrichment = enrich(octree, traj_local, config, ctx)
+        enrichment = enrich(octree, traj_local, config, ctx, face_neighbours=face)
+        del face
+
+        # the labels are final: the LAZ decoder child encodes labelled.laz on the other core while this
+        # process builds the graph and saves; the stack waits for it (or, on an error, ends it)
+        background = open_input.enter_context(ExitStack())
+        with ctx.stage("labels"):
+            if out_dir is not None:
+                out_dir.mkdir(parents=True, exist_ok=True)
+                classification, storey = per_point_labels(octree.point_leaf, enrichment)
+                background.enter_context(
+                    source.writing_labelled(out_dir / "labelled.laz", classification, storey)
+                )
+                del classification, storey
 
         # Step 9: the navigation graph on walkable space (profiles filter it at query time).
         with ctx.stage("graph"):
@@ -273,7 +316,8 @@ def process(
                 config=config,
                 timings_s=ctx.timings_s,
             )
-            # the database save runs on the server while this process writes labelled.laz
+            # the database save runs on the server while this process writes the graph and waits for
+            # labelled.laz
             with ThreadPoolExecutor(max_workers=1) as pool:
                 saved = (
                     pool.submit(
@@ -292,10 +336,8 @@ def process(
                     else None
                 )
                 if out_dir is not None:
-                    out_dir.mkdir(parents=True, exist_ok=True)
-                    classification, storey = per_point_labels(octree.point_leaf, enrichment)
-                    source.write_labelled(out_dir / "labelled.laz", classification, storey)
                     save_npz(graph, out_dir / GRAPH_FILE)
+                background.close()
                 building_id = saved.result() if saved is not None else None
             if building_id is not None:
                 summary["building_id"] = building_id

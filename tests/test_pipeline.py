@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,11 +13,17 @@ import laspy
 import numpy as np
 import psycopg
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from app import pipeline
+from app.config import OctreeConfig
 from app.constants import STOREY_DIMENSION, LeafClass
 from app.evaluate import evaluate_dir
 from app.graph.types import NODE_STAIR, load_npz
+from app.octree.build import build_octree, build_octree_and_neighbours
+from app.octree.neighbours import full_face_neighbours
 from app.synth import SUITE, generate, write_scan
 
 #: two storeys, one flight along -y with a U-turn landing, rotated and georeferenced
@@ -178,3 +186,66 @@ def test_cli_route_crosses_storeys_and_reports_unreachable_actors(processed) -> 
     assert bad.returncode == 2 and "--from" in bad.stderr
     unknown = run_cli("route", str(out_dir), "--from", start, "--to", goal, "--profile", "astronaut")
     assert unknown.returncode == 2 and "astronaut" in unknown.stderr
+
+
+def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
+    processed, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scan_path, _, _ = processed
+    children: list[int] = []
+    open_cloud = pipeline.las.open_point_cloud
+
+    def recording_open(*args, **kwargs):
+        context = open_cloud(*args, **kwargs)
+        source = context.__enter__()
+        children.append(source.decoder_pid)
+
+        class Recorded:
+            def __enter__(self):
+                return source
+
+            def __exit__(self, *exc_info):
+                return context.__exit__(*exc_info)
+
+        return Recorded()
+
+    def failing_graph(*args, **kwargs):
+        raise RuntimeError("graph stage failed")
+
+    monkeypatch.setattr(pipeline.las, "open_point_cloud", recording_open)
+    monkeypatch.setattr(pipeline, "build_graph", failing_graph)
+    out_dir = tmp_path / "out"
+    with pytest.raises(RuntimeError, match="graph stage failed"):
+        pipeline.process(scan_path, out_dir)
+    # labelled.laz was being encoded in the background when the graph failed: no file, not even a temporary
+    assert list(out_dir.iterdir()) == []
+    with pytest.raises(ChildProcessError):
+        os.waitpid(children[0], os.WNOHANG)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    xyz=arrays(np.float64, st.tuples(st.integers(1, 40_000), st.just(3)),
+               elements=st.floats(-1e5, 1e5, allow_nan=False)),
+    rotation_rad=st.floats(-math.pi / 4, math.pi / 4),
+)
+def test_fast_local_transform_equals_the_plain_one_bit_for_bit(xyz: np.ndarray, rotation_rad: float) -> None:
+    frame = pipeline.LocalFrame(origin=xyz.min(axis=0), rotation_rad=rotation_rad)
+    np.testing.assert_array_equal(frame.to_local_columns(xyz), frame.to_local(xyz))
+
+
+@pytest.mark.parametrize("min_points_per_leaf", [1, 3])
+def test_octree_with_neighbours_equals_the_octree_and_its_neighbours(min_points_per_leaf: int) -> None:
+    rng = np.random.default_rng(7)
+    # clustered points so that leaves hold different counts and some are dropped at 3
+    centres = rng.uniform(0.0, 4.0, (300, 3))
+    xyz = centres[rng.integers(0, 300, 20_000)] + rng.normal(0.0, 0.04, (20_000, 3))
+    cfg = OctreeConfig(leaf_size_m=0.05, min_points_per_leaf=min_points_per_leaf)
+    octree, face = build_octree_and_neighbours(np.asfortranarray(xyz), cfg)
+    reference = build_octree(xyz, cfg)
+    for name in ("codes", "ijk", "counts", "sum_xyz", "sum_outer"):
+        np.testing.assert_array_equal(getattr(octree.full, name), getattr(reference.full, name), name)
+    np.testing.assert_array_equal(octree.point_leaf, reference.point_leaf)
+    np.testing.assert_array_equal(octree.empty.codes, reference.empty.codes)
+    np.testing.assert_array_equal(face, full_face_neighbours(reference.full.codes))
+    assert bool((reference.point_leaf == -1).any()) is (min_points_per_leaf > 1)

@@ -41,11 +41,15 @@ class PointCloud:
         The validated header.
     sha256 : str
         Hex SHA-256 of the file's bytes.
+    mins, maxs : ndarray of float64, shape (3,)
+        Per-axis minimum and maximum of ``xyz`` (computed once by the checks).
     """
 
     xyz: np.ndarray
     header: LasHeaderInfo
     sha256: str
+    mins: np.ndarray
+    maxs: np.ndarray
 
 
 def file_sha256(path: Path) -> str:
@@ -112,7 +116,7 @@ def _decode_in_process(path: Path, header: LasHeaderInfo, chunk_points: int) -> 
 
 
 def check_points(path: Path, xyz: np.ndarray, header: LasHeaderInfo, cfg: IngestConfig,
-                 min_z_extent_m: float) -> None:
+                 min_z_extent_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Check decoded coordinates against the header and the ingest limits.
 
     Parameters
@@ -121,6 +125,11 @@ def check_points(path: Path, xyz: np.ndarray, header: LasHeaderInfo, cfg: Ingest
         Decoded coordinates.
     header : LasHeaderInfo
         The header they were decoded under.
+
+    Returns
+    -------
+    mins, maxs : ndarray of float64, shape (3,)
+        Per-axis bounds of ``xyz``.
 
     Raises
     ------
@@ -146,6 +155,7 @@ def check_points(path: Path, xyz: np.ndarray, header: LasHeaderInfo, cfg: Ingest
         raise InvalidPointCloud(f"{path}: points fall outside the header bounds by up to "
                                 f"{excess[axis]:.6g} m along {AXES[axis]} (more than one scale step)")
     check_extent(path, mins, maxs, cfg, min_z_extent_m, source="data")
+    return mins, maxs
 
 
 def read_xyz_checked(path: str | Path, cfg: IngestConfig, *, min_z_extent_m: float
@@ -153,11 +163,11 @@ def read_xyz_checked(path: str | Path, cfg: IngestConfig, *, min_z_extent_m: flo
     """Validate, decode and check a LAS/LAZ file; return (xyz (n, 3) float64, header)."""
     path = Path(path)
     header = validate_header(path, cfg, min_z_extent_m=min_z_extent_m)
-    return _decode_checked(path, header, cfg, min_z_extent_m), header
+    return _decode_checked(path, header, cfg, min_z_extent_m)[0], header
 
 
 def _decode_checked(path: Path, header: LasHeaderInfo, cfg: IngestConfig, min_z_extent_m: float,
-                    decoder: LazDecoder | None = None) -> np.ndarray:
+                    decoder: LazDecoder | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if decoder is not None:
         xyz = decoder.read_xyz(header.point_count)
     elif header.compressed:
@@ -165,8 +175,7 @@ def _decode_checked(path: Path, header: LasHeaderInfo, cfg: IngestConfig, min_z_
             xyz = once.read_xyz(header.point_count)
     else:
         xyz = _decode_in_process(path, header, cfg.chunk_points)
-    check_points(path, xyz, header, cfg, min_z_extent_m)
-    return xyz
+    return (xyz, *check_points(path, xyz, header, cfg, min_z_extent_m))
 
 
 def _read_validated(path: Path, header: LasHeaderInfo, cfg: IngestConfig,
@@ -174,9 +183,9 @@ def _read_validated(path: Path, header: LasHeaderInfo, cfg: IngestConfig,
     # hashing overlaps decoding (hashlib and the decoders release the GIL; LAZ decodes in another process)
     with ThreadPoolExecutor(max_workers=1) as pool, reading_errors(path):
         digest = pool.submit(file_sha256, path)
-        xyz = _decode_checked(path, header, cfg, cfg.min_z_extent_m, decoder)
+        xyz, mins, maxs = _decode_checked(path, header, cfg, cfg.min_z_extent_m, decoder)
         sha256 = digest.result()
-    return PointCloud(xyz=xyz, header=header, sha256=sha256)
+    return PointCloud(xyz=xyz, header=header, sha256=sha256, mins=mins, maxs=maxs)
 
 
 class PointCloudReader:
@@ -218,6 +227,26 @@ class PointCloudReader:
         InvalidPointCloud
             The points cannot be written (the sandbox child failed, or the LAS input changed).
         """
+        with self.writing_labelled(out_path, classification, storey):
+            pass
+
+    @contextmanager
+    def writing_labelled(self, out_path: str | Path, classification: np.ndarray, storey: np.ndarray
+                         ) -> Iterator[None]:
+        """:meth:`write_labelled` in the background of the ``with`` block; complete when the block ends.
+
+        For LAZ input the sandbox child encodes while the block runs (on another core); the end of the
+        block waits for it and renames the output into place. If the block raises, the child is ended and
+        nothing is written. Uncompressed LAS input is written in this process before the block runs.
+
+        >>> with source.writing_labelled(out_dir / "labelled.laz", classification, storey):  # doctest: +SKIP
+        ...     graph = build_graph(...)
+
+        Raises
+        ------
+        ValueError, InvalidPointCloud
+            As :meth:`write_labelled` (on entry for bad labels, at the end for a failed write).
+        """
         # imported here: the writer module imports this one for its file-to-file wrapper
         from app.io.labelled import atomic_output, check_labels, write_labelled_points
 
@@ -226,14 +255,22 @@ class PointCloudReader:
         check_labels(classification, storey, point_count)
         compress = out_path.suffix.lower() == ".laz"
         with atomic_output(out_path) as temporary:
-            if self._decoder is not None:
-                written = self._decoder.write_labelled(temporary, classification, storey, compress)
-            else:
+            if self._decoder is None:
                 # the file is read again: validate its header again before laspy sizes anything from it
                 validate_header(self.path, self._cfg)
                 with reading_errors(self.path):
                     written = write_labelled_points(self.path, temporary, classification, storey,
                                                     self._cfg.chunk_points, compress)
+                yield
+            else:
+                self._decoder.start_write(temporary, classification, storey, compress)
+                try:
+                    yield
+                except BaseException:
+                    # ended before the temporary file is removed, so the child cannot create it again
+                    self._decoder.kill()
+                    raise
+                written = self._decoder.finish_write()
             if written != point_count:
                 raise InvalidPointCloud(f"{self.path}: wrote {written} points but the header claims "
                                         f"{point_count}")

@@ -83,8 +83,9 @@ def _read_count(stream: io.BufferedIOBase) -> int | None:
 class LazDecoder:
     """The limited child holding one decoded LAZ file; a context manager that ends the child on exit.
 
-    Every phase (decoding, each write) gets ``cfg.laz_time_limit_s`` of wall-clock time; the idle wait
-    between phases is not limited, so a long pipeline between reading and writing is fine.
+    Every phase (decoding, each write from its request to its answer) gets ``cfg.laz_time_limit_s`` of
+    wall-clock time; the idle wait between phases is not limited, so a long pipeline between reading and
+    writing is fine.
     """
 
     def __init__(self, path: Path, cfg: IngestConfig, *, keep_points: bool) -> None:
@@ -97,6 +98,7 @@ class LazDecoder:
                                        stderr=self._stderr, env=_child_env())
         self._stdout = cast(io.BufferedReader, self._child.stdout)
         self._expired = threading.Event()
+        self._write_timer: threading.Timer | None = None
         self.point_count = 0
 
     @property
@@ -115,6 +117,8 @@ class LazDecoder:
         """End the child: EOF on its stdin, then a kill if it does not exit promptly (or at once)."""
         if kill:
             self._child.kill()
+        if self._write_timer is not None:
+            self._write_timer.cancel()
         try:
             if self._child.stdin is not None:
                 self._child.stdin.close()
@@ -129,14 +133,21 @@ class LazDecoder:
             self._stdout.close()
             self._stderr.close()
 
-    @contextmanager
-    def _time_limit(self) -> Iterator[None]:
+    def _start_timer(self) -> threading.Timer:
+        """A started timer that kills the child once ``cfg.laz_time_limit_s`` has passed."""
+
         def expire() -> None:
             self._expired.set()
             self._child.kill()
 
         timer = threading.Timer(self._cfg.laz_time_limit_s, expire)
+        timer.daemon = True
         timer.start()
+        return timer
+
+    @contextmanager
+    def _time_limit(self) -> Iterator[None]:
+        timer = self._start_timer()
         try:
             yield
         finally:
@@ -198,20 +209,48 @@ class LazDecoder:
         InvalidPointCloud
             "... could not be written ..." when the child fails, crashes, is killed or runs out of time.
         """
+        self.start_write(destination, classification, storey, compress)
+        return self.finish_write()
+
+    def start_write(self, destination: Path, classification: np.ndarray, storey: np.ndarray,
+                    compress: bool) -> None:
+        """Send a write request; return while the child encodes (on its own cores), see :meth:`finish_write`.
+
+        The time limit runs from here to the end of :meth:`finish_write`.
+        """
         stdin = cast(io.BufferedWriter, self._child.stdin)
         request = json.dumps({"destination": str(destination), "compress": compress}) + "\n"
-        with self._time_limit():
-            try:
-                stdin.write(request.encode())
-                stdin.write(np.ascontiguousarray(classification, dtype=np.uint8).data)
-                stdin.write(np.ascontiguousarray(storey, dtype="<i2").data)
-                stdin.flush()
-            except BrokenPipeError:
-                pass  # the child died; its status tells why
+        self._write_timer = self._start_timer()
+        try:
+            stdin.write(request.encode())
+            stdin.write(np.ascontiguousarray(classification, dtype=np.uint8).data)
+            stdin.write(np.ascontiguousarray(storey, dtype="<i2").data)
+            stdin.flush()
+        except BrokenPipeError:
+            pass  # the child died; its status tells why, in finish_write
+
+    def finish_write(self) -> int:
+        """Wait for the write sent by :meth:`start_write`; return the points written.
+
+        Raises
+        ------
+        InvalidPointCloud
+            "... could not be written ..." when the child fails, crashes, is killed or runs out of time.
+        """
+        try:
             written = _read_count(self._stdout)
             if written is None:
                 self._fail("written")
+        finally:
+            if self._write_timer is not None:
+                self._write_timer.cancel()
+                self._write_timer = None
         return written
+
+    def kill(self) -> None:
+        """End the child at once (a write in progress is abandoned) and wait for it."""
+        self._child.kill()
+        self._child.wait()
 
 
 def _receive(stream: io.BufferedIOBase, dtype: str, count: int) -> np.ndarray:

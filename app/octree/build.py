@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
@@ -11,6 +14,7 @@ from app.constants import MAX_OCTREE_DEPTH
 from app.errors import InvalidConfig, InvalidPointCloud
 from app.octree.empty import empty_leaves
 from app.octree.morton import decode, encode, sort_codes
+from app.octree.neighbours import full_face_neighbours
 from app.octree.types import FullLeaves, Octree, OctreeFrame
 
 OUTER_PRODUCT_AXES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -90,17 +94,39 @@ POINT_CHUNK = 16_384
 """Points encoded or summed per block: a block's temporaries stay in the CPU cache (twice as fast as
 whole-cloud passes) and no point-sized temporary is allocated."""
 
+_TABLE_MAX_DEPTH = 16
+"""Deepest level whose per-axis Morton table (``2**depth`` int64, 512 KiB at 16) is built for encoding."""
+
+
+def _axis_tables(depth: int) -> list[np.ndarray] | None:
+    """Morton bits of every cell index along x, y and z at ``depth``, or None above ``_TABLE_MAX_DEPTH``."""
+    if depth > _TABLE_MAX_DEPTH:
+        return None
+    index = np.arange(2**depth, dtype=np.int64)
+    zeros = np.zeros_like(index)
+    return [encode(np.column_stack([index, zeros, zeros])) << axis for axis in range(3)]
+
 
 def _point_codes(xyz_local: np.ndarray, frame: OctreeFrame) -> np.ndarray:
     """Deepest-level Morton code of each point; points on the cube's max boundary clip into the last cell."""
     last_cell = 2**frame.depth - 1
+    tables = _axis_tables(frame.depth)
     codes = np.empty(xyz_local.shape[0], dtype=np.int64)
+
     for start in range(0, xyz_local.shape[0], POINT_CHUNK):
         cells = xyz_local[start : start + POINT_CHUNK] - frame.origin
         np.divide(cells, frame.leaf_size_m, out=cells)
         np.floor(cells, out=cells)
         np.clip(cells, 0, last_cell, out=cells)
-        codes[start : start + POINT_CHUNK] = encode(cells.astype(np.int64))
+        block = codes[start : start + POINT_CHUNK]
+        if tables is None:
+            block[:] = encode(cells.astype(np.int64))
+            continue
+        # three lookups in cache-sized tables instead of the bit spreading of morton.encode (3x faster)
+        ijk = cells.astype(np.intp)
+        np.take(tables[0], ijk[:, 0], out=block)
+        block |= tables[1][ijk[:, 1]]
+        block |= tables[2][ijk[:, 2]]
     return codes
 
 
@@ -139,10 +165,27 @@ def build_full_leaves(
     >>> build_full_leaves(pts, frame, min_points_per_leaf=2)[1].tolist()
     [0, 0, -1]
     """
+    full, point_leaf, _ = _full_leaves_and(xyz_local, frame, min_points_per_leaf, alongside=())
+    return full, point_leaf
+
+
+def _full_leaves_and(
+    xyz_local: np.ndarray,
+    frame: OctreeFrame,
+    min_points_per_leaf: int,
+    *,
+    alongside: tuple[Callable[[np.ndarray], Any], ...],
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[FullLeaves, np.ndarray, list[Any]]:
+    """:func:`build_full_leaves`, plus ``f(leaf codes)`` for each of ``alongside``.
+
+    The ``alongside`` functions (and the decoding of the leaf codes) run on a second thread while this one
+    accumulates the leaf sums, the longest step; numpy releases the GIL in both, so they share two cores.
+    """
     if xyz_local.ndim != 2 or xyz_local.shape[1] != 3:
         raise InvalidPointCloud(f"points must be an (n, 3) array, got shape {xyz_local.shape}")
     if xyz_local.size:
-        _check_inside(*point_bounds(xyz_local), frame)
+        _check_inside(*(bounds or point_bounds(xyz_local)), frame)
     # One sort of int64 keys; the runs of equal sorted keys are the leaves.
     sorted_codes, order = sort_codes(_point_codes(xyz_local, frame), frame.depth)
     is_first = np.empty(sorted_codes.shape, dtype=bool)
@@ -158,17 +201,19 @@ def build_full_leaves(
     point_leaf[order] = leaf_of_sorted
     del order, leaf_of_sorted
     counts = np.diff(starts, append=point_leaf.shape[0])
-    sum_xyz, sum_outer = _leaf_sums(xyz_local, frame, point_leaf, leaf_codes.shape[0])
-
     keep = counts >= min_points_per_leaf
+    kept_codes = leaf_codes if keep.all() else leaf_codes[keep]
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pending = [pool.submit(job, kept_codes) for job in (decode, *alongside)]
+        sum_xyz, sum_outer = _leaf_sums(xyz_local, frame, point_leaf, leaf_codes.shape[0])
+        ijk, *results = [job.result() for job in pending]
     if not keep.all():
         # Renumber kept leaves 0..m-1 and send points of dropped leaves to -1 in one gather.
         point_leaf = np.where(keep, np.cumsum(keep) - 1, -1)[point_leaf]
-        leaf_codes, counts = leaf_codes[keep], counts[keep]
-        sum_xyz, sum_outer = sum_xyz[keep], sum_outer[keep]
-    full = FullLeaves(codes=leaf_codes, ijk=decode(leaf_codes), counts=counts.astype(np.int64, copy=False),
+        counts, sum_xyz, sum_outer = counts[keep], sum_xyz[keep], sum_outer[keep]
+    full = FullLeaves(codes=kept_codes, ijk=ijk, counts=counts.astype(np.int64, copy=False),
                       sum_xyz=sum_xyz, sum_outer=sum_outer)
-    return full, point_leaf
+    return full, point_leaf, results
 
 
 def _leaf_sums(
@@ -195,17 +240,49 @@ def _leaf_sums(
 def build_octree(xyz_local: np.ndarray, cfg: OctreeConfig, frame: OctreeFrame | None = None) -> Octree:
     """Full leaves, maximal empty leaves and the point-to-leaf index of a local-frame cloud.
 
-    ``frame`` defaults to :func:`frame_for` the cloud's bounding box.
+    ``frame`` defaults to :func:`frame_for` the cloud's bounding box. A column-major ``xyz_local`` (as
+    from :func:`app.align.to_local_columns`) is read fastest.
 
     Raises
     ------
     InvalidPointCloud
         If the cloud is empty, not finite or too large for ``cfg.max_depth`` at ``cfg.leaf_size_m``.
     """
+    return build_octree_and_neighbours(xyz_local, cfg, frame, with_neighbours=False)[0]
+
+
+def build_octree_and_neighbours(
+    xyz_local: np.ndarray,
+    cfg: OctreeConfig,
+    frame: OctreeFrame | None = None,
+    *,
+    with_neighbours: bool = True,
+) -> tuple[Octree, np.ndarray | None]:
+    """:func:`build_octree` and the full leaves' face neighbours, found while the leaf sums accumulate.
+
+    Returns
+    -------
+    octree : Octree
+    face : (m, 6) int64 or None
+        :func:`app.octree.neighbours.full_face_neighbours` of ``octree.full.codes``; None without
+        ``with_neighbours``.
+
+    Raises
+    ------
+    InvalidPointCloud
+        As :func:`build_octree`.
+    """
     if xyz_local.shape[0] == 0:
         raise InvalidPointCloud("cannot build an octree of an empty point cloud")
+    bounds = point_bounds(xyz_local)
     if frame is None:
-        mins, maxs = point_bounds(xyz_local)
-        frame = frame_for(mins, maxs, leaf_size_m=cfg.leaf_size_m, max_depth=cfg.max_depth)
-    full, point_leaf = build_full_leaves(xyz_local, frame, min_points_per_leaf=cfg.min_points_per_leaf)
-    return Octree(frame=frame, full=full, empty=empty_leaves(full.codes, frame.depth), point_leaf=point_leaf)
+        frame = frame_for(*bounds, leaf_size_m=cfg.leaf_size_m, max_depth=cfg.max_depth)
+    depth = frame.depth
+    alongside: tuple[Callable[[np.ndarray], Any], ...] = (lambda codes: empty_leaves(codes, depth),)
+    if with_neighbours:
+        alongside += (full_face_neighbours,)
+    full, point_leaf, (empty, *face) = _full_leaves_and(
+        xyz_local, frame, cfg.min_points_per_leaf, alongside=alongside, bounds=bounds
+    )
+    octree = Octree(frame=frame, full=full, empty=empty, point_leaf=point_leaf)
+    return octree, (face[0] if face else None)
