@@ -103,6 +103,20 @@ def test_resaving_the_same_file_replaces_its_rows(clean_db: str, tiny_octree: Oc
     assert other != first and count_rows(clean_db)["leaves"] == 8 + 22
 
 
+def test_resaving_keeps_the_georeference_unless_a_new_one_is_given(
+    clean_db: str, tiny_octree: Octree
+) -> None:
+    from app.db.georef_repository import get_georeference, set_georeference
+
+    building = _save(clean_db, tiny_octree)
+    record = {"epsg": 28992, "scale": 1.0, "rotation_deg": 3.0, "translation": [1.0, 2.0, 3.0]}
+    set_georeference(clean_db, "acme", building, record)
+    assert _save(clean_db, tiny_octree) == building  # re-processing the same file
+    assert get_georeference(clean_db, "acme", building) == record
+    _save(clean_db, tiny_octree, georeference={"epsg": 4326}, srid=4326)
+    assert get_georeference(clean_db, "acme", building) == {"epsg": 4326}
+
+
 def test_leaf_attributes_round_trip_with_nulls(clean_db: str, tiny_octree: Octree) -> None:
     normals = np.array([[0.0, 0.0, 1.0], [np.nan, np.nan, np.nan], [1.0, 0.0, 0.0]])
     building_id = _save(

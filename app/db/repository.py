@@ -224,7 +224,15 @@ def save_building(
     insert_building = pg_insert(tables.buildings).values(values)
     upsert = insert_building.on_conflict_do_update(
         constraint="buildings_organisation_source_key",
-        set_={**{key: insert_building.excluded[key] for key in values}, "updated_at": func.now()},
+        # a re-processed building keeps the georeference set on it unless the caller brings a new one
+        set_={
+            **{
+                key: insert_building.excluded[key]
+                for key in values
+                if not (key in ("srid", "georeference") and values[key] is None)
+            },
+            "updated_at": func.now(),
+        },
     ).returning(tables.buildings.c.id)
     with transaction(url) as connection:
         building_id = int(connection.execute(upsert).scalar_one())

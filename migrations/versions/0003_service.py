@@ -61,6 +61,10 @@ CREATE TABLE octonav.jobs (
     updated_at        timestamptz NOT NULL DEFAULT now()
 );
 CREATE INDEX jobs_organisation_idx ON octonav.jobs (organisation, id);
+-- the re-process scan looks for active jobs of a building; ON DELETE SET NULL looks jobs up by building too
+CREATE INDEX jobs_building_idx ON octonav.jobs (building_id) WHERE building_id IS NOT NULL;
+-- the purge task deletes finished jobs by age
+CREATE INDEX jobs_finished_idx ON octonav.jobs (finished_at) WHERE state IN ('succeeded', 'failed');
 COMMENT ON TABLE octonav.jobs IS
     'Processing jobs; queue_job_id is the procrastinate_jobs row that runs it. filename is user metadata '
     'only and never used as a path.';

@@ -1,0 +1,307 @@
+"""The only SQL on ``octonav.jobs``: submission, state transitions, retry, purge and re-process scans.
+
+State machine of a job row::
+
+    queued -> running -> succeeded
+                      -> failed -> (retry_job) queued
+    running -> running            a stalled job picked up again (attempts + 1)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Connection, delete, func, insert, select, text, update
+
+from app.config import PipelineConfig
+from app.db import tables
+from app.db.connection import transaction
+from app.errors import Conflict, NotFound
+from app.jobs import queue
+from app.storage import StoredFile
+
+JOBS = tables.jobs
+ACTIVE_STATES = ("queued", "running")
+FINISHED_STATES = ("succeeded", "failed")
+#: the keys :func:`get_job` returns (the API's job resource)
+PUBLIC_COLUMNS = (
+    "id",
+    "state",
+    "stage",
+    "progress_pct",
+    "error_code",
+    "error_message",
+    "building_id",
+    "attempts",
+    "name",
+    "filename",
+    "created_at",
+    "started_at",
+    "finished_at",
+)
+
+
+def _insert_and_defer(connection: Connection, values: dict[str, Any]) -> int:
+    """Insert one jobs row and queue its task in the caller's transaction; returns the job id."""
+    job_id = connection.execute(insert(JOBS).values(**values).returning(JOBS.c.id)).scalar_one()
+    lock = queue.building_lock(values["organisation"], values["source_sha256"])
+    queue_job_id = queue.defer_processing(connection, job_id, lock=lock)
+    connection.execute(update(JOBS).where(JOBS.c.id == job_id).values(queue_job_id=queue_job_id))
+    return int(job_id)
+
+
+def submit_processing(
+    url: str,
+    *,
+    organisation: str,
+    name: str,
+    stored: StoredFile,
+    filename: str | None,
+    trajectory: StoredFile | None = None,
+    params: dict[str, Any] | None = None,
+    building_id: int | None = None,
+) -> int:
+    """Record a processing job for ``stored`` and queue it, in ONE transaction; returns the job id.
+
+    ``filename`` is client metadata only (kept verbatim, never used as a path). ``params`` is a partial
+    :class:`~app.config.PipelineConfig` dict, validated here so a bad one is refused before anything is
+    written.
+
+    Raises
+    ------
+    InvalidConfig
+        ``params`` names an unknown or out-of-limits parameter.
+    DatabaseUnavailable
+        The database cannot be reached (then neither the row nor the queue entry exists).
+    """
+    PipelineConfig.from_dict(params or {})
+    values = {
+        "organisation": organisation,
+        "name": name,
+        "filename": filename,
+        "source_sha256": stored.sha256,
+        "source_path": str(stored.path),
+        "source_bytes": stored.size_bytes,
+        "trajectory_path": str(trajectory.path) if trajectory else None,
+        "params": params or {},
+        "building_id": building_id,
+    }
+    with transaction(url) as connection:
+        return _insert_and_defer(connection, values)
+
+
+def _fresh_attempt() -> dict[str, Any]:
+    """Column values that clear the progress and outcome of an earlier attempt."""
+    return {
+        "stage": None,
+        "progress_pct": 0,
+        "error_code": None,
+        "error_message": None,
+        "finished_at": None,
+        "updated_at": func.now(),
+    }
+
+
+def _public(row: Any) -> dict[str, Any]:
+    return {name: row._mapping[name] for name in PUBLIC_COLUMNS}
+
+
+def get_job(url: str, job_id: int, organisation: str) -> dict[str, Any]:
+    """The job resource (keys :data:`PUBLIC_COLUMNS`).
+
+    Raises
+    ------
+    NotFound
+        No such job in ``organisation`` (another organisation's job is reported the same way).
+    """
+    with transaction(url) as connection:
+        row = connection.execute(
+            select(*(JOBS.c[name] for name in PUBLIC_COLUMNS)).where(
+                JOBS.c.id == job_id, JOBS.c.organisation == organisation
+            )
+        ).first()
+    if row is None:
+        raise NotFound(f"job {job_id} not found")
+    return _public(row)
+
+
+def retry_job(url: str, job_id: int, organisation: str) -> dict[str, Any]:
+    """Queue a failed job again (same stored file and parameters); returns the updated job resource.
+
+    Raises
+    ------
+    NotFound
+        No such job in ``organisation``.
+    Conflict
+        The job is not in state ``failed``.
+    """
+    with transaction(url) as connection:
+        row = connection.execute(
+            select(JOBS).where(JOBS.c.id == job_id, JOBS.c.organisation == organisation).with_for_update()
+        ).first()
+        if row is None:
+            raise NotFound(f"job {job_id} not found")
+        if row.state != "failed":
+            raise Conflict(f"job {job_id} is {row.state}; only failed jobs can be retried")
+        lock = queue.building_lock(row.organisation, row.source_sha256)
+        queue_job_id = queue.defer_processing(connection, job_id, lock=lock)
+        updated = connection.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id)
+            .values(state="queued", queue_job_id=queue_job_id, **_fresh_attempt())
+            .returning(*(JOBS.c[name] for name in PUBLIC_COLUMNS))
+        ).one()
+    return _public(updated)
+
+
+# --- worker side ------------------------------------------------------------------------------------------
+
+
+def start_attempt(url: str, job_id: int) -> dict[str, Any] | None:
+    """Mark the job running (attempts + 1, progress reset); returns the full row, None if it is gone."""
+    with transaction(url) as connection:
+        row = connection.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id)
+            .values(state="running", attempts=JOBS.c.attempts + 1, started_at=func.now(), **_fresh_attempt())
+            .returning(JOBS)
+        ).first()
+    return None if row is None else dict(row._mapping)
+
+
+def set_progress(url: str, job_id: int, stage: str, progress_pct: float) -> None:
+    """Record the stage that just started and the share of stages done (0..100)."""
+    with transaction(url) as connection:
+        connection.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id)
+            .values(stage=stage, progress_pct=min(max(progress_pct, 0.0), 100.0), updated_at=func.now())
+        )
+
+
+def finish_succeeded(url: str, job_id: int, building_id: int, source_path: str) -> None:
+    """Job succeeded: link it to its building and record the building's stored source (one transaction)."""
+    with transaction(url) as connection:
+        connection.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id)
+            .values(
+                state="succeeded",
+                stage=None,
+                progress_pct=100,
+                building_id=building_id,
+                finished_at=func.now(),
+                updated_at=func.now(),
+            )
+        )
+        connection.execute(
+            update(tables.buildings)
+            .where(tables.buildings.c.id == building_id)
+            .values(source_path=source_path, updated_at=func.now())
+        )
+
+
+def finish_failed(url: str, job_id: int, code: str, message: str, *, final: bool = True) -> None:
+    """Record an error; ``final=False`` leaves the job queued for the automatic retry that follows."""
+    with transaction(url) as connection:
+        connection.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id)
+            .values(
+                state="failed" if final else "queued",
+                error_code=code,
+                error_message=message[:2000],
+                finished_at=func.now() if final else None,
+                updated_at=func.now(),
+            )
+        )
+
+
+# --- batch ------------------------------------------------------------------------------------------------
+
+
+def purge_finished(url: str, older_than_s: float) -> tuple[int, int]:
+    """Delete finished jobs rows and finished queue entries older than ``older_than_s`` seconds.
+
+    Returns (jobs rows deleted, procrastinate jobs deleted). Queue entries a remaining jobs row still points
+    at are kept (a procrastinate trigger unlinks periodic schedules from deleted entries).
+    """
+    age = func.make_interval(0, 0, 0, 0, 0, 0, older_than_s)
+    with transaction(url) as connection:
+        removed = connection.execute(
+            delete(JOBS)
+            .where(JOBS.c.state.in_(FINISHED_STATES), JOBS.c.finished_at < func.now() - age)
+            .returning(JOBS.c.id)
+        ).all()
+        queue_removed = connection.execute(
+            text(
+                """
+                DELETE FROM public.procrastinate_jobs AS job
+                 WHERE job.status IN ('succeeded', 'failed', 'cancelled', 'aborted')
+                   AND NOT EXISTS (SELECT 1 FROM octonav.jobs j WHERE j.queue_job_id = job.id)
+                   AND (SELECT max(e.at) FROM public.procrastinate_events e WHERE e.job_id = job.id)
+                       < now() - make_interval(secs => :age_s)
+                RETURNING job.id
+                """
+            ),
+            {"age_s": older_than_s},
+        ).all()
+    return len(removed), len(queue_removed)
+
+
+def submit_reprocessing(url: str) -> list[int]:
+    """Queue a job for every building flagged ``reprocess_requested`` that has a stored source and no
+    active job; clears the flag in the same transaction. Returns the new job ids."""
+    buildings = tables.buildings
+    active = (
+        select(JOBS.c.id)
+        .where(JOBS.c.building_id == buildings.c.id, JOBS.c.state.in_(ACTIVE_STATES))
+        .exists()
+    )
+    job_ids: list[int] = []
+    with transaction(url) as connection:
+        flagged = connection.execute(
+            select(
+                buildings.c.id,
+                buildings.c.organisation,
+                buildings.c.name,
+                buildings.c.source_sha256,
+                buildings.c.source_path,
+            )
+            .where(buildings.c.reprocess_requested, buildings.c.source_path.is_not(None), ~active)
+            .with_for_update(skip_locked=True)
+        ).all()
+        for row in flagged:
+            values = {
+                "organisation": row.organisation,
+                "name": row.name,
+                "filename": None,
+                "source_sha256": row.source_sha256,
+                "source_path": row.source_path,
+                "source_bytes": _file_size(row.source_path),
+                "building_id": row.id,
+            }
+            job_ids.append(_insert_and_defer(connection, values))
+        if flagged:
+            connection.execute(
+                update(buildings)
+                .where(buildings.c.id.in_([row.id for row in flagged]))
+                .values(reprocess_requested=False)
+            )
+    return job_ids
+
+
+def _file_size(path: str) -> int:
+    stored = Path(path)
+    return stored.stat().st_size if stored.is_file() else 0
+
+
+def request_reprocess(url: str, building_id: int) -> None:
+    """Flag one building for the periodic re-process task."""
+    with transaction(url) as connection:
+        connection.execute(
+            update(tables.buildings)
+            .where(tables.buildings.c.id == building_id)
+            .values(reprocess_requested=True)
+        )

@@ -1,0 +1,263 @@
+"""Procrastinate worker: runs processing jobs and the periodic batch tasks.
+
+Several workers on several machines may share one database: procrastinate hands each job to one worker, and
+jobs on the same building share a lock so they never run at the same time. A worker that dies (SIGKILL,
+power loss) leaves its job in ``doing``; the periodic ``recover_stalled`` task finds such jobs by the dead
+worker's heartbeat (``get_stalled_jobs``) and queues them again. Re-processing is safe because the pipeline
+replaces a building's rows in one transaction, upserting it by (organisation, source sha256).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import signal
+import socket
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import procrastinate
+from procrastinate import JobContext, PsycopgConnector, RetryStrategy
+
+from app import pipeline, storage
+from app.config import PipelineConfig
+from app.errors import DatabaseUnavailable, InvalidConfig, OctonavError
+from app.jobs import queue
+from app.jobs import repository as jobs_repository
+from app.timing import BuildContext
+
+logger = logging.getLogger("octonav.worker")
+ENV_PREFIX = "OCTONAV_WORKER_"
+INTERNAL_ERROR = "internal_error"
+
+
+@dataclass(frozen=True)
+class WorkerSettings:
+    """Timing of the worker and its batch tasks; each field can be set by ``$OCTONAV_WORKER_<FIELD>``."""
+
+    stalled_after_s: float = 30.0
+    """[Units: s] [Limit: >= 1] A worker whose heartbeat is older than this is dead; its jobs are retried."""
+    recover_every_s: int = 30
+    """[Units: s] [Limit: >= 1] Period of the stalled-job recovery task."""
+    purge_every_s: int = 3600
+    """[Units: s] [Limit: >= 1] Period of the purge task."""
+    purge_after_s: float = 7 * 24 * 3600.0
+    """[Units: s] [Limit: >= 0] Finished jobs older than this are deleted by the purge task."""
+    reprocess_every_s: int = 60
+    """[Units: s] [Limit: >= 1] Period of the task that queues buildings flagged ``reprocess_requested``."""
+    max_attempts: int = 3
+    """[Units: attempts] [Limit: >= 1] Tries of a job failing with an unexpected (non-input) error."""
+    retry_wait_s: int = 10
+    """[Units: s] [Limit: >= 0] Wait before an automatic retry."""
+
+    def __post_init__(self) -> None:
+        for name in (
+            "stalled_after_s",
+            "recover_every_s",
+            "purge_every_s",
+            "reprocess_every_s",
+            "max_attempts",
+        ):
+            if getattr(self, name) < 1:
+                raise InvalidConfig(f"worker setting {name} must be >= 1, got {getattr(self, name)}")
+        if self.purge_after_s < 0 or self.retry_wait_s < 0:
+            raise InvalidConfig("worker settings purge_after_s and retry_wait_s must be >= 0")
+
+    @classmethod
+    def from_env(cls, **overrides: float | int | None) -> WorkerSettings:
+        """Defaults < ``$OCTONAV_WORKER_<FIELD>`` < ``overrides`` that are not None."""
+        values: dict[str, float | int] = {}
+        for field in fields(cls):
+            raw = os.environ.get(ENV_PREFIX + field.name.upper())
+            if raw is not None:
+                try:
+                    values[field.name] = int(raw) if field.type == "int" else float(raw)
+                except ValueError as exc:
+                    raise InvalidConfig(f"{ENV_PREFIX}{field.name.upper()}={raw!r} is not a number") from exc
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**values)  # type: ignore[arg-type]
+
+    @property
+    def heartbeat_s(self) -> float:
+        """Heartbeat period: three beats fit in ``stalled_after_s`` so one late beat is no false alarm."""
+        return min(10.0, self.stalled_after_s / 3)
+
+
+def cron_every(seconds: int) -> str:
+    """A procrastinate cron (6th column = seconds) firing about every ``seconds``.
+
+    >>> cron_every(5), cron_every(120), cron_every(7200)
+    ('* * * * * */5', '*/2 * * * *', '0 */2 * * *')
+    """
+    if seconds < 60:
+        return f"* * * * * */{seconds}"
+    if seconds < 3600:
+        return f"*/{seconds // 60} * * * *"
+    return f"0 */{min(seconds // 3600, 23)} * * *"
+
+
+def _progress_recorder(url: str, job_id: int):
+    """``on_stage`` callback writing stage + percent into the jobs row; progress never goes backwards
+    (the database sub-stages of "write" are not in ``STAGES`` and report 0)."""
+    done_pct = [0.0]
+
+    def on_stage(stage: str, fraction_done: float) -> None:
+        done_pct[0] = max(done_pct[0], 100.0 * fraction_done)
+        jobs_repository.set_progress(url, job_id, stage, done_pct[0])
+
+    return on_stage
+
+
+def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
+    """Process job ``job_id`` once; returns its new state (``succeeded``/``failed``/``queued``).
+
+    Bad input (an :class:`OctonavError` other than :class:`DatabaseUnavailable`) fails the job for good.
+    Any other error is recorded and re-raised so procrastinate retries it, unless ``final_attempt``.
+    """
+    row = jobs_repository.start_attempt(url, job_id)
+    if row is None:
+        logger.warning("job %s no longer exists; nothing to do", job_id)
+        return "gone"
+    staging = storage.staging_dir(job_id)
+    try:
+        config = PipelineConfig.from_dict(row["params"] or {})
+        trajectory_path = row["trajectory_path"]
+        result = pipeline.process(
+            Path(row["source_path"]),
+            staging,
+            trajectory_path=Path(trajectory_path) if trajectory_path else None,
+            config=config,
+            database_url=url,
+            name=row["name"],
+            organisation=row["organisation"],
+            ctx=BuildContext(stage_order=pipeline.STAGES, on_stage=_progress_recorder(url, job_id)),
+        )
+        assert result.building_id is not None
+        storage.publish_building_dir(staging, result.building_id)
+        jobs_repository.finish_succeeded(url, job_id, result.building_id, row["source_path"])
+        return "succeeded"
+    except OctonavError as error:
+        storage.discard_dir(staging)
+        if isinstance(error, DatabaseUnavailable) and not final_attempt:
+            jobs_repository.finish_failed(url, job_id, error.code, str(error), final=False)
+            raise
+        jobs_repository.finish_failed(url, job_id, error.code, str(error))
+        return "failed"
+    except Exception as error:
+        storage.discard_dir(staging)
+        message = f"{type(error).__name__}: {error}"
+        jobs_repository.finish_failed(url, job_id, INTERNAL_ERROR, message, final=final_attempt)
+        if final_attempt:
+            logger.exception("job %s failed", job_id)
+            return "failed"
+        raise
+
+
+def create_app(url: str, settings: WorkerSettings | None = None) -> procrastinate.App:
+    """The procrastinate App on ``url`` with the processing task and the periodic batch tasks."""
+    settings = settings or WorkerSettings()
+    app = procrastinate.App(connector=PsycopgConnector(conninfo=url))
+
+    @app.task(
+        name=queue.PROCESS_TASK,
+        queue=queue.PROCESS_QUEUE,
+        pass_context=True,
+        # RetryStrategy(max_attempts=0) would mean "no limit", so one attempt is spelled retry=False
+        retry=(
+            RetryStrategy(max_attempts=settings.max_attempts - 1, wait=settings.retry_wait_s)
+            if settings.max_attempts > 1
+            else False
+        ),
+    )
+    def process_job(context: JobContext, job_id: int) -> str:
+        assert context.job is not None
+        # procrastinate counts earlier attempts, so this is the last one when the strategy allows no more
+        final = context.job.attempts >= settings.max_attempts - 1
+        return run_job(url, job_id, final_attempt=final)
+
+    def batch_task(name: str, every_s: int):
+        """Periodic task on the batch queue; the queueing lock keeps at most one run waiting."""
+
+        def decorate(func):
+            task = app.task(
+                name=name, queue=queue.BATCH_QUEUE, priority=queue.BATCH_PRIORITY, queueing_lock=name
+            )
+            return app.periodic(cron=cron_every(every_s), periodic_id=name)(task(func))
+
+        return decorate
+
+    @batch_task("octonav.recover_stalled", settings.recover_every_s)
+    async def recover_stalled(timestamp: int) -> int:
+        stalled = await app.job_manager.get_stalled_jobs(
+            task_name=queue.PROCESS_TASK, seconds_since_heartbeat=settings.stalled_after_s
+        )
+        count = 0
+        for job in stalled:
+            try:
+                await app.job_manager.retry_job(job)
+            except procrastinate.exceptions.ConnectorException:
+                continue  # another worker's recovery got there first (the job is no longer "doing")
+            logger.warning("job %s of dead worker %s queued again", job.id, job.worker_id)
+            count += 1
+        return count
+
+    @batch_task("octonav.purge_jobs", settings.purge_every_s)
+    def purge_jobs(timestamp: int) -> list[int]:
+        return list(jobs_repository.purge_finished(url, settings.purge_after_s))
+
+    @batch_task("octonav.reprocess_flagged", settings.reprocess_every_s)
+    def reprocess_flagged(timestamp: int) -> list[int]:
+        return jobs_repository.submit_reprocessing(url)
+
+    return app
+
+
+async def run_worker_async(
+    url: str, *, concurrency: int = 1, settings: WorkerSettings | None = None, name: str | None = None
+) -> None:
+    """Run until SIGINT/SIGTERM: ``concurrency`` processing slots plus one batch slot.
+
+    The batch queue has its own procrastinate worker in this process so recovery, purge and re-process run
+    on time even while every processing slot is busy for minutes. A stop signal lets running jobs finish.
+    """
+    settings = settings or WorkerSettings()
+    app = create_app(url, settings)
+    common: dict[str, Any] = {
+        "update_heartbeat_interval": settings.heartbeat_s,
+        "stalled_worker_timeout": settings.stalled_after_s,
+        "install_signal_handlers": False,  # one handler below stops both workers
+    }
+    name = name or f"octonav-{socket.gethostname()}-{os.getpid()}"
+    async with app.open_async():
+        runs = [
+            asyncio.create_task(
+                app.run_worker_async(
+                    queues=[queue.PROCESS_QUEUE], concurrency=concurrency, name=name, **common
+                )
+            ),
+            asyncio.create_task(
+                app.run_worker_async(
+                    queues=[queue.BATCH_QUEUE], concurrency=1, name=f"{name}-batch", **common
+                )
+            ),
+        ]
+        loop = asyncio.get_running_loop()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            # cancelling run_worker_async is procrastinate's graceful stop (running jobs finish first)
+            loop.add_signal_handler(signum, lambda: [run.cancel() for run in runs])
+        done, _ = await asyncio.wait(runs, return_when=asyncio.FIRST_EXCEPTION)
+        for run in runs:
+            run.cancel()
+        await asyncio.gather(*runs, return_exceptions=True)
+        for run in done:
+            if not run.cancelled() and run.exception() is not None:
+                raise run.exception()  # type: ignore[misc]
+
+
+def run_worker(
+    url: str, *, concurrency: int = 1, settings: WorkerSettings | None = None, name: str | None = None
+) -> None:
+    """Synchronous :func:`run_worker_async` (``octonav worker``)."""
+    asyncio.run(run_worker_async(url, concurrency=concurrency, settings=settings, name=name))
