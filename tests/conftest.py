@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import psycopg
@@ -92,3 +94,17 @@ def tiny_octree() -> Octree:
     )
     empty = EmptyLeaves(codes=empty_codes, levels=empty_levels)
     return Octree(frame=frame, full=full, empty=empty, point_leaf=np.array([0, 0, 0, 1, 2, 2, 2, 2, 2]))
+
+
+# The API test modules each start their own server as a module-scoped ``served`` fixture (a
+# ``tests.api_support.Served``); these two read it.
+@pytest.fixture(scope="module")
+def base_url(served: Any) -> str:
+    """Base URL of the module's API server."""
+    return str(served.base_url)
+
+
+@pytest.fixture(scope="module")
+def data_dir(served: Any) -> Path:
+    """``$OCTONAV_DATA_DIR`` of the module's API server."""
+    return Path(served.data_dir)

@@ -1,0 +1,75 @@
+"""Request dependencies: the database URL, the API settings and the caller's organisation.
+
+A key is accepted from the ``X-API-Key`` header, an ``Authorization: Bearer <key>`` header or, for pages a
+browser opens directly, the ``api_key`` query parameter. Only its SHA-256 is looked up.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Path, Request, Security
+from fastapi.security import APIKeyHeader, APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
+
+from app.api.settings import ApiSettings
+from app.db import api_repository
+from app.errors import Unauthorized
+
+_header_key = APIKeyHeader(name="X-API-Key", auto_error=False, scheme_name="ApiKeyHeader")
+_bearer_key = HTTPBearer(auto_error=False, scheme_name="BearerKey", description="an octonav API key")
+_query_key = APIKeyQuery(name="api_key", auto_error=False, scheme_name="ApiKeyQuery")
+
+
+def db_url(request: Request) -> str:
+    """The libpq URL the app serves (resolved once at start-up)."""
+    return str(request.app.state.database_url)
+
+
+def settings(request: Request) -> ApiSettings:
+    """The app's :class:`ApiSettings`."""
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+#: a building or job id in a path: a positive bigint (larger numbers are 422, not a database error)
+ResourceId = Annotated[int, Path(ge=1, le=2**63 - 1)]
+DbUrl = Annotated[str, Depends(db_url)]
+Settings = Annotated[ApiSettings, Depends(settings)]
+
+
+def api_key(
+    header_key: Annotated[str | None, Security(_header_key)],
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer_key)],
+    query_key: Annotated[str | None, Security(_query_key)],
+) -> str:
+    """The request's API key as sent (not yet checked).
+
+    Raises
+    ------
+    Unauthorized
+        No key.
+    """
+    key = header_key or (bearer.credentials if bearer else None) or query_key
+    if not key:
+        raise Unauthorized("missing API key: send it as the X-API-Key header or Authorization: Bearer <key>")
+    return key
+
+
+ApiKey = Annotated[str, Depends(api_key)]
+"""The key unchecked, for endpoints that check it in the same query as the resource (the route)."""
+
+
+def organisation(url: DbUrl, key: ApiKey) -> str:
+    """The organisation of the request's API key.
+
+    Raises
+    ------
+    Unauthorized
+        No key, or a key that is unknown or revoked.
+    """
+    found = api_repository.organisation_for_key(url, key)
+    if found is None:
+        raise Unauthorized("invalid or revoked API key")
+    return found
+
+
+Organisation = Annotated[str, Depends(organisation)]

@@ -1,0 +1,23 @@
+"""Settings of the REST API (environment variables ``OCTONAV_*``; ``create_app`` arguments win)."""
+
+from __future__ import annotations
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from app.config import IngestConfig
+
+GIB = 1024**3
+
+
+class ApiSettings(BaseSettings):
+    """Limits of the service; ``OCTONAV_MAX_UPLOAD_BYTES=...`` etc. in the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="OCTONAV_", use_attribute_docstrings=True)
+
+    max_upload_bytes: int = Field(2 * GIB, ge=1)
+    """Largest accepted request body of an upload (point cloud + trajectory + fields). [Units: bytes]"""
+    max_points: int = Field(IngestConfig().max_points, ge=1)
+    """Largest point count an uploaded header may claim; more is 413. [Units: points]"""
+    max_json_bytes: int = Field(1024**2, ge=1)
+    """Largest request body of every other endpoint (route queries, georeference). [Units: bytes]"""

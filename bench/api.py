@@ -1,0 +1,209 @@
+"""The REST API under load on loopback: upload -> finished job for a large synthetic building, then the
+route endpoint from one client (service time) and from concurrent clients (throughput, p50/p95 latency;
+target p95 <= 50 ms).
+
+Starts ``octonav serve`` and ``octonav worker`` as subprocesses against ``$DATABASE_URL`` (or the embedded
+cluster) with a temporary data directory and a fresh organisation, and writes ``bench/results/api.json``.
+
+    python bench/api.py                      # 2 M points, 20 clients, 600 route requests
+    python bench/api.py --points 300000 --requests 200   # a quick run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from app.db.api_repository import create_api_key  # noqa: E402
+from app.db.migrate import upgrade_head  # noqa: E402
+from app.db.settings import database_url  # noqa: E402
+from app.synth import generate, large_spec, write_scan  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results"
+TARGET_P95_MS = 50.0
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def wait_ready(base_url: str, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{base_url}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.2)
+    raise RuntimeError("the API did not become ready")
+
+
+def upload_and_process(http: httpx.Client, scan_path: Path) -> tuple[dict[str, Any], float, float]:
+    """POST the scan and poll its job; returns (job, seconds until 202, seconds until the job finished)."""
+    start = time.perf_counter()
+    with scan_path.open("rb") as stream:
+        accepted = http.post("/v1/buildings", files={"file": (scan_path.name, stream)}, timeout=600)
+    accepted.raise_for_status()
+    upload_s = time.perf_counter() - start
+    while (job := http.get(accepted.json()["status_url"]).json())["state"] not in ("succeeded", "failed"):
+        time.sleep(0.25)
+    if job["state"] != "succeeded":
+        raise RuntimeError(f"job failed: {job['error_code']}: {job['error_message']}")
+    return job, upload_s, time.perf_counter() - start
+
+
+def route_pairs(http: httpx.Client, building_id: int, count: int, seed: int) -> list[tuple[str, str]]:
+    """Random start/goal pairs of floor graph nodes (input coordinates), anywhere in the building."""
+    features = http.get(f"/v1/buildings/{building_id}/graph", timeout=600).json()["features"]
+    xyz = np.array(
+        [
+            f["geometry"]["coordinates"]
+            for f in features
+            if f["properties"]["element"] == "node"
+            and f["properties"]["kind"] == "floor"
+            and f["properties"]["clearance_m"] >= 0.3
+        ]
+    )
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(xyz), size=(count, 2))
+    return [(",".join(f"{v:.4f}" for v in xyz[a]), ",".join(f"{v:.4f}" for v in xyz[b])) for a, b in picks]
+
+
+def load(
+    base_url: str, key: str, building_id: int, pairs: list[tuple[str, str]], clients: int
+) -> dict[str, Any]:
+    """Send every pair once from ``clients`` threads (one keep-alive connection each)."""
+    latencies_ms: list[float] = []
+    statuses: dict[int, int] = {}
+    lock, cursor = threading.Lock(), iter(range(len(pairs)))
+
+    def client_loop() -> None:
+        with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as http:
+            while True:
+                with lock:
+                    index = next(cursor, None)
+                if index is None:
+                    return
+                start, goal = pairs[index]
+                began = time.perf_counter()
+                response = http.get(f"/v1/buildings/{building_id}/route", params={"from": start, "to": goal})
+                elapsed_ms = 1000 * (time.perf_counter() - began)
+                with lock:
+                    latencies_ms.append(elapsed_ms)
+                    statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
+
+    threads = [threading.Thread(target=client_loop) for _ in range(clients)]
+    began = time.perf_counter()
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    wall_s = time.perf_counter() - began
+    lat = np.array(latencies_ms)
+    return {
+        "clients": clients,
+        "requests": len(lat),
+        "throughput_rps": round(len(lat) / wall_s, 1),
+        "p50_ms": round(float(np.percentile(lat, 50)), 1),
+        "p95_ms": round(float(np.percentile(lat, 95)), 1),
+        "max_ms": round(float(lat.max()), 1),
+        "statuses": {str(k): v for k, v in sorted(statuses.items())},
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=2_000_000)
+    parser.add_argument("--clients", type=int, default=20)
+    parser.add_argument("--requests", type=int, default=600)
+    parser.add_argument(
+        "--server-workers", type=int, default=2, help="uvicorn processes (one per core: route requests are CPU)"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    url = database_url()
+    upgrade_head(url)
+    key = create_api_key(url, f"bench-{uuid.uuid4().hex[:8]}", label="bench/api.py")
+    port = free_port()
+    base_url = f"http://127.0.0.1:{port}"
+    with tempfile.TemporaryDirectory(prefix="octonav-api-bench-") as work:
+        env = {**os.environ, "OCTONAV_DATA_DIR": str(Path(work) / "data"), "DATABASE_URL": url}
+        scan_path = Path(work) / "bench.laz"
+        spec = large_spec(args.points, seed=args.seed)
+        write_scan(generate(spec), scan_path)
+        cli = [sys.executable, "-m"]
+        server = subprocess.Popen(
+            [
+                *cli,
+                "app.api.cli",
+                "serve",
+                "--port",
+                str(port),
+                "--db",
+                url,
+                "--workers",
+                str(args.server_workers),
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        worker = subprocess.Popen(
+            [*cli, "app.jobs.cli", "worker", "--db", url], env=env, stderr=subprocess.DEVNULL
+        )
+        try:
+            wait_ready(base_url)
+            with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as http:
+                job, upload_s, finished_s = upload_and_process(http, scan_path)
+                building_id = job["building_id"]
+                pairs = route_pairs(http, building_id, args.requests, args.seed)
+                http.get(
+                    f"/v1/buildings/{building_id}/route", params={"from": pairs[0][0], "to": pairs[0][1]}
+                )
+            single = load(base_url, key, building_id, pairs[: max(1, len(pairs) // 8)], 1)
+            routes = load(base_url, key, building_id, pairs, args.clients)
+            file_mb = round(scan_path.stat().st_size / 1e6, 1)
+        finally:
+            for process in (worker, server):
+                process.terminate()
+                process.wait(timeout=60)
+    report = {
+        "points": args.points,
+        "file_mb": file_mb,
+        "upload_to_202_s": round(upload_s, 2),
+        "upload_to_finished_job_s": round(finished_s, 1),
+        "server_workers": args.server_workers,
+        "route_one_client": single,
+        "route": routes,
+        "target_p95_ms": TARGET_P95_MS,
+        "p95_within_target": routes["p95_ms"] <= TARGET_P95_MS,
+        "cpu_count": os.cpu_count(),
+    }
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "api.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

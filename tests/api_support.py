@@ -1,0 +1,90 @@
+"""Helpers of the API tests: a real uvicorn server on a free port with a private data directory, API keys.
+
+No tests here; the API test modules import these (pytest collects nothing from this file).
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+import uvicorn
+
+from app.api.main import create_app
+from app.db.api_repository import create_api_key
+from app.synth import SUITE
+
+#: two storeys and a flight, rotated and far from the origin: input coordinates differ from the local frame
+BUILDING_SPEC = SUITE["simple"].replace(rotation_deg=12.0, offset_m=(85000.0, 445000.0, 3.0))
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@contextmanager
+def running_server(database_url: str, **create_kwargs: int) -> Iterator[str]:
+    """Serve ``create_app(database_url, ...)`` with uvicorn in a thread; yield its base URL."""
+    port = free_port()
+    config = uvicorn.Config(
+        create_app(database_url, **create_kwargs),
+        host="127.0.0.1",
+        port=port,
+        log_level="warning",
+        lifespan="on",
+    )
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("uvicorn did not start")
+        time.sleep(0.02)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
+@dataclass(frozen=True)
+class Served:
+    """A running API server and the data directory it (and any worker started with it) uses."""
+
+    base_url: str
+    data_dir: Path
+
+
+@contextmanager
+def serving(
+    database_url: str, tmp_path_factory: pytest.TempPathFactory, **create_kwargs: int
+) -> Iterator[Served]:
+    """A private ``$OCTONAV_DATA_DIR`` and a server on it, for one test module."""
+    with pytest.MonkeyPatch.context() as patch:
+        data_dir = tmp_path_factory.mktemp("octonav-data")
+        patch.setenv("OCTONAV_DATA_DIR", str(data_dir))
+        with running_server(database_url, **create_kwargs) as base_url:
+            yield Served(base_url, data_dir)
+
+
+def new_organisation(prefix: str) -> str:
+    """A fresh organisation name, so tests sharing the session database never see each other's rows."""
+    return f"{prefix}-{uuid.uuid4().hex[:8]}"
+
+
+def client(base_url: str, database_url: str, organisation: str) -> httpx.Client:
+    """An httpx client carrying a new API key of ``organisation``."""
+    key = create_api_key(database_url, organisation, label="tests")
+    return httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60)
+

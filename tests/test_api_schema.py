@@ -1,0 +1,115 @@
+"""Schemathesis (its CLI) against the live server's /openapi.json with a valid key: no 5xx, and every response
+matches the documented status codes, content types and schemas. Examples are bounded (a few per operation).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from api_support import new_organisation, serving
+
+from app.db.api_repository import create_api_key
+from app.db.repository import save_building
+from app.octree.types import Octree
+
+pytestmark = [pytest.mark.db, pytest.mark.slow]
+
+EXAMPLES_PER_OPERATION = 12
+#: the REST core (buildings, leaves, graph, routes, jobs, health); other routers are checked for 5xx only
+CORE_PATHS = (
+    r"^/(healthz|readyz|v1/jobs/.*|v1/buildings(/\{building_id\}(/(leaves|graph|route|labelled\.laz))?)?)$"
+)
+CHECKS = (
+    "not_a_server_error",
+    "status_code_conformance",
+    "content_type_conformance",
+    "response_schema_conformance",
+)
+
+
+@pytest.fixture(scope="module")
+def base_url(database_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    with serving(database_url, tmp_path_factory, max_upload_bytes=1_000_000) as started:
+        yield started.base_url
+
+
+@pytest.fixture
+def api_key(database_url: str, base_url: str, tiny_octree: Octree) -> str:
+    organisation = new_organisation("schema")
+    # a building of the key's organisation, so some generated ids (1, 2, ...) reach real rows
+    save_building(
+        database_url,
+        name="tiny",
+        organisation=organisation,
+        source_sha256="0" * 64,
+        point_count=9,
+        origin_xyz=(10.0, 20.0, 0.0),
+        rotation_deg=30.0,
+        octree=tiny_octree,
+        leaf_class=np.array([64, 66, 64]),
+        leaf_storey=np.array([0, 0, -1]),
+    )
+    return create_api_key(database_url, organisation)
+
+
+def schemathesis_run(base_url: str, api_key: str, *options: str) -> None:
+    completed = subprocess.run(
+        [
+            str(Path(sys.executable).with_name("schemathesis")),
+            "run",
+            f"{base_url}/openapi.json",
+            "--header",
+            f"X-API-Key: {api_key}",
+            "--max-examples",
+            str(EXAMPLES_PER_OPERATION),
+            "--phases",
+            "examples,fuzzing",
+            "--seed",
+            "1",
+            "--workers",
+            "2",
+            "--request-timeout",
+            "30",
+            "--continue-on-failure",
+            *options,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    report = completed.stdout
+    assert completed.returncode == 0, report[report.find("FAILURES") :][:6000] + completed.stderr[-2000:]
+
+
+def test_no_operation_answers_a_server_error(base_url: str, api_key: str) -> None:
+    schemathesis_run(base_url, api_key, "--checks", "not_a_server_error")
+
+
+def test_core_responses_match_the_documented_status_type_and_schema(base_url: str, api_key: str) -> None:
+    schemathesis_run(base_url, api_key, "--checks", ",".join(CHECKS), "--include-path-regex", CORE_PATHS)
+
+
+def test_the_schema_documents_every_endpoint(base_url: str) -> None:
+    schema = httpx.get(f"{base_url}/openapi.json").json()
+    assert {
+        "/v1/buildings",
+        "/v1/buildings/{building_id}",
+        "/v1/buildings/{building_id}/leaves",
+        "/v1/buildings/{building_id}/route",
+        "/v1/buildings/{building_id}/graph",
+        "/v1/buildings/{building_id}/labelled.laz",
+        "/v1/jobs/{job_id}",
+        "/v1/jobs/{job_id}/retry",
+        "/healthz",
+        "/readyz",
+    } <= set(schema["paths"])
+    upload = schema["paths"]["/v1/buildings"]["post"]
+    assert {"413", "415", "422", "401"} <= set(upload["responses"])
+    assert upload["requestBody"]["content"]["multipart/form-data"]["schema"]["required"] == ["file"]
