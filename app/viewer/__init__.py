@@ -1,0 +1,1 @@
+"""The browser viewer of a processed building: labelled leaves, storeys, the graph and routes."""

@@ -1,0 +1,141 @@
+"""The viewer's cells (level of detail), the standalone page and the served page."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import shutil
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from viewer_support import processed_dir, route_ends_input, xyz_text
+
+from app.constants import LeafClass
+from app.graph.types import load_npz
+from app.viewer.page import CLASS_COLOURS, plotly_bundle, write_view
+from app.viewer.scene import LabelledPoints, aggregate_cells, class_cells
+
+
+def page_payload(html: str) -> dict:
+    found = re.search(r'<script id="octonav-data" type="application/json">(.*?)</script>', html, re.S)
+    assert found is not None
+    return json.loads(found.group(1))
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)), elements=st.floats(0, 3)),
+       st.sampled_from([0.1, 0.2, 0.4]), st.integers(0, 2**31 - 1))
+def test_cells_match_a_brute_force_count(xyz: np.ndarray, cell_m: float, seed: int) -> None:
+    storey = np.random.default_rng(seed).integers(-1, 3, len(xyz)).astype(np.int16)
+    centres, cell_storey, counts = aggregate_cells(xyz, storey, grid_origin_m=np.zeros(3), cell_m=cell_m)
+    expected = Counter((int(s), *(int(v) for v in np.floor(p / cell_m)))
+                       for p, s in zip(xyz, storey, strict=True))
+    got = {(int(s), *(int(v) for v in np.floor(c / cell_m))): int(n)
+           for c, s, n in zip(centres, cell_storey, counts, strict=True)}
+    assert got == dict(expected)
+    # every point lies in the cell it is counted in
+    assert np.all(np.abs(centres - (np.floor(centres / cell_m) + 0.5) * cell_m) < 1e-9)
+
+
+def test_each_class_gets_the_finest_level_within_its_budget() -> None:
+    rng = np.random.default_rng(1)
+    wall = rng.uniform(0, 4, (5000, 3))
+    stair = rng.uniform(0, 0.5, (50, 3))
+    points = LabelledPoints(np.vstack([wall, stair]),
+                            np.array([LeafClass.WALL] * 5000 + [LeafClass.STAIR] * 50, np.uint8),
+                            np.zeros(5050, np.int16))
+    coarse = class_cells(points, LeafClass.WALL, grid_origin_m=np.zeros(3), leaf_size_m=0.05, max_cells=600)
+    fine = class_cells(points, LeafClass.STAIR, grid_origin_m=np.zeros(3), leaf_size_m=0.05, max_cells=600)
+    assert fine.cell_m == pytest.approx(0.1)
+    assert len(coarse.centres_m) <= 600 < len(aggregate_cells(wall, np.zeros(5000, np.int16),
+                                                             grid_origin_m=np.zeros(3),
+                                                             cell_m=coarse.cell_m / 2)[0])
+    assert coarse.point_count.sum() == 5000
+
+
+@pytest.fixture(scope="module")
+def building(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return processed_dir(tmp_path_factory)
+
+
+def test_standalone_page_needs_no_network_and_carries_cells_and_graph(building: Path, tmp_path: Path) -> None:
+    (building / "plots").mkdir(exist_ok=True)
+    (building / "plots" / "z_histogram.png").write_bytes(b"\x89PNG")
+    html = write_view(building, tmp_path / "pages" / "view.html").read_text()
+    assert f"<script>{plotly_bundle()}</script>" in html  # the plotly.js bundle is inlined
+    own = html.replace(plotly_bundle(), "")
+    assert "<script src" not in own and not re.search(r"https?://", own), "the page must not need a network"
+    payload = page_payload(html)
+    by_name = {c["name"]: c for c in payload["classes"]}
+    assert {"floor", "wall", "stair", "obstacle", "ceiling"} <= set(by_name)
+    assert by_name["ceiling"]["visible"] is False and by_name["floor"]["visible"] is True
+    assert by_name["floor"]["color"] == CLASS_COLOURS[LeafClass.FLOOR]
+    for cls in payload["classes"]:
+        xyz = np.frombuffer(base64.b64decode(cls["xyz"]), "<f4")
+        assert len(xyz) == 3 * cls["cell_count"]
+        ranges = cls["storey_ranges"]
+        assert ranges[0][1] == 0 and ranges[-1][2] == cls["cell_count"]
+        assert all(a[2] == b[1] for a, b in zip(ranges, ranges[1:], strict=False))
+    graph = load_npz(building / "graph.npz")
+    node_xyz = np.frombuffer(base64.b64decode(payload["graph"]["xyz"]), "<f4").reshape(3, -1).T
+    np.testing.assert_allclose(node_xyz, graph.node_xyz, atol=1e-3)
+    assert [s["number"] for s in payload["storeys"]] == [0, 1]
+    # linked relative to the page, so the folder can be copied together with it
+    href = payload["plots"][0]["href"]
+    assert payload["plots"] == [{"name": "z_histogram", "href": href}] and not href.startswith("/")
+    assert ((tmp_path / "pages" / href).resolve() == (building / "plots" / "z_histogram.png").resolve())
+
+
+def test_a_title_with_markup_is_escaped(building: Path, tmp_path: Path) -> None:
+    from app.viewer.page import render_html, view_payload
+
+    payload = view_payload(building)
+    payload["title"] = "</script><b>x"
+    html = render_html(payload)
+    assert "</script><b>x" not in html
+    assert page_payload(html)["title"] == "</script><b>x"
+
+
+@pytest.mark.db
+@pytest.mark.slow
+def test_served_page_is_per_organisation_and_routes_through_the_api(
+    database_url: str, tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fastapi.testclient import TestClient
+
+    from app import pipeline, storage
+    from app.api.main import create_app
+    from app.db.api_repository import create_api_key
+
+    data_dir = tmp_path_factory.mktemp("viewer-data")
+    monkeypatch.setenv("OCTONAV_DATA_DIR", str(data_dir))
+    source = processed_dir(tmp_path_factory).parent / "building.laz"
+    result = pipeline.process(source, None, database_url=database_url, organisation="viewer-org")
+    assert result.building_id is not None
+    shutil.copytree(processed_dir(tmp_path_factory), storage.building_dir(result.building_id))
+    key = create_api_key(database_url, "viewer-org")
+    other = create_api_key(database_url, "viewer-other")
+    view = f"/v1/buildings/{result.building_id}/view"
+    with TestClient(create_app(database_url)) as http:
+        assert http.get(view).status_code == 401
+        assert http.get(view, params={"api_key": other}).status_code == 404
+        page = http.get(view, params={"api_key": key})
+        assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+        payload = page_payload(page.text)
+        assert payload["route_url"] == f"/v1/buildings/{result.building_id}/route"
+        assert payload["api_key"] == key
+        assert '<script src="/v1/viewer/plotly.min.js">' in page.text
+        start, goal = route_ends_input(processed_dir(tmp_path_factory))
+        routed = http.get(payload["route_url"], params={"from": xyz_text(start), "to": xyz_text(goal),
+                                                        "profile": "person", "api_key": payload["api_key"]})
+        assert routed.status_code == 200 and routed.json()["properties"]["storeys"] == [0, 1]
+        bundle = http.get("/v1/viewer/plotly.min.js")
+        assert bundle.status_code == 200 and b"Plotly" in bundle.content[:5000]
+        assert http.get(f"/v1/buildings/{result.building_id}/plots/..%2Fsummary.json",
+                        params={"api_key": key}).status_code in (404, 422)
