@@ -5,12 +5,18 @@ Runs ``octonav process`` once, then routes a few hundred random person pairs in 
 target p95 <= 20 ms), compares a subset with the reference path-finder of ``tests/reference_grid.py``
 (length ratio distribution, target <= 1.05) and repeats both on a uniform graph with one node per walkable
 leaf cell. Writes ``bench/results/routing.json``.
+
+Latency is reported as wall time and as the query thread's CPU time (steadier on a shared machine).
+``--baseline REV`` times the same pairs on the same graph with the routing code of git revision ``REV``
+(extracted with ``git archive`` into a temporary directory, run in a subprocess) for a same-run comparison.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -89,23 +95,59 @@ def time_queries(router: Router, pairs_local: np.ndarray, profile_name: str) -> 
     start = time.perf_counter()
     router.profile_graph(profile)
     filter_s = time.perf_counter() - start
-    times, failed = [], 0
+    prepare = getattr(router, "prepare", None)  # the portal tables (absent in older revisions)
+    start = time.perf_counter()
+    if prepare is not None:
+        prepare((profile,))
+    tables_s = time.perf_counter() - start
+    tables = router.portal_tables(profile) if prepare is not None else None
+    tables_mb = tables.nbytes / 1e6 if tables is not None else 0.0
+    wall, cpu, failed = [], [], 0
     for a, b in pairs_local:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             router.route(a, b, profile)
         except NoRoute:
             failed += 1
-        times.append(time.perf_counter() - t0)
-    ms = np.array(times) * 1e3
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    ms, cpu_ms = np.array(wall) * 1e3, np.array(cpu) * 1e3
     return {
         "pairs": len(ms),
         "no_route": failed,
         "p50_ms": round(float(np.percentile(ms, 50)), 2),
         "p95_ms": round(float(np.percentile(ms, 95)), 2),
         "max_ms": round(float(ms.max()), 2),
+        "cpu_p50_ms": round(float(np.percentile(cpu_ms, 50)), 2),
+        "cpu_p95_ms": round(float(np.percentile(cpu_ms, 95)), 2),
         "profile_filter_s": round(filter_s, 3),
+        "portal_tables_s": round(tables_s, 3),
+        "portal_tables_mb": round(tables_mb, 1),
     }
+
+
+def time_baseline(revision: str, graph_path: Path, pairs_path: Path, work: Path) -> dict[str, float]:
+    """:func:`time_queries` on the same graph and pairs with the ``app`` package of git ``revision``."""
+    root = Path(__file__).resolve().parent.parent
+    tree = work / "baseline"
+    tree.mkdir()
+    archive = subprocess.run(["git", "archive", revision, "app"], cwd=root, check=True, capture_output=True)
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive.stdout, check=True)
+    script = (
+        "import json, sys, numpy as np; sys.path.insert(1, sys.argv[3]); from routing import time_queries;"
+        " from app.graph.types import load_npz; from app.routing import Router;"
+        " print(json.dumps(time_queries(Router(load_npz(sys.argv[1])), np.load(sys.argv[2]), 'person')))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(graph_path), str(pairs_path), str(Path(__file__).parent)],
+        env=env,
+        cwd=tree,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def length_ratios(
@@ -161,6 +203,7 @@ def main() -> int:
     parser.add_argument("--ratio-sources", type=int, default=6)
     parser.add_argument("--ratio-targets", type=int, default=8)
     parser.add_argument("--density", type=float, default=400.0)
+    parser.add_argument("--baseline", metavar="REV", help="also time the routing code of git revision REV")
     args = parser.parse_args()
     spec = BuildingSpec(
         storeys=3,
@@ -179,14 +222,18 @@ def main() -> int:
         if not graph_path.is_file():
             raise SystemExit("octonav process wrote no graph.npz; wire the graph stage first")
         graph = load_npz(graph_path)
-    model, frame = scan.model, result.frame
+        model, frame = scan.model, result.frame
+        grid = ReferenceGrid(model, load_profile("person"))
+        r = load_profile("person").radius_m + 0.02
+        points = np.concatenate([grid.free_points(rng, args.pairs, r, s) for s in range(spec.storeys)])
+        pick = rng.choice(len(points), size=(args.pairs, 2))
+        pairs_local = frame.to_local(model.to_world(points[pick.ravel()])).reshape(args.pairs, 2, 3)
+        baseline = None
+        if args.baseline:
+            np.save(Path(tmp) / "pairs.npy", pairs_local)
+            baseline = time_baseline(args.baseline, graph_path, Path(tmp) / "pairs.npy", Path(tmp))
     uniform = uniform_graph(graph, max_step_m=load_profile("person").max_step_m)
     routers = {"octree_cut": Router(graph), "uniform_grid": Router(uniform)}
-    grid = ReferenceGrid(model, load_profile("person"))
-    r = load_profile("person").radius_m + 0.02
-    points = np.concatenate([grid.free_points(rng, args.pairs, r, s) for s in range(spec.storeys)])
-    pick = rng.choice(len(points), size=(args.pairs, 2))
-    pairs_local = frame.to_local(model.to_world(points[pick.ravel()])).reshape(args.pairs, 2, 3)
     floor = graph.node_kind == NODE_FLOOR
     report = {
         "building": {"storeys": spec.storeys, "footprint_m": spec.footprint_m, "points": len(scan.points)},
@@ -198,6 +245,8 @@ def main() -> int:
         },
         "latency": {name: time_queries(router, pairs_local, "person") for name, router in routers.items()},
     }
+    if baseline is not None:
+        report["latency"][f"octree_cut_at_{args.baseline}"] = baseline
     report["nodes"]["floor_reduction"] = round(
         report["nodes"]["uniform_grid_floor"] / max(1, int(floor.sum())), 2
     )

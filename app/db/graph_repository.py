@@ -8,6 +8,7 @@ are in the building's local octree frame (SRID 0).
 
 from __future__ import annotations
 
+from datetime import datetime
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,7 @@ import psycopg
 from sqlalchemy import Connection
 
 from app.db.connection import transaction
-from app.db.copy import FLOAT4, INT2, INT4, INT8, CopyColumn, copy_binary, ewkb_diagonals
+from app.db.copy import FLOAT4, FLOAT8, INT2, INT4, INT8, CopyColumn, copy_binary, ewkb_diagonals
 from app.errors import NotFound
 from app.graph.types import (
     EDGE_FLOOR,
@@ -147,8 +148,76 @@ def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: in
     return rows + len(layer_rows)
 
 
+def building_frame(url: str, building_id: int) -> tuple[tuple[float, float, float], float, datetime]:
+    """Input coordinates of the local origin, rotation about z [deg] and ``updated_at`` of a building.
+
+    ``updated_at`` changes whenever the building is saved again, so it versions the stored graph.
+
+    Raises
+    ------
+    NotFound
+        If the building does not exist.
+    DatabaseUnavailable
+        If the database cannot be reached.
+    """
+    with transaction(url) as connection, _cursor(connection) as cursor:
+        row = cursor.execute(
+            "SELECT origin_x, origin_y, origin_z, rotation_deg, updated_at FROM octonav.buildings"
+            " WHERE id = %s",
+            (building_id,),
+        ).fetchone()
+    if row is None:
+        raise NotFound(f"no building with id {building_id}")
+    x, y, z, rotation_deg, updated_at = row
+    return (float(x), float(y), float(z)), float(rotation_deg), updated_at
+
+
+def _kind_case(column: str, names: dict[int, str]) -> str:
+    """SQL mapping a kind name column to its int2 code (so the COPY rows stay fixed-width)."""
+    whens = " ".join(f"WHEN '{name}' THEN {code}" for code, name in names.items())
+    return f"(CASE {column} {whens} END)::int2"
+
+
+def _copy_out(
+    cursor: psycopg.Cursor[Any], select: str, params: tuple[Any, ...], fields: list[tuple[str, np.dtype]]
+) -> np.ndarray:
+    """Rows of ``select`` via binary COPY as one numpy structured array with ``fields`` (no per-row Python).
+
+    Every selected column must be NOT NULL and fixed-width, in ``fields``' big-endian binary send formats
+    (the layout :mod:`app.db.copy` writes); the format is checked against the field counts and lengths.
+    """
+    data = bytearray()
+    with cursor.copy(f"COPY ({select}) TO STDOUT (FORMAT binary)", params) as copy:
+        for block in copy:
+            data += block
+    extension = int.from_bytes(data[15:19], "big")
+    body = memoryview(data)[19 + extension : len(data) - 2]
+    layout: list[tuple[str, np.dtype]] = [("field_count", INT2)]
+    for name, dtype in fields:
+        layout += [(f"{name}_bytes", INT4), (name, dtype)]
+    rows = np.frombuffer(body, dtype=np.dtype(layout))
+    ok = np.all(rows["field_count"] == len(fields)) and all(
+        np.all(rows[f"{name}_bytes"] == np.dtype(dtype).itemsize) for name, dtype in fields
+    )
+    assert ok, f"unexpected binary COPY layout for {select}"
+    return rows
+
+
+_NODE_FIELDS: list[tuple[str, np.dtype]] = [
+    ("x", FLOAT8), ("y", FLOAT8), ("z", FLOAT8), ("storey", INT2), ("kind", INT2),
+    ("clearance_m", FLOAT4), ("headroom_m", FLOAT4), ("size_m", FLOAT4), ("layer", INT2),
+]  # fmt: skip
+_EDGE_FIELDS: list[tuple[str, np.dtype]] = [
+    ("src", INT4), ("dst", INT4), ("length_m", FLOAT4), ("kind", INT2),
+    ("step_m", FLOAT4), ("clearance_m", FLOAT4), ("headroom_m", FLOAT4),
+]  # fmt: skip
+
+
 def load_graph(url: str, building_id: int) -> NavGraph:
     """The stored graph of ``building_id`` (as written by :func:`copy_graph`).
+
+    Nodes and edges are read by binary COPY straight into numpy (a 42 k-node graph in a fraction of a
+    second, where row fetching took seconds).
 
     Raises
     ------
@@ -163,27 +232,29 @@ def load_graph(url: str, building_id: int) -> NavGraph:
         ).fetchone()
         if leaf is None:
             raise NotFound(f"no building with id {building_id}")
-        nodes = cursor.execute(
-            "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), storey, kind, clearance_m, headroom_m, size_m, layer"
+        nodes = _copy_out(
+            cursor,
+            "SELECT ST_X(geom), ST_Y(geom), ST_Z(geom), storey, "
+            f"{_kind_case('kind', NODE_KIND_NAMES)}, clearance_m, headroom_m, size_m, layer"
             " FROM octonav.graph_nodes WHERE building_id = %s ORDER BY id",
             (building_id,),
-        ).fetchall()
-        edges = cursor.execute(
-            "SELECT src, dst, length_m, kind, step_m, clearance_m, headroom_m FROM octonav.graph_edges"
-            " WHERE building_id = %s ORDER BY src, dst",
+            _NODE_FIELDS,
+        )
+        edges = _copy_out(
+            cursor,
+            f"SELECT src, dst, length_m, {_kind_case('kind', EDGE_KIND_NAMES)}, step_m, clearance_m,"
+            " headroom_m FROM octonav.graph_edges WHERE building_id = %s ORDER BY src, dst",
             (building_id,),
-        ).fetchall()
+            _EDGE_FIELDS,
+        )
         layers = cursor.execute(
             "SELECT storey, kind, origin_x, origin_y, cell_m, nx, ny, clearance_m, surface_z_m, headroom_m"
             " FROM octonav.graph_layers WHERE building_id = %s ORDER BY layer",
             (building_id,),
         ).fetchall()
-    if not nodes:
+    if len(nodes) == 0:
         raise NotFound(f"building {building_id} has no navigation graph; process it again")
-    node_cols = list(zip(*nodes, strict=True))
-    edge_cols = list(zip(*edges, strict=True)) if edges else [()] * 7
     node_kind = {name: code for code, name in NODE_KIND_NAMES.items()}
-    edge_kind = {name: code for code, name in EDGE_KIND_NAMES.items()}
     rasters = tuple(
         ClearanceRaster(
             storey=int(storey),
@@ -198,20 +269,20 @@ def load_graph(url: str, building_id: int) -> NavGraph:
         for storey, kind, ox, oy, cell, nx, ny, *blobs in layers
     )
     return NavGraph(
-        node_xyz=np.column_stack(node_cols[:3]).astype(np.float64).reshape(-1, 3),
-        node_storey=np.array(node_cols[3], dtype=np.int16),
-        node_kind=np.array([node_kind[k] for k in node_cols[4]], dtype=np.int8),
-        node_size_m=np.array(node_cols[7], dtype=np.float32),
-        node_clearance_m=np.array(node_cols[5], dtype=np.float32),
-        node_headroom_m=np.array(node_cols[6], dtype=np.float32),
-        node_layer=np.array(node_cols[8], dtype=np.int16),
-        edge_src=np.array(edge_cols[0], dtype=np.int64),
-        edge_dst=np.array(edge_cols[1], dtype=np.int64),
-        edge_length_m=np.array(edge_cols[2], dtype=np.float32),
-        edge_kind=np.array([edge_kind[k] for k in edge_cols[3]], dtype=np.int8),
-        edge_step_m=np.array(edge_cols[4], dtype=np.float32),
-        edge_clearance_m=np.array(edge_cols[5], dtype=np.float32),
-        edge_headroom_m=np.array(edge_cols[6], dtype=np.float32),
+        node_xyz=np.column_stack([nodes["x"], nodes["y"], nodes["z"]]).astype(np.float64).reshape(-1, 3),
+        node_storey=nodes["storey"].astype(np.int16),
+        node_kind=nodes["kind"].astype(np.int8),
+        node_size_m=nodes["size_m"].astype(np.float32),
+        node_clearance_m=nodes["clearance_m"].astype(np.float32),
+        node_headroom_m=nodes["headroom_m"].astype(np.float32),
+        node_layer=nodes["layer"].astype(np.int16),
+        edge_src=edges["src"].astype(np.int64),
+        edge_dst=edges["dst"].astype(np.int64),
+        edge_length_m=edges["length_m"].astype(np.float32),
+        edge_kind=edges["kind"].astype(np.int8),
+        edge_step_m=edges["step_m"].astype(np.float32),
+        edge_clearance_m=edges["clearance_m"].astype(np.float32),
+        edge_headroom_m=edges["headroom_m"].astype(np.float32),
         clearance_rasters=rasters,
         leaf_size_m=float(leaf[0]),
     )

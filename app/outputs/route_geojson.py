@@ -1,19 +1,25 @@
-"""A route as one GeoJSON Feature in input coordinates; the file-based query behind ``octonav route``."""
+"""A route as one GeoJSON Feature in input coordinates: :func:`route_query` answers a query on any router
+(``octonav route`` on a processed directory, the REST API on a stored building)."""
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from app.errors import InvalidConfig, NoRoute, NotFound
+from app.errors import InvalidConfig, NoRoute, NotFound, UnknownProfile
 from app.pipeline import LocalFrame
-from app.profiles import ActorProfile, load_profile
-from app.routing import PolygonClosure, Route, load_router
+from app.profiles import BUILTIN_PROFILES, ActorProfile, load_profile
+from app.routing.closures import Closure, PolygonClosure
+from app.routing.router import Route, Router, load_router
+
+InputPolygon = Mapping[str, Any] | Sequence[Any]
+"""A closed prism in input coordinates: ``{"xy": [[x, y], ...], "z_min": z0, "z_max": z1}`` or the tuple
+``(xy, z_min, z_max)``."""
 
 
 def route_feature(route: Route, frame: LocalFrame, profile: ActorProfile) -> dict[str, Any]:
@@ -86,11 +92,102 @@ def input_box_closure(box: Sequence[float], frame: LocalFrame) -> PolygonClosure
     return PolygonClosure(xy=local[:, :2], z_min_m=z0, z_max_m=z0 + float(hi[2] - lo[2]))
 
 
+def input_polygon_closure(polygon: InputPolygon, frame: LocalFrame) -> PolygonClosure:
+    """A polygon prism in input coordinates (see :data:`InputPolygon`) as a closure in the local frame.
+
+    Raises
+    ------
+    InvalidConfig
+        Fewer than three finite (x, y) vertices, or z bounds that are not two finite ordered numbers.
+    """
+    try:
+        if isinstance(polygon, Mapping):
+            ring, z_min, z_max = polygon["xy"], polygon["z_min"], polygon["z_max"]
+        else:
+            ring, z_min, z_max = polygon
+        xy = np.asarray(ring, np.float64)
+        z = np.array([z_min, z_max], np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidConfig(
+            f"avoid polygon must be {{'xy': [[x, y], ...], 'z_min': z0, 'z_max': z1}}, got {polygon!r}"
+        ) from exc
+    if xy.ndim != 2 or xy.shape[0] < 3 or xy.shape[1] != 2 or not np.all(np.isfinite(xy)):
+        raise InvalidConfig(f"avoid polygon needs at least three finite (x, y) vertices, got {ring!r}")
+    if not np.all(np.isfinite(z)) or z[0] > z[1]:
+        raise InvalidConfig(f"avoid polygon z range must be finite with z_min <= z_max, got {z.tolist()}")
+    local = frame.to_local(np.column_stack([xy, np.full(len(xy), z[0])]))
+    return PolygonClosure(
+        xy=local[:, :2], z_min_m=float(z[0] - frame.origin[2]), z_max_m=float(z[1] - frame.origin[2])
+    )
+
+
 def _point(xyz: Sequence[float], what: str) -> np.ndarray:
     values = np.asarray(xyz, np.float64)
     if values.shape != (3,) or not np.all(np.isfinite(values)):
         raise InvalidConfig(f"{what} must be three numbers X,Y,Z, got {list(xyz)}")
     return values
+
+
+def route_query(
+    router: Router,
+    frame: LocalFrame,
+    from_xyz_input: Sequence[float],
+    to_xyz_input: Sequence[float] | Sequence[Sequence[float]],
+    profile: ActorProfile | str,
+    avoid_boxes: Sequence[Sequence[float]] = (),
+    avoid_polygons: Sequence[InputPolygon] = (),
+) -> dict[str, Any]:
+    """Route between input-coordinate points on ``router`` whose graph is in ``frame``'s local coordinates.
+
+    Parameters
+    ----------
+    router, frame
+        A building's router (:func:`app.routing.load_router`, :func:`app.routing.load_router_for_building`)
+        and its input -> local frame.
+    from_xyz_input, to_xyz_input
+        Start (3,) and one target (3,) or several targets (t, 3), input coordinates; with several the route
+        goes to the nearest.
+    profile
+        An actor profile or a built-in profile name (never a file: names may come from a request).
+    avoid_boxes
+        Closed boxes ``x0,y0,z0,x1,y1,z1`` in input coordinates.
+    avoid_polygons
+        Closed prisms in input coordinates (:data:`InputPolygon`), e.g. a fire zone.
+
+    Returns
+    -------
+    dict
+        One GeoJSON Feature (:func:`route_feature`); when there is no route, ``geometry`` is None and
+        ``properties`` has ``reachable: false`` and the ``reason``.
+
+    Raises
+    ------
+    InvalidConfig, UnknownProfile, OutsideBuilding
+        Malformed numbers or closures, an unknown profile name, a point outside the building or in a wall.
+    """
+    actor = profile if isinstance(profile, ActorProfile) else _builtin_profile(profile)
+    start = frame.to_local(_point(from_xyz_input, "from")[None])[0]
+    try:
+        targets_in = np.asarray(to_xyz_input, np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidConfig(f"to must be X,Y,Z or a list of them, got {to_xyz_input!r}") from exc
+    targets_in = targets_in[None] if targets_in.ndim == 1 else targets_in
+    if targets_in.ndim != 2 or len(targets_in) == 0:
+        raise InvalidConfig(f"to must be X,Y,Z or a non-empty list of them, got {to_xyz_input!r}")
+    targets = frame.to_local(np.stack([_point(t, "to") for t in targets_in]))
+    closures: tuple[Closure, ...] = tuple(input_box_closure(box, frame) for box in avoid_boxes)
+    closures += tuple(input_polygon_closure(polygon, frame) for polygon in avoid_polygons)
+    try:
+        route = router.route(start, targets, actor, closures)
+    except NoRoute as exc:
+        return no_route_feature(actor, str(exc))
+    return route_feature(route, frame, actor)
+
+
+def _builtin_profile(name: str) -> ActorProfile:
+    if name not in BUILTIN_PROFILES:
+        raise UnknownProfile(f"unknown profile {name!r}: use one of {sorted(BUILTIN_PROFILES)}")
+    return BUILTIN_PROFILES[name]
 
 
 def route_from_dir(
@@ -99,6 +196,7 @@ def route_from_dir(
     to_xyz_input: Sequence[float] | Sequence[Sequence[float]],
     profile_name: str = "person",
     avoid_boxes: Sequence[Sequence[float]] = (),
+    avoid_polygons: Sequence[InputPolygon] = (),
 ) -> dict[str, Any]:
     """Route between input-coordinate points on the graph of a processed building directory.
 
@@ -106,13 +204,10 @@ def route_from_dir(
     ----------
     out_dir
         Directory written by ``octonav process`` (``summary.json``, ``graph.npz``).
-    from_xyz_input, to_xyz_input
-        Start (3,) and one target (3,) or several targets (t, 3), input coordinates; with several the route
-        goes to the nearest.
+    from_xyz_input, to_xyz_input, avoid_boxes, avoid_polygons
+        As for :func:`route_query`.
     profile_name
         Built-in profile name or the path of a JSON profile.
-    avoid_boxes
-        Closed boxes ``x0,y0,z0,x1,y1,z1`` in input coordinates.
 
     Returns
     -------
@@ -130,13 +225,6 @@ def route_from_dir(
     graph_path = out_dir / "graph.npz"
     if not graph_path.is_file():
         raise NotFound(f"{graph_path} is missing; re-run `octonav process` to build the navigation graph")
-    start = frame.to_local(_point(from_xyz_input, "--from")[None])[0]
-    targets_in = np.asarray(to_xyz_input, np.float64)
-    targets_in = targets_in[None] if targets_in.ndim == 1 else targets_in
-    targets = frame.to_local(np.stack([_point(t, "--to") for t in targets_in]))
-    closures = tuple(input_box_closure(box, frame) for box in avoid_boxes)
-    try:
-        route = load_router(graph_path).route(start, targets, profile, closures)
-    except NoRoute as exc:
-        return no_route_feature(profile, str(exc))
-    return route_feature(route, frame, profile)
+    return route_query(
+        load_router(graph_path), frame, from_xyz_input, to_xyz_input, profile, avoid_boxes, avoid_polygons
+    )

@@ -2,7 +2,8 @@
 
 One :class:`NavGraph` serves every profile: :class:`Router` filters it per profile (clearance, headroom,
 stairs, step) into a cached sparse graph, snaps query points to the storey under them, finds the shortest
-path (to the nearest of several targets if asked) with A* in compiled code (:mod:`app.routing.search`),
+path (to the nearest of several targets if asked) from per-profile portal tables (:mod:`app.routing.portals`;
+A* in compiled code, :mod:`app.routing.search`, when closures change the graph),
 removes closed space (boxes or polygons, e.g. a fire zone) and pulls the path taut on the clearance rasters
 so it runs straight where the body fits instead of zig-zagging through node centres. Local frame throughout.
 """
@@ -30,6 +31,7 @@ from app.routing.profile_graph import (
     symmetric_csr,
     with_corner_edges,
 )
+from app.routing.portals import PortalTables, build_portal_tables, table_path
 from app.routing.search import shortest_path
 from app.routing.smoothing import Sight, drop_collinear, pull_string, tighten
 from app.routing.steps import turn_by_turn
@@ -44,6 +46,10 @@ SNAP_HORIZONTAL_TOLERANCE_M = 0.10
 SNAP_SEARCH_M = 1.5
 #: cells nearest a point where the body does not fit that are tried as the route's end
 NEAREST_FIT_TRIES = 8
+#: a profile's portal tables are built at its second query without closures (the first one searches)
+TABLES_AFTER_QUERIES = 2
+#: largest portal tables of one profile [bytes]; a graph needing more (a huge uniform grid) is searched
+MAX_TABLES_BYTES = 128e6
 
 
 @dataclass(frozen=True)
@@ -69,13 +75,17 @@ class Route:
 class Router:
     """Routes on one building's :class:`NavGraph` for any profile; filtered graphs are cached per profile.
 
-    Each profile's graph is filtered once, with its landmark distances, so a query is one A* search in
-    compiled code (:func:`app.routing.search.shortest_path`) plus smoothing on the rasters.
+    Each profile's graph is filtered once, with its landmark distances; from its second query on (or after
+    :meth:`prepare`) its portal tables make a query a table look-up (:func:`app.routing.portals.table_path`)
+    instead of an A* search in compiled code (:func:`app.routing.search.shortest_path`, still used with
+    closures), plus smoothing on the rasters.
     """
 
     def __init__(self, graph: NavGraph) -> None:
         self.graph = graph
         self._profiles: dict[ActorProfile, ProfileGraph] = {}
+        self._tables: dict[ActorProfile, PortalTables | None] = {}
+        self._queries: dict[ActorProfile, int] = {}
         self._sight = Sight(graph)
         self._edges = with_corner_edges(graph)
         self._tree = cKDTree(graph.node_xyz[:, :2])
@@ -93,6 +103,32 @@ class Router:
         if profile not in self._profiles:
             self._profiles[profile] = filter_for_profile(self.graph, self._edges, profile)
         return self._profiles[profile]
+
+    def portal_tables(self, profile: ActorProfile) -> PortalTables | None:
+        """The portal tables of ``profile``'s graph (built on first use, then cached; see
+        :mod:`app.routing.portals` for their size and cost); None when they would exceed
+        ``MAX_TABLES_BYTES`` (queries then search)."""
+        if profile not in self._tables:
+            pg = self.profile_graph(profile)
+            self._tables[profile] = build_portal_tables(
+                pg.csr, pg.row, self.graph.node_layer, max_bytes=MAX_TABLES_BYTES
+            )
+        return self._tables[profile]
+
+    def prepare(self, profiles: tuple[ActorProfile, ...]) -> None:
+        """Build the filtered graphs and portal tables of ``profiles`` now (a server, before its first
+        request), so no query pays for them."""
+        for profile in profiles:
+            self.portal_tables(profile)
+
+    def _tables_for_query(self, profile: ActorProfile) -> PortalTables | None:
+        """The tables once ``profile`` has been asked ``TABLES_AFTER_QUERIES`` times (None before: a one-shot
+        query is cheaper searched than tabled)."""
+        if profile not in self._tables:
+            self._queries[profile] = self._queries.get(profile, 0) + 1
+            if self._queries[profile] < TABLES_AFTER_QUERIES:
+                return None
+        return self.portal_tables(profile)
 
     def snap(
         self, xyz: np.ndarray, profile: ActorProfile, closed: np.ndarray | None = None
@@ -202,7 +238,11 @@ class Router:
         )
         if len(goals) == 0:
             raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
-        path = shortest_path(csr, row, self._xyz_t, pg.landmarks, start, goals)
+        tables = None if closures else self._tables_for_query(profile)
+        if tables is None:  # closures change distances (rare) or the tables would be too large: search
+            path = shortest_path(csr, row, self._xyz_t, pg.landmarks, start, goals)
+        else:
+            path = table_path(tables, start, goals)
         if path is None:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])
@@ -272,15 +312,7 @@ class Router:
                 if stands
                 else sight.nearest_fits(layer, point, profile, reach_m)[:NEAREST_FIT_TRIES]
             )
-            at = next(
-                (
-                    c
-                    for c in (sight.on_surface(layer, xy, xyz[index, 2]) for xy in candidates)
-                    if math.dist(c[:2], xyz[index, :2]) > 1e-9
-                    and sight.line_of_sight(layer, c, xyz[index], profile, closures) is not None
-                ),
-                None,
-            )
+            at = self._first_in_sight(layer, candidates, xyz[index], profile, closures)
             if at is None:  # the node centre is as near as the body can get
                 continue
             where = 0 if index == 0 else len(nodes)
@@ -288,6 +320,24 @@ class Router:
         if len(nodes) == 1:  # both ends on one node centre: still a line from one to the other
             nodes, xyz = np.repeat(nodes, 2), np.repeat(xyz, 2, axis=0)
         return nodes, xyz
+
+    def _first_in_sight(
+        self,
+        layer: int,
+        candidates_xy: np.ndarray,
+        centre: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+    ) -> np.ndarray | None:
+        """The first of ``candidates_xy`` (m, 2), put on the layer's surface, from which the body fits in a
+        straight line to the node centre ``centre`` (3,); None if none does (all tested in one batch)."""
+        at = self._sight.on_surface_many(
+            layer, np.asarray(candidates_xy, np.float64)[:, :2], float(centre[2])
+        )
+        at = at[np.hypot(*(at[:, :2] - centre[:2]).T) > 1e-9]
+        seen = self._sight.sight_lines(layer, at, np.repeat(centre[None], len(at), 0), profile, closures)
+        hits = np.flatnonzero(~np.isnan(seen))
+        return at[hits[0]] if len(hits) else None
 
     def _finish(
         self,

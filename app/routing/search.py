@@ -20,6 +20,8 @@ from scipy.sparse.csgraph import dijkstra
 
 #: distances standing in for "unreachable from this landmark" (keeps the reduced weights finite)
 FAR_M = 1e6
+#: landmarks a query's heuristic uses per goal (the tightest at its start)
+LANDMARKS_PER_QUERY = 3
 #: reduced weights are clipped to this (rounding of float32 edge lengths; scipy drops zero weights)
 MIN_REDUCED_M = 1e-9
 
@@ -39,11 +41,15 @@ def landmark_distances(csr: csr_matrix, seeds: np.ndarray, count: int) -> np.nda
     return np.where(np.isfinite(distance), distance, FAR_M)
 
 
-def heuristic(xyz_t: np.ndarray, landmarks: np.ndarray, goals: np.ndarray) -> np.ndarray:
+def heuristic(
+    xyz_t: np.ndarray, landmarks: np.ndarray, goals: np.ndarray, start: int | None = None
+) -> np.ndarray:
     """(n,) lower bound of the distance from every node to the nearest of ``goals`` (0 at each goal).
 
     ``xyz_t`` (3, n) float64 node positions by coordinate (contiguous rows: the passes over all nodes
-    run on contiguous memory, in place where they can; this runs on every query).
+    run on contiguous memory, in place where they can; this runs on every query). With ``start``, only
+    the ``LANDMARKS_PER_QUERY`` landmarks with the tightest bound at the start are used per goal (the
+    others add little there and cost a pass over all nodes each; any subset is still a consistent bound).
     """
     h = np.full(xyz_t.shape[1], np.inf)
     for goal in goals:
@@ -51,11 +57,13 @@ def heuristic(xyz_t: np.ndarray, landmarks: np.ndarray, goals: np.ndarray) -> np
         delta *= delta
         bound = np.sqrt(delta.sum(axis=0))
         to_goal = landmarks[:, goal]
-        usable = to_goal < FAR_M
-        if usable.any():
-            spread = (
-                landmarks - to_goal[:, None] if usable.all() else landmarks[usable] - to_goal[usable, None]
-            )
+        usable = np.flatnonzero(to_goal < FAR_M)
+        if start is not None and len(usable) > LANDMARKS_PER_QUERY:
+            at_start = landmarks[usable, start]
+            gain = np.where(at_start < FAR_M, np.abs(at_start - to_goal[usable]), -1.0)
+            usable = usable[np.argsort(gain)[-LANDMARKS_PER_QUERY:]]
+        if len(usable):
+            spread = landmarks[usable] - to_goal[usable, None]
             np.abs(spread, out=spread)
             np.maximum(bound, spread.max(axis=0), out=bound)
         np.minimum(h, bound, out=h)
@@ -84,7 +92,7 @@ def shortest_path(
     Every goal has ``h = 0``, so its reduced distance is its true distance less ``h(start)``: the first goal
     within the limit is the nearest one.
     """
-    h = heuristic(xyz_t, landmarks, goals)
+    h = heuristic(xyz_t, landmarks, goals, start)
     reduced = csr.data - h.take(row)
     reduced += h.take(csr.indices)
     np.maximum(reduced, MIN_REDUCED_M, out=reduced)
