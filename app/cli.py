@@ -7,19 +7,15 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from app.cli_support import EXIT_NO_ROUTE, resolve_db, user_errors
 from app.config import PipelineConfig
-from app.errors import NoRoute, OctonavError
-from app.timing import BuildContext
+from app.progress import stage_progress
 
 app = typer.Typer(
     add_completion=False,
@@ -32,53 +28,6 @@ app.add_typer(db_app, name="db")
 
 out = Console()
 err = Console(stderr=True)
-
-EXIT_BAD_INPUT = 2
-EXIT_NO_ROUTE = 3
-
-
-def fail(error: OctonavError) -> NoReturn:
-    """Print one clear line on stderr and exit with the documented status."""
-    message = str(error).replace("\n", " ")
-    print(f"octonav: error: {message}", file=sys.stderr)
-    raise typer.Exit(EXIT_NO_ROUTE if isinstance(error, NoRoute) else EXIT_BAD_INPUT)
-
-
-@contextmanager
-def user_errors() -> Iterator[None]:
-    try:
-        yield
-    except OctonavError as error:
-        fail(error)
-
-
-@contextmanager
-def stage_progress(stages: tuple[str, ...]) -> Iterator[BuildContext]:
-    """A BuildContext whose stage starts drive a rich progress bar on a terminal; silent otherwise."""
-    if not err.is_terminal:
-        yield BuildContext(stage_order=stages)
-        return
-    with Progress(
-        TextColumn("[bold]{task.description:<10}"),
-        BarColumn(),
-        TimeElapsedColumn(),
-        console=err,
-        transient=True,
-    ) as progress:
-        task = progress.add_task("start", total=len(stages))
-
-        def on_stage(name: str, fraction: float) -> None:
-            progress.update(task, description=name, completed=fraction * len(stages))
-
-        yield BuildContext(stage_order=stages, on_stage=on_stage)
-
-
-def resolve_db(url: str) -> str:
-    """``--db auto`` means the configured database (DATABASE_URL or the embedded cluster)."""
-    from app.db.settings import database_url
-
-    return database_url(None if url == "auto" else url)
-
 
 def load_config(leaf_size: float | None, config_file: Path | None) -> PipelineConfig:
     config = PipelineConfig()
@@ -116,7 +65,7 @@ def process(
 
     with user_errors():
         config = load_config(leaf_size, config_file)
-        with stage_progress(pipeline.STAGES) as ctx:
+        with stage_progress(pipeline.STAGES, err) as ctx:
             result = pipeline.process(
                 input_path,
                 out_dir,
@@ -165,7 +114,7 @@ def ingest(
     with user_errors():
         config = load_config(leaf_size, None)
         url = resolve_db(db)
-        with stage_progress(pipeline.STAGES) as ctx:
+        with stage_progress(pipeline.STAGES, err) as ctx:
             result = pipeline.process(
                 input_path,
                 None,
@@ -253,7 +202,11 @@ def synth(
         spec = spec.replace(**{k: v for k, v in changes.items() if v is not None})
         if points is not None:
             spec = spec.replace(density_per_m2=points / synthetic.visible_area_m2(spec))
-        paths = synthetic.write_scan(synthetic.generate(spec), out_path)
+        with stage_progress(("generate", "write"), err) as ctx:
+            with ctx.stage("generate"):
+                scan = synthetic.generate(spec)
+            with ctx.stage("write"):
+                paths = synthetic.write_scan(scan, out_path)
     for path in paths:
         out.print(str(path))
 
@@ -337,6 +290,18 @@ def print_summary(summary: dict[str, Any], console: Console | None = None) -> No
     console.print(f"points: {summary['input']['point_count']}  classes: {summary['class_point_counts']}")
     console.print(f"timings: {timings}")
 
+
+def _register_service_commands() -> None:
+    """Commands of the service and viewer packages (their heavy imports stay inside the commands)."""
+    from app.api.cli import register as register_api
+    from app.jobs.cli import register as register_jobs
+    from app.viewer.cli import register as register_viewer
+
+    for register in (register_jobs, register_api, register_viewer):
+        register(app)
+
+
+_register_service_commands()
 
 if __name__ == "__main__":
     app()

@@ -77,13 +77,18 @@ def run(work_dir: Path, console: Console) -> None:
         if profile == DEMO_PROFILES[0] and feature["properties"].get("reachable"):
             for step in feature["properties"]["steps"]:
                 console.print(f"      {step}")
+    from app.viewer.page import write_view
+
+    view_path = write_view(out_dir, work_dir / "view.html")
+    x0, y0, z0 = np.round(start, 3)
+    x1, y1, z1 = np.round(goal, 3)
     console.print(f"building id in the database: {result.building_id}")
+    console.print(f"viewer:  {view_path.resolve().as_uri()}#from={x0},{y0},{z0}&to={x1},{y1},{z1}")
     console.print(
         f"outputs: {out_dir / 'labelled.laz'}, {out_dir / 'summary.json'}, {out_dir / pipeline.GRAPH_FILE}"
     )
-    x0, y0, z0 = np.round(start, 2)
-    x1, y1, z1 = np.round(goal, 2)
     console.print(
         f"try:     octonav route {out_dir} --from {x0},{y0},{z0} --to {x1},{y1},{z1} --profile firefighter"
     )
     console.print(f"         octonav evaluate {out_dir} --truth {scan_path.with_suffix('.truth.npz')}")
+    console.print(f"         octonav plot {out_dir}    # diagnostic PNGs, linked from the viewer")
