@@ -136,7 +136,7 @@ def main() -> int:
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--requests", type=int, default=600)
     parser.add_argument(
-        "--server-workers", type=int, default=2, help="uvicorn processes (one per core: route requests are CPU)"
+        "--server-workers", type=int, default=2, help="uvicorn processes (one per core: routes are CPU)"
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -151,11 +151,10 @@ def main() -> int:
         scan_path = Path(work) / "bench.laz"
         spec = large_spec(args.points, seed=args.seed)
         write_scan(generate(spec), scan_path)
-        cli = [sys.executable, "-m"]
+        cli = [sys.executable, "-m", "app.cli"]
         server = subprocess.Popen(
             [
                 *cli,
-                "app.api.cli",
                 "serve",
                 "--port",
                 str(port),
@@ -169,7 +168,7 @@ def main() -> int:
             stderr=subprocess.DEVNULL,
         )
         worker = subprocess.Popen(
-            [*cli, "app.jobs.cli", "worker", "--db", url], env=env, stderr=subprocess.DEVNULL
+            [*cli, "worker", "--db", url], env=env, stderr=subprocess.DEVNULL
         )
         try:
             wait_ready(base_url)
@@ -202,7 +201,10 @@ def main() -> int:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "api.json").write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
-    return 0
+    met = report["p95_within_target"]
+    print(f"route endpoint p95 {routes['p95_ms']} ms under {args.clients} clients <= {TARGET_P95_MS:g} ms: "
+          f"{'met' if met else 'MISSED'}")
+    return 0 if met else 1
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from app import pipeline
 from app.config import PipelineConfig
 from app.io.las import read_point_cloud
 from app.octree import morton
+from app.progress import step_progress
 from app.synth import generate, large_spec, write_scan
 from app.timing import BuildContext
 
@@ -60,10 +61,10 @@ def main() -> int:
     console = Console()
     config = PipelineConfig()
     runs = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, step_progress("runs", args.repeat) as advance:
         scan_path = Path(tmp) / "large.laz"
         write_scan(generate(large_spec(args.points)), scan_path)
-        for _ in range(args.repeat):
+        for run_index in range(args.repeat):
             cpu_start = cpu_s()
             floor_s = read_and_sort_floor(scan_path, config)
             floor_cpu_s = cpu_s() - cpu_start
@@ -81,6 +82,7 @@ def main() -> int:
                     "ratio": total_s / floor_s,
                 }
             )
+            advance(f"run {run_index + 1}: process / floor = {total_s / floor_s:.2f}")
     n = result.summary["input"]["point_count"]
     median = sorted(runs, key=lambda run: run["ratio"])[len(runs) // 2]
     stages_s = median["stages_s"]

@@ -17,6 +17,7 @@ from rich.table import Table
 
 from app import pipeline
 from app.evaluate import evaluate_dir
+from app.progress import step_progress
 from app.synth import SUITE, generate, write_scan
 
 RESULTS = Path(__file__).parent / "results"
@@ -94,10 +95,15 @@ def main() -> int:
     names = args.only or list(SUITE)
     console = Console(width=200)
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
+    # a progress bar on a terminal (it prints each finished building); plain lines in logs
+    with tempfile.TemporaryDirectory() as tmp, step_progress("buildings", len(names)) as advance:
         for name in names:
             rows.append(run_one(name, Path(tmp)))
-            console.print(f"{name}: done in {rows[-1]['process_s']} s")
+            line = f"{name}: done in {rows[-1]['process_s']} s"
+            if console.is_terminal:
+                advance(line)
+            else:
+                console.print(line)
     print_table(rows, console)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "suite.json").write_text(json.dumps(rows, indent=2))

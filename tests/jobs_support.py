@@ -63,7 +63,7 @@ def start_worker(url: str, data_dir: Path, log_path: Path, *extra: str) -> subpr
     env = {**os.environ, "OCTONAV_DATA_DIR": str(data_dir), "PYTHONPATH": str(PROJECT_DIR)}
     log = log_path.open("ab")
     return subprocess.Popen(
-        [sys.executable, "-m", "app.jobs.cli", "worker", "--db", url, *extra],
+        [sys.executable, "-m", "app.cli", "worker", "--db", url, *extra],
         cwd=PROJECT_DIR,
         env=env,
         stdout=log,

@@ -278,6 +278,20 @@ def _http_checks(client: TestClient, building: Building) -> None:
     np.testing.assert_allclose(moved_first[..., :2], to_world_xy(first), atol=2e-4)
     unreferenced = client.get(f"{base}/leaves", params={"crs": "EPSG:9999999"}, headers=key)
     assert unreferenced.status_code == 422
+    roomy = [
+        f["geometry"]["coordinates"]
+        for f in graph["features"]
+        if f["properties"]["element"] == "node" and f["properties"]["clearance_m"] >= 0.4
+    ]
+    ends = {"from": ",".join(map(str, roomy[0])), "to": ",".join(map(str, roomy[-1])), "profile": "person"}
+    route = client.get(f"{base}/route", params=ends, headers=key)
+    route_rd = client.get(f"{base}/route", params={**ends, "crs": "EPSG:28992"}, headers=key)
+    assert route.status_code == route_rd.status_code == 200, route_rd.text
+    line = np.array(route.json()["geometry"]["coordinates"])
+    np.testing.assert_allclose(
+        np.array(route_rd.json()["geometry"]["coordinates"])[:, :2], to_world_xy(line), atol=2e-4
+    )
+    assert route_rd.json()["properties"]["length_m"] == route.json()["properties"]["length_m"]
 
     local_exits = client.get(f"{base}/exits", headers=key).json()
     wgs84 = client.get(f"{base}/exits", params={"crs": "EPSG:4326"}, headers=key).json()

@@ -100,14 +100,3 @@ def register(app: typer.Typer) -> None:
     """Add ``serve`` and the ``keys`` group to the octonav command line."""
     app.command("serve")(serve)
     app.add_typer(keys_app, name="keys")
-
-
-def main() -> None:
-    """``python -m app.api.cli``: the commands on their own."""
-    standalone = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False)
-    register(standalone)
-    standalone()
-
-
-if __name__ == "__main__":
-    main()

@@ -20,12 +20,14 @@ _bearer_key = HTTPBearer(auto_error=False, scheme_name="BearerKey", description=
 _query_key = APIKeyQuery(name="api_key", auto_error=False, scheme_name="ApiKeyQuery")
 
 
-def db_url(request: Request) -> str:
+# Dependencies that do no I/O are ``async def``: FastAPI runs a sync dependency in its thread pool, and the
+# hop costs more than the work (a route request made three of them).
+async def db_url(request: Request) -> str:
     """The libpq URL the app serves (resolved once at start-up)."""
     return str(request.app.state.database_url)
 
 
-def settings(request: Request) -> ApiSettings:
+async def settings(request: Request) -> ApiSettings:
     """The app's :class:`ApiSettings`."""
     return request.app.state.settings  # type: ignore[no-any-return]
 
@@ -36,7 +38,7 @@ DbUrl = Annotated[str, Depends(db_url)]
 Settings = Annotated[ApiSettings, Depends(settings)]
 
 
-def api_key(
+async def api_key(
     header_key: Annotated[str | None, Security(_header_key)],
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer_key)],
     query_key: Annotated[str | None, Security(_query_key)],

@@ -139,6 +139,8 @@ def refine_across(height_m: np.ndarray, plane: Plane, run_axis: int, run: tuple[
     ...               min_line_fill=0.5, tolerance_m=0.05)
     (2, 9)
     """
+    if run[1] <= run[0]:
+        return across  # no cell along the run: nothing to refine
     n_across = height_m.shape[1 - run_axis]
     lo, hi = max(across[0] - max_grow_cells, 0), min(across[1] + max_grow_cells, n_across)
     ru, ac = np.meshgrid(np.arange(run[0], run[1]), np.arange(lo, hi), indexing="ij")

@@ -74,14 +74,3 @@ def register(app: typer.Typer) -> None:
     """Add ``worker`` and ``process-dir`` to the octonav command line."""
     app.command("worker")(worker)
     app.command("process-dir")(process_dir)
-
-
-def main() -> None:
-    """``python -m app.jobs.cli``: the two commands on their own."""
-    standalone = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False)
-    register(standalone)
-    standalone()
-
-
-if __name__ == "__main__":
-    main()

@@ -16,6 +16,7 @@ from fastapi.responses import JSONResponse
 
 from app.api.deps import ApiKey, DbUrl, ResourceId
 from app.api.errors import error_responses
+from app.api.georeference import in_crs
 from app.api.routes.buildings import parse_numbers
 from app.api.schemas import BoxClosureIn, RouteFeature, RouteRequest
 from app.db import api_repository
@@ -38,6 +39,15 @@ _ROUTE_RESPONSES[404]["description"] = "no such building, or no route for the pr
 ACCESS_TTL_S = 10.0
 #: cached (key, building) pairs; beyond this the cache starts afresh (a bound, not an LRU)
 ACCESS_CACHE_SIZE = 4096
+
+OutputCrs = Annotated[
+    str | None,
+    Query(
+        max_length=30,
+        description="CRS of the returned route, e.g. EPSG:4326 (needs a georeference); the query points "
+        "are always in the building's input coordinates",
+    ),
+]
 
 _access: dict[tuple[str, str, int], tuple[float, LocalFrame, datetime]] = {}
 
@@ -65,6 +75,7 @@ def _route(
     profile: str | ActorProfile,
     boxes: list[list[float]],
     polygons: list[dict[str, Any]],
+    crs: str | None = None,
 ) -> JSONResponse:
     # key, ownership, frame and graph version in one (cached) query; the router is cached per graph version
     frame, updated_at = _building_access(url, key, building_id)
@@ -72,6 +83,9 @@ def _route(
     feature = route_query(router_, frame, start, targets, profile, avoid_boxes=boxes, avoid_polygons=polygons)
     if not feature["properties"]["reachable"]:
         raise NoRoute(feature["properties"]["reason"])
+    if crs is not None:
+        organisation = api_repository.organisation_for_key(url, key) or ""
+        feature = in_crs(feature, url, organisation, building_id, crs)
     return JSONResponse(feature)
 
 
@@ -93,11 +107,12 @@ def get_route(
     avoid: Annotated[
         list[str], Query(max_length=100, description="closed box x0,y0,z0,x1,y1,z1; repeatable")
     ] = [],  # noqa: B006 - FastAPI copies defaults per request
+    crs: OutputCrs = None,
 ) -> JSONResponse:
     targets = [parse_numbers(t, (3,), "to").tolist() for t in to]
     boxes = [parse_numbers(box, (6,), "avoid").tolist() for box in avoid]
     start_xyz = parse_numbers(start, (3,), "from").tolist()
-    return _route(url, key, building_id, start_xyz, targets, profile, boxes, [])
+    return _route(url, key, building_id, start_xyz, targets, profile, boxes, [], crs)
 
 
 @router.post(
@@ -107,7 +122,7 @@ def get_route(
     summary="Route with a custom profile, closed boxes or polygons and several targets",
 )
 def post_route(
-    building_id: ResourceId, query: RouteRequest, url: DbUrl, key: ApiKey
+    building_id: ResourceId, query: RouteRequest, url: DbUrl, key: ApiKey, crs: OutputCrs = None
 ) -> JSONResponse:
     profile: str | ActorProfile
     if isinstance(query.profile, str):
@@ -120,4 +135,4 @@ def post_route(
         for c in query.closures
         if not isinstance(c, BoxClosureIn)
     ]
-    return _route(url, key, building_id, query.start, query.to, profile, boxes, polygons)
+    return _route(url, key, building_id, query.start, query.to, profile, boxes, polygons, crs)

@@ -3,8 +3,8 @@
 The body is ``multipart/form-data``. Starlette spools each file part to a temporary file (at most 1 MB in
 memory), :class:`app.api.limits.BodyLimit` refuses the request once more bytes arrive than allowed
 (Content-Length checked first, then the bytes counted while they stream), and the file is streamed
-from the spool into content-addressed storage (:func:`app.storage.store_stream`). The form is parsed by hand, after the API key
-is checked, so an unauthenticated upload is refused before its body is read.
+from the spool into content-addressed storage (:func:`app.storage.store_stream`). The form is parsed by
+hand, after the API key is checked, so an unauthenticated upload is refused before its body is read.
 
 The content decides, never the name or content type: no ``LASF`` signature -> 415; a header or decode
 failure (the same validation as ``octonav process``, LAZ decoded in the sandbox) -> 422 with the reason;
