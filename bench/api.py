@@ -89,9 +89,19 @@ def route_pairs(http: httpx.Client, building_id: int, count: int, seed: int) -> 
 
 
 def load(
-    base_url: str, key: str, building_id: int, pairs: list[tuple[str, str]], clients: int
+    base_url: str,
+    key: str,
+    building_id: int,
+    pairs: list[tuple[str, str]],
+    clients: int,
+    think_s: float = 0.0,
 ) -> dict[str, Any]:
-    """Send every pair once from ``clients`` threads (one keep-alive connection each)."""
+    """Send every pair once from ``clients`` threads (one keep-alive connection each).
+
+    ``think_s = 0`` is a closed loop (each client sends its next request as soon as the answer arrives: the
+    server's saturation); ``think_s > 0`` lets each client wait that long between its requests, like a
+    person reading the route before asking again.
+    """
     latencies_ms: list[float] = []
     statuses: dict[int, int] = {}
     lock, cursor = threading.Lock(), iter(range(len(pairs)))
@@ -110,6 +120,7 @@ def load(
                 with lock:
                     latencies_ms.append(elapsed_ms)
                     statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
+                time.sleep(think_s)
 
     threads = [threading.Thread(target=client_loop) for _ in range(clients)]
     began = time.perf_counter()
@@ -121,6 +132,7 @@ def load(
     lat = np.array(latencies_ms)
     return {
         "clients": clients,
+        "think_s": think_s,
         "requests": len(lat),
         "throughput_rps": round(len(lat) / wall_s, 1),
         "p50_ms": round(float(np.percentile(lat, 50)), 1),
@@ -139,6 +151,9 @@ def main() -> int:
         "--server-workers", type=int, default=2, help="uvicorn processes (one per core: routes are CPU)"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--think-s", type=float, default=1.0, help="pause of each client between requests in the second run"
+    )
     args = parser.parse_args()
 
     url = database_url()
@@ -176,11 +191,11 @@ def main() -> int:
                 job, upload_s, finished_s = upload_and_process(http, scan_path)
                 building_id = job["building_id"]
                 pairs = route_pairs(http, building_id, args.requests, args.seed)
-                http.get(
-                    f"/v1/buildings/{building_id}/route", params={"from": pairs[0][0], "to": pairs[0][1]}
-                )
+            # warm every server process (each loads the router and its portal tables once)
+            load(base_url, key, building_id, pairs[:32], 2 * args.server_workers)
             single = load(base_url, key, building_id, pairs[: max(1, len(pairs) // 8)], 1)
             routes = load(base_url, key, building_id, pairs, args.clients)
+            paced = load(base_url, key, building_id, pairs[: len(pairs) // 3], args.clients, args.think_s)
             file_mb = round(scan_path.stat().st_size / 1e6, 1)
         finally:
             for process in (worker, server):
@@ -194,6 +209,7 @@ def main() -> int:
         "server_workers": args.server_workers,
         "route_one_client": single,
         "route": routes,
+        "route_with_think_time": paced,
         "target_p95_ms": TARGET_P95_MS,
         "p95_within_target": routes["p95_ms"] <= TARGET_P95_MS,
         "cpu_count": os.cpu_count(),
@@ -202,8 +218,14 @@ def main() -> int:
     (RESULTS / "api.json").write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
     met = report["p95_within_target"]
-    print(f"route endpoint p95 {routes['p95_ms']} ms under {args.clients} clients <= {TARGET_P95_MS:g} ms: "
-          f"{'met' if met else 'MISSED'}")
+    print(
+        f"route endpoint p95 {routes['p95_ms']} ms under {args.clients} clients (closed loop) "
+        f"<= {TARGET_P95_MS:g} ms: {'met' if met else 'MISSED'}"
+    )
+    print(
+        f"(with {args.think_s:g} s think time: p95 {paced['p95_ms']} ms at "
+        f"{paced['throughput_rps']} requests/s; reported, not judged)"
+    )
     return 0 if met else 1
 
 

@@ -25,6 +25,7 @@ from app.outputs.route_geojson import route_from_dir
 from app.pipeline import LocalFrame
 from app.profiles import ActorProfile, load_profile
 from app.routing import BoxClosure, PolygonClosure, Router, closed_mask, turn_by_turn
+from app.routing.sight import Sight
 
 CELL_M = 0.05
 PERSON, FIREFIGHTER, WHEELCHAIR = (load_profile(n) for n in ("person", "firefighter", "wheelchair"))
@@ -444,3 +445,54 @@ def test_sight_lines_in_one_batch_match_lines_tested_one_by_one(seed: int) -> No
     assert np.isfinite(stair).all()  # risers of 0.15 m are within a person's step
     wall = router._sight.sight_lines(0, np.array([[1.0, 1.5, 0.0]]), np.array([[5.0, 1.5, 0.0]]), PERSON, ())
     assert np.isnan(wall).all()  # the ground floor ends at x = 4 m
+
+
+def _sight_by_sample(raster: ClearanceRaster, a: np.ndarray, b: np.ndarray, profile: ActorProfile) -> float:
+    """One line sampled every half cell, sample by sample: the brute-force reference of ``sight_lines``."""
+    start, end = ((np.asarray(p[:2]) - raster.origin_xy_m) / raster.cell_m for p in (a, b))
+    if not all(np.all((p >= 0) & (p < raster.shape)) for p in (start, end)):
+        return math.nan
+    n = max(2, math.ceil(2 * math.hypot(*(end - start))) + 1)
+    least, previous_z = math.inf, None
+    for k in range(n):
+        i, j = np.floor(start + k / (n - 1) * (end - start)).astype(int)
+        z = float(raster.surface_z_m[i, j])
+        fits = (
+            math.isfinite(z)
+            and raster.clearance_m[i, j] >= profile.radius_m - 1e-6
+            and raster.headroom_m[i, j] >= profile.height_m - 1e-6
+        )
+        if not fits or (previous_z is not None and abs(z - previous_z) > profile.max_step_m + 1e-6):
+            return math.nan
+        least, previous_z = min(least, float(raster.clearance_m[i, j])), z
+    return least
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_sight_lines_match_sample_by_sample_reference_near_steps(seed: int) -> None:
+    # terraces of random height (some steps above a person's, some within) and pillars: the per-profile
+    # raster that skips surface reads away from steps must give the same answer as every sample checked
+    rng = np.random.default_rng(seed)
+    nx, ny = 40, 30
+    terrace = np.repeat(rng.choice([0.0, 0.1, 0.25, 0.4], size=(4, 3)), 10, axis=0).repeat(10, axis=1)
+    walkable = np.ones((nx, ny), bool)
+    walkable[rng.integers(0, nx, 6), rng.integers(0, ny, 6)] = False
+    clearance = ndimage.distance_transform_edt(walkable) * CELL_M
+    raster = ClearanceRaster(
+        storey=0,
+        kind=NODE_FLOOR,
+        origin_xy_m=np.array([1.0, -0.5]),
+        cell_m=CELL_M,
+        clearance_m=clearance.astype(np.float32),
+        surface_z_m=np.where(walkable, terrace, np.nan).astype(np.float32),
+        headroom_m=np.where(walkable, 2.5, 0.0).astype(np.float32),
+    )
+    sight = Sight(type("Rasters", (), {"clearance_rasters": (raster,)})())  # only the rasters are read
+    lo, hi = raster.origin_xy_m, raster.origin_xy_m + np.array([nx, ny]) * CELL_M
+    a, b = (np.column_stack([rng.uniform(lo - 0.1, hi + 0.1, (40, 2)), np.zeros(40)]) for _ in "ab")
+    b[:10, :2] = a[:10, :2] + rng.uniform(-0.3, 0.3, (10, 2))  # short lines, often within one terrace
+    for profile in (PERSON, FIREFIGHTER):
+        got = sight.sight_lines(0, a, b, profile, ())
+        expected = [_sight_by_sample(raster, p, q, profile) for p, q in zip(a, b, strict=True)]
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)

@@ -24,6 +24,7 @@ from app.errors import NoRoute, OutsideBuilding
 from app.graph.types import NODE_FLOOR, NODE_STAIR, NavGraph, load_npz
 from app.profiles import ActorProfile
 from app.routing.closures import Closure, closed_mask
+from app.routing.portals import PortalTables, build_portal_tables, table_path
 from app.routing.profile_graph import (
     ProfileGraph,
     csr_rows,
@@ -31,7 +32,6 @@ from app.routing.profile_graph import (
     symmetric_csr,
     with_corner_edges,
 )
-from app.routing.portals import PortalTables, build_portal_tables, table_path
 from app.routing.search import shortest_path
 from app.routing.smoothing import Sight, drop_collinear, pull_string, tighten
 from app.routing.steps import turn_by_turn
@@ -304,40 +304,46 @@ class Router:
         """
         g, sight = self.graph, self._sight
         xyz = g.node_xyz[nodes].copy()
+        layers = g.node_layer[nodes[[0, -1]]].astype(np.int64)
+        candidates = []
         for index, (point, stands) in ((0, start), (-1, end)):
-            node, layer = int(nodes[index]), int(g.node_layer[nodes[index]])
             reach_m = math.dist(np.asarray(point)[:2], xyz[index, :2])
-            candidates = (
-                np.asarray(point)[None, :2]
+            candidates.append(
+                np.asarray(point, np.float64)[None, :2]
                 if stands
-                else sight.nearest_fits(layer, point, profile, reach_m)[:NEAREST_FIT_TRIES]
+                else sight.nearest_fits(int(layers[index]), point, profile, reach_m)[:NEAREST_FIT_TRIES]
             )
-            at = self._first_in_sight(layer, candidates, xyz[index], profile, closures)
-            if at is None:  # the node centre is as near as the body can get
-                continue
-            where = 0 if index == 0 else len(nodes)
-            nodes, xyz = np.insert(nodes, where, node), np.insert(xyz, where, at, axis=0)
+        start_at, end_at = self._first_in_sight(layers, candidates, xyz[[0, -1]], profile, closures)
+        if start_at is not None:
+            nodes, xyz = np.insert(nodes, 0, nodes[0]), np.insert(xyz, 0, start_at, axis=0)
+        if end_at is not None:
+            nodes, xyz = np.append(nodes, nodes[-1]), np.append(xyz, end_at[None], axis=0)
         if len(nodes) == 1:  # both ends on one node centre: still a line from one to the other
             nodes, xyz = np.repeat(nodes, 2), np.repeat(xyz, 2, axis=0)
         return nodes, xyz
 
     def _first_in_sight(
         self,
-        layer: int,
-        candidates_xy: np.ndarray,
-        centre: np.ndarray,
+        layers: np.ndarray,
+        candidates_xy: list[np.ndarray],
+        centres: np.ndarray,
         profile: ActorProfile,
         closures: tuple[Closure, ...],
-    ) -> np.ndarray | None:
-        """The first of ``candidates_xy`` (m, 2), put on the layer's surface, from which the body fits in a
-        straight line to the node centre ``centre`` (3,); None if none does (all tested in one batch)."""
-        at = self._sight.on_surface_many(
-            layer, np.asarray(candidates_xy, np.float64)[:, :2], float(centre[2])
-        )
-        at = at[np.hypot(*(at[:, :2] - centre[:2]).T) > 1e-9]
-        seen = self._sight.sight_lines(layer, at, np.repeat(centre[None], len(at), 0), profile, closures)
-        hits = np.flatnonzero(~np.isnan(seen))
-        return at[hits[0]] if len(hits) else None
+    ) -> list[np.ndarray | None]:
+        """Per end q the first of ``candidates_xy[q]`` (m_q, 2), put on layer ``layers[q]``'s surface, from
+        which the body fits in a straight line to the node centre ``centres[q]`` (3,); None if none does.
+        All ends' candidates are tested in one batch."""
+        end = np.repeat(np.arange(len(centres)), [len(c) for c in candidates_xy])
+        xy = np.concatenate([np.asarray(c, np.float64)[:, :2] for c in candidates_xy])
+        at = self._sight.on_surface_many(layers[end], xy, centres[end, 2])
+        apart = np.hypot(*(at[:, :2] - centres[end, :2]).T) > 1e-9
+        end, at = end[apart], at[apart]
+        seen = self._sight.sight_lines(layers[end], at, centres[end], profile, closures)
+        firsts: list[np.ndarray | None] = []
+        for q in range(len(centres)):
+            hits = np.flatnonzero(~np.isnan(seen) & (end == q))
+            firsts.append(at[hits[0]] if len(hits) else None)
+        return firsts
 
     def _finish(
         self,

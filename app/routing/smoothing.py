@@ -8,6 +8,9 @@ the runs of all the route's layers advance together, and tightening moves every 
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 
 from app.profiles import ActorProfile
@@ -67,24 +70,25 @@ def pull_string(
     active = np.flatnonzero(at < last)
     while len(active):
         # gallop: i + 2, i + 4, ... short of the run's end, then the end itself
+        # (plain ints: a handful per run, cheaper than numpy calls on tiny arrays)
         gallops = []
         for r in active:
             i, end = int(at[r]), int(last[r])
-            ahead = i + 2 ** np.arange(1, max(1, int(np.log2(max(end - i, 1)))) + 1)
-            gallops.append(np.append(ahead[ahead < end], end) if end - i > 1 else np.zeros(0, np.int64))
+            powers = range(1, max(1, (end - i).bit_length() - 1) + 1)  # 2 .. 2 ** floor(log2(end - i))
+            ahead = [i + (1 << e) for e in powers if i + (1 << e) < end]
+            gallops.append(ahead + [end] if end - i > 1 else [])
         between = []
         for r, ask, got in zip(
             active, gallops, _batch(sight, layer, xyz, at[active], gallops, profile, closures), strict=True
         ):
-            i = int(at[r])
-            blocked = np.flatnonzero(np.isnan(got))
-            if len(blocked) == 0:  # the run's end is in sight (or next to i)
-                reached[r].append((int(last[r]), float(got[-1]) if len(got) else float(leg_clearance[i])))
+            i, got = int(at[r]), got.tolist()
+            u = next((q for q, value in enumerate(got) if math.isnan(value)), None)  # first blocked step
+            if u is None:  # the run's end is in sight (or next to i)
+                reached[r].append((int(last[r]), got[-1] if got else float(leg_clearance[i])))
                 between.append(np.zeros(0, np.int64))
                 continue
-            u = int(blocked[0])
-            reached[r].append((int(ask[u - 1]), float(got[u - 1])) if u else (i + 1, float(leg_clearance[i])))
-            between.append(np.arange(reached[r][-1][0] + 1, int(ask[u])))
+            reached[r].append((ask[u - 1], got[u - 1]) if u else (i + 1, float(leg_clearance[i])))
+            between.append(np.arange(reached[r][-1][0] + 1, ask[u]))
         _refine(sight, layer, xyz, at[active], [reached[r] for r in active], between, profile, closures)
         at[active] = [reached[r][-1][0] for r in active]
         active = active[at[active] < last[active]]
@@ -141,13 +145,14 @@ def _batch(
     closures: tuple[Closure, ...],
 ) -> list[np.ndarray]:
     """Sight lines from ``xyz[sources[q]]`` to each ``xyz[targets[q]]``, all in one call; per q (t_q,)."""
-    counts = np.array([len(t) for t in targets], np.int64)
-    if counts.sum() == 0:
+    counts = [len(t) for t in targets]
+    if sum(counts) == 0:
         return [np.zeros(0) for _ in targets]
     src = np.repeat(np.asarray(sources, np.int64), counts)
-    dst = np.concatenate(targets).astype(np.int64)
+    dst = np.concatenate([np.asarray(t, np.int64) for t in targets])
     seen = sight.sight_lines(layer[src], xyz[src], xyz[dst], profile, closures)
-    return np.split(seen, np.cumsum(counts)[:-1])
+    ends = list(itertools.accumulate(counts))
+    return [seen[stop - count : stop] for count, stop in zip(counts, ends, strict=True)]
 
 
 def tighten(
@@ -162,8 +167,8 @@ def tighten(
 
     Pulled vertices sit on node centres, which near a corner may lie a cell or a large node away from
     the taut line; moving them puts them where the body just clears the corner. Odd and even vertices
-    take turns (a vertex's neighbours stay put while it moves), so each turn is three batches over the
-    whole route: the chord (it drops the vertex), then quarters of the move, then sixteenths past the
+    take turns (a vertex's neighbours stay put while it moves), so each turn is two batches over the
+    whole route: quarters of the move up to the chord (which drops the vertex), then sixteenths past the
     farthest quarter that holds. The length through a vertex only shrinks as it nears the chord (it is
     convex along the move and least on the chord), so the farthest move that holds is the best one.
     """
@@ -180,10 +185,8 @@ def tighten(
             t /= np.maximum(np.einsum("ij,ij->i", chord, chord), 1e-12)
             by = a[:, :2] + np.clip(t, 0.0, 1.0)[:, None] * chord - v[:, :2]
             ask, base = np.arange(len(k)), np.zeros(len(k))
-            for level, fractions in enumerate(
-                (np.ones(1), np.arange(1, TIGHTEN_SPLIT) / TIGHTEN_SPLIT,
-                 np.arange(1, TIGHTEN_SPLIT) / TIGHTEN_SPLIT**2)
-            ):  # fmt: skip
+            quarters = np.arange(1, TIGHTEN_SPLIT + 1) / TIGHTEN_SPLIT  # the last one is the chord
+            for level, fractions in enumerate((quarters, np.arange(1, TIGHTEN_SPLIT) / TIGHTEN_SPLIT**2)):
                 f = (base[ask, None] if level else 0.0) + fractions[None, :] * np.ones((len(ask), 1))
                 q, m = np.repeat(ask, f.shape[1]), f.shape[1]
                 at = sight.on_surface_many(layer[k[q]], v[q, :2] + f.reshape(-1, 1) * by[q], v[q, 2])
@@ -200,7 +203,8 @@ def tighten(
                 xyz[moved] = at[r]
                 segment[moved - 1], segment[moved] = seen[r], seen[len(q) + r]
                 base[ask[good]] = f[good, pick[good]]
-                ask = ask[~good] if level == 0 else ask
+                if level == 0:  # on the chord: nothing left to refine
+                    ask = ask[~(good & (pick == m - 1))]
                 if len(ask) == 0:
                     break
     return segment.tolist()
