@@ -26,7 +26,8 @@ app = typer.Typer(
 db_app = typer.Typer(no_args_is_help=True, help="The embedded PostgreSQL+PostGIS cluster (./.pgdata).")
 app.add_typer(db_app, name="db")
 
-out = Console()
+# soft wrap: long lines (paths, GeoJSON, links) stay whole when piped instead of breaking at 80 columns
+out = Console(soft_wrap=True)
 err = Console(stderr=True)
 
 def load_config(leaf_size: float | None, config_file: Path | None) -> PipelineConfig:

@@ -99,14 +99,18 @@ def load(
     """Send every pair once from ``clients`` threads (one keep-alive connection each).
 
     ``think_s = 0`` is a closed loop (each client sends its next request as soon as the answer arrives: the
-    server's saturation); ``think_s > 0`` lets each client wait that long between its requests, like a
-    person reading the route before asking again.
+    server's saturation); ``think_s > 0`` lets each client pause between its requests, like a person reading
+    the route before asking again: a random start within ``think_s`` and exponentially distributed pauses of
+    mean ``think_s``, so the clients do not fire in lock-step waves.
     """
     latencies_ms: list[float] = []
     statuses: dict[int, int] = {}
     lock, cursor = threading.Lock(), iter(range(len(pairs)))
 
-    def client_loop() -> None:
+    def client_loop(seed: int) -> None:
+        pauses = np.random.default_rng(seed)
+        if think_s:
+            time.sleep(pauses.uniform(0, think_s))
         with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as http:
             while True:
                 with lock:
@@ -120,9 +124,10 @@ def load(
                 with lock:
                     latencies_ms.append(elapsed_ms)
                     statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
-                time.sleep(think_s)
+                if think_s:
+                    time.sleep(pauses.exponential(think_s))
 
-    threads = [threading.Thread(target=client_loop) for _ in range(clients)]
+    threads = [threading.Thread(target=client_loop, args=(seed,)) for seed in range(clients)]
     began = time.perf_counter()
     for thread in threads:
         thread.start()

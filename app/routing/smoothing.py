@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -140,7 +141,7 @@ def _batch(
     layer: np.ndarray,
     xyz: np.ndarray,
     sources: np.ndarray,
-    targets: list[np.ndarray],
+    targets: Sequence[Sequence[int]] | Sequence[np.ndarray],
     profile: ActorProfile,
     closures: tuple[Closure, ...],
 ) -> list[np.ndarray]:
