@@ -164,6 +164,9 @@ def synth(
     open_risers: Annotated[bool | None, typer.Option("--open-risers/--closed-risers")] = None,
     dropped_ceiling: Annotated[bool | None, typer.Option("--dropped-ceiling/--no-dropped-ceiling")] = None,
     furniture: Annotated[float | None, typer.Option(help="furniture density 0..1")] = None,
+    entrance: Annotated[
+        float | None, typer.Option(help="width in m of an entrance from outside (storey 0, -x wall)")
+    ] = None,
     rotation: Annotated[float | None, typer.Option(help="rotation about z in degrees")] = None,
     offset: Annotated[str | None, typer.Option(help="world offset X,Y,Z in m")] = None,
     noise: Annotated[float | None, typer.Option(help="Gaussian noise sigma in m")] = None,
@@ -188,6 +191,7 @@ def synth(
             "open_risers": open_risers,
             "dropped_ceiling": dropped_ceiling,
             "furniture_density": furniture,
+            "entrance_width_m": entrance,
             "rotation_deg": rotation,
             "noise_m": noise,
             "density_per_m2": density,

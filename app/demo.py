@@ -15,8 +15,9 @@ from app.errors import OctonavError
 from app.graph.types import NODE_FLOOR
 from app.outputs.route_geojson import route_from_dir
 
-#: the demo building: two furnished storeys joined by a straight flight
+#: the demo building: two furnished storeys joined by a straight flight, entered from outside at storey 0
 DEMO_SPEC = "simple"
+DEMO_ENTRANCE_WIDTH_M = 1.2
 DEMO_PROFILES = ("person", "firefighter", "wheelchair")
 
 
@@ -42,6 +43,16 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
     return result.frame.to_input(start[None])[0], result.frame.to_input(goal[None])[0]
 
 
+def exit_points(result: pipeline.ProcessResult) -> np.ndarray:
+    """Input coordinates (k, 3) of the building's exits, found from its own graph and occupied leaves."""
+    from app.outputs.exits import find_exits
+
+    frame, full = result.octree.frame, result.octree.full
+    occupied_centres = frame.origin + (full.ijk + 0.5) * frame.leaf_size_m
+    exits = find_exits(result.graph, occupied_centres)
+    return result.frame.to_input(exits.xyz_m) if len(exits) else np.zeros((0, 3))
+
+
 def describe(feature: dict[str, Any]) -> str:
     props = feature["properties"]
     if not props.get("reachable"):
@@ -57,7 +68,8 @@ def run(work_dir: Path, console: Console) -> None:
     work_dir.mkdir(parents=True, exist_ok=True)
     scan_path, out_dir = work_dir / "building.laz", work_dir / "out"
     console.print(f"[bold]1/4[/] generating synthetic building {DEMO_SPEC!r} -> {scan_path}")
-    synthetic.write_scan(synthetic.generate(synthetic.SUITE[DEMO_SPEC]), scan_path)
+    spec = synthetic.SUITE[DEMO_SPEC].replace(entrance_width_m=DEMO_ENTRANCE_WIDTH_M)
+    synthetic.write_scan(synthetic.generate(spec), scan_path)
     url = database_url()
     console.print(f"[bold]2/4[/] processing into {out_dir} and the database {url.split('@')[-1]}")
     result = pipeline.process(scan_path, out_dir, database_url=url, name="demo building")
@@ -77,6 +89,11 @@ def run(work_dir: Path, console: Console) -> None:
         if profile == DEMO_PROFILES[0] and feature["properties"].get("reachable"):
             for step in feature["properties"]["steps"]:
                 console.print(f"      {step}")
+    exits_input = exit_points(result)
+    console.print(f"  exits found: {len(exits_input)} {np.round(exits_input, 2).tolist()}")
+    if len(exits_input):
+        feature = route_from_dir(out_dir, goal.tolist(), exits_input.tolist(), "firefighter")
+        console.print(f"  firefighter from the goal to the nearest exit: {describe(feature)}")
     from app.viewer.page import write_view
 
     view_path = write_view(out_dir, work_dir / "view.html")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -124,3 +126,29 @@ def test_feature_collection_has_one_point_per_exit() -> None:
     (feature,) = collection["features"]
     assert feature["geometry"]["coordinates"] == pytest.approx((exits.xyz_m[0] + 100.0).tolist())
     assert feature["properties"]["storey"] == 0 and feature["properties"]["node_id"] == int(exits.node[0])
+
+
+@pytest.mark.slow
+def test_the_generated_entrance_is_the_one_exit_of_a_processed_building(tmp_path: Path) -> None:
+    """A synthetic building with an entrance in its -x wall: its own graph and leaves give exactly that exit,
+    and the firefighter's nearest-exit route from the far end of the building walks out through it."""
+    from app import pipeline
+    from app.demo import exit_points
+    from app.outputs.route_geojson import route_from_dir
+    from app.synth import BuildingSpec, generate, write_scan
+
+    spec = BuildingSpec(storeys=1, stair_directions=(), furniture_density=0.3, entrance_width_m=1.2, seed=4)
+    scan = write_scan(generate(spec), tmp_path / "entrance.laz")[0]
+    result = pipeline.process(scan, tmp_path / "out")
+    exits = exit_points(result)
+    width_m = spec.footprint_m[1]
+    assert exits.shape == (1, 3)
+    assert exits[0, 0] < 0.5 and abs(exits[0, 1] - width_m / 2) < 0.6  # at the entrance, not elsewhere
+    closed = generate(spec.replace(entrance_width_m=None))
+    closed_path = write_scan(closed, tmp_path / "closed.laz")[0]
+    assert len(exit_points(pipeline.process(closed_path, tmp_path / "closed"))) == 0
+    far_end = result.frame.to_input(result.graph.node_xyz[[int(np.argmax(result.graph.node_xyz[:, 0]))]])[0]
+    feature = route_from_dir(tmp_path / "out", far_end.tolist(), exits.tolist(), "firefighter")
+    assert feature["properties"]["reachable"]
+    # the route ends in the doorway (where a 0.8 m wide firefighter still fits: inside the exit node's reach)
+    assert np.linalg.norm(np.subtract(feature["geometry"]["coordinates"][-1][:2], exits[0, :2])) < 0.5

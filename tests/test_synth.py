@@ -234,6 +234,7 @@ def test_large_spec_hits_its_target() -> None:
     {"density_per_m2": 0.0},
     {"footprint_m": (8.0, 12.0)},
     {"narrow_door_width_m": 0.3},
+    {"entrance_width_m": 2.5},
     {"furniture_density": 1.5},
 ])
 def test_spec_validation(changes: dict) -> None:

@@ -150,13 +150,16 @@ def make_plan(spec: BuildingSpec, hall_depth_m: float, rng: np.random.Generator)
     return Plan((0.0, 0.0, length, width), hall, corridor, tuple(rooms), tuple(doors))
 
 
-def add_storey_walls(boxes: BoxList, plan: Plan, z0: float, z1: float, storey: int) -> None:
-    """Exterior walls, corridor walls with room doors, room partitions and the hall wall of one storey."""
+def add_storey_walls(boxes: BoxList, plan: Plan, z0: float, z1: float, storey: int,
+                     entrance_width_m: float | None = None) -> None:
+    """Exterior walls (the -x one with an entrance at the corridor's end when ``entrance_width_m`` is
+    given), corridor walls with room doors, room partitions and the hall wall of one storey."""
     length, width = plan.footprint[2], plan.footprint[3]
     te, wi = EXTERIOR_WALL_M, INTERIOR_WALL_M
     boxes.add((0, 0, length, te), z0, z1, WALL, storey)
     boxes.add((0, width - te, length, width), z0, z1, WALL, storey)
-    boxes.add((0, te, te, width - te), z0, z1, WALL, storey)
+    entrance = [(width / 2, entrance_width_m)] if entrance_width_m else []
+    add_wall_with_doors(boxes, False, (0, te), (te, width - te), entrance, z0, z1, storey)
     boxes.add((length - te, te, length, width - te), z0, z1, WALL, storey)
     cx0, cy0, cx1, cy1 = plan.corridor
     south = [(c, w) for (c, w), r in zip(plan.room_doors, plan.rooms, strict=True) if r[3] <= cy0]

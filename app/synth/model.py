@@ -139,7 +139,7 @@ def build_model(spec: BuildingSpec) -> BuildingModel:
     dropped: list[tuple[int, Rect, float]] = []
     for s in range(spec.storeys):
         z0, z1 = float(floor_z[s]), float(ceiling_z[s])
-        add_storey_walls(boxes, plan, z0, z1, s)
+        add_storey_walls(boxes, plan, z0, z1, s, spec.entrance_width_m if s == 0 else None)
         for i, (room, (door_x, _)) in enumerate(zip(plan.rooms, plan.room_doors, strict=True)):
             door_on_max_y = room[3] <= plan.corridor[1]
             furnish_room(boxes, room, door_x, door_on_max_y, z0, z1, s, spec.furniture_density,

@@ -50,6 +50,9 @@ class BuildingSpec:
     """Distance of a dropped ceiling below the slab underside. [Units: m] [Limit: 0.2 .. 1]"""
     narrow_door_width_m: float | None = 0.75
     """Width of one narrow door (first room of storey 0); None for none. [Units: m] [Limit: 0.5 .. 0.9]"""
+    entrance_width_m: float | None = None
+    """Width of an entrance through the -x exterior wall of storey 0, at the corridor's end (an exit to the
+    outside); None for none. [Units: m] [Limit: 0.8 .. 1.6]"""
     rotation_deg: float = 0.0
     """Rotation of the building about z (counter-clockwise). [Units: degrees] [Limit: -180 .. 180]"""
     offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -88,6 +91,8 @@ class BuildingSpec:
             (0.2 <= self.dropped_ceiling_depth_m <= 1.0, "dropped_ceiling_depth_m must be within 0.2 .. 1"),
             (self.narrow_door_width_m is None or 0.5 <= self.narrow_door_width_m <= 0.9,
              "narrow_door_width_m must be None or within 0.5 .. 0.9"),
+            (self.entrance_width_m is None or 0.8 <= self.entrance_width_m <= 1.6,
+             "entrance_width_m must be None or within 0.8 .. 1.6"),
             (-180.0 <= self.rotation_deg <= 180.0, "rotation_deg must be within -180 .. 180"),
             (len(self.offset_m) == 3 and abs(self.offset_m[0]) <= 1e7 and abs(self.offset_m[1]) <= 1e7
              and abs(self.offset_m[2]) <= 1e4, "offset_m must be (x, y, z) with |x|,|y| <= 1e7, |z| <= 1e4"),
