@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from app.cli_support import user_errors
-from app.viewer.scene import MAX_CELLS_PER_CLASS
+from app.viewer import MAX_CELLS_PER_CLASS
 
 ProcessedDir = Annotated[Path, typer.Argument(help="directory written by 'octonav process'")]
 

@@ -18,13 +18,12 @@ from app.constants import NO_STOREY, STOREY_DIMENSION, LeafClass
 from app.errors import NotFound
 from app.io.las import LAZ_BACKENDS
 from app.pipeline import LocalFrame
+from app.viewer import MAX_CELLS_PER_CLASS
 
 #: classes the viewer draws, in drawing order (unclassified points are denoised leftovers)
 DRAWN_CLASSES = (LeafClass.FLOOR, LeafClass.WALL, LeafClass.STAIR, LeafClass.OBSTACLE, LeafClass.CEILING)
 #: octree levels above the leaves tried per class, finest first (leaf 5 cm -> 10, 20, 40, 80 cm)
 LEVELS_UP = (1, 2, 3, 4)
-#: default largest number of cells drawn per class; WebGL markers stay interactive well beyond 4 x this
-MAX_CELLS_PER_CLASS = 60_000
 
 
 @dataclass(frozen=True)
