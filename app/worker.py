@@ -26,11 +26,14 @@ from app.config import PipelineConfig
 from app.errors import DatabaseUnavailable, InvalidConfig, OctonavError
 from app.jobs import queue
 from app.jobs import repository as jobs_repository
+from app.jobs.batch import purge_orphan_uploads
 from app.timing import BuildContext
 
 logger = logging.getLogger("octonav.worker")
 ENV_PREFIX = "OCTONAV_WORKER_"
 INTERNAL_ERROR = "internal_error"
+#: an upload file no job or building refers to is deleted by the purge task once it is this old [s]
+ORPHAN_UPLOAD_AGE_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,9 @@ def create_app(url: str, settings: WorkerSettings | None = None) -> procrastinat
 
     @batch_task("octonav.purge_jobs", settings.purge_every_s)
     def purge_jobs(timestamp: int) -> list[int]:
-        return list(jobs_repository.purge_finished(url, settings.purge_after_s))
+        jobs_removed, queue_removed = jobs_repository.purge_finished(url, settings.purge_after_s)
+        uploads_removed = purge_orphan_uploads(url, ORPHAN_UPLOAD_AGE_S)
+        return [jobs_removed, queue_removed, len(uploads_removed)]
 
     @batch_task("octonav.reprocess_flagged", settings.reprocess_every_s)
     def reprocess_flagged(timestamp: int) -> list[int]:

@@ -191,6 +191,22 @@ def test_purge_removes_only_old_finished_jobs(jobs_db: str) -> None:
     assert [row[0] for row in query(jobs_db, "SELECT id FROM octonav.jobs")] == [waiting]
 
 
+def test_purge_removes_only_old_uploads_nothing_refers_to(jobs_db: str) -> None:
+    import os
+
+    from app.jobs.batch import purge_orphan_uploads
+
+    queued = garbage_upload()
+    submit_processing(jobs_db, organisation=ORG, name="kept", stored=queued, filename=None)
+    orphan = storage.store_stream([b"LASF" + bytes(401)], max_bytes=10_000)  # stored, never submitted
+    fresh = storage.store_stream([b"LASF" + bytes(402)], max_bytes=10_000)  # being submitted right now
+    an_hour_ago = orphan.path.stat().st_mtime - 7200
+    for path in (queued.path, orphan.path):
+        os.utime(path, (an_hour_ago, an_hour_ago))
+    assert purge_orphan_uploads(jobs_db, older_than_s=3600) == [orphan.path]
+    assert queued.path.exists() and fresh.path.exists() and not orphan.path.exists()
+
+
 def test_cron_expressions_for_intervals() -> None:
     assert worker.cron_every(1) == "* * * * * */1"
     assert worker.cron_every(300) == "*/5 * * * *"

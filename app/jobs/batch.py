@@ -1,7 +1,8 @@
-"""Queueing a folder of point clouds (``octonav process-dir``)."""
+"""Queueing a folder of point clouds (``octonav process-dir``); removing uploads nothing refers to."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -9,8 +10,8 @@ from pathlib import Path
 from app.config import IngestConfig
 from app.errors import InvalidPointCloud, NotFound
 from app.io import header, trajectory
-from app.jobs.repository import submit_processing
-from app.storage import store_file
+from app.jobs.repository import referenced_uploads, submit_processing
+from app.storage import store_file, uploads_dir
 
 #: byte limit for files queued from a local folder (the API's upload limit does not apply)
 LOCAL_MAX_BYTES = 1 << 40
@@ -74,3 +75,20 @@ def queue_directory(
         )
         queued.append(QueuedFile(path=path, job_id=job_id))
     return queued
+
+
+def purge_orphan_uploads(url: str, older_than_s: float) -> list[Path]:
+    """Delete stored uploads older than ``older_than_s`` seconds that no job or building refers to.
+
+    Such files are left by an upload whose job could not be queued (the database went away between storing
+    and submitting) and by jobs purged after they failed. The age guard keeps an upload that is being
+    stored or submitted right now. Returns the files removed.
+    """
+    referenced = {str(Path(p).resolve()) for p in referenced_uploads(url)}
+    cutoff = time.time() - older_than_s
+    removed = []
+    for path in uploads_dir().iterdir():
+        if path.is_file() and str(path.resolve()) not in referenced and path.stat().st_mtime < cutoff:
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Connection, delete, func, insert, select, text, update
+from sqlalchemy import Connection, delete, func, insert, select, text, union, update
 
 from app.config import PipelineConfig
 from app.db import tables
@@ -248,6 +248,18 @@ def purge_finished(url: str, older_than_s: float) -> tuple[int, int]:
             {"age_s": older_than_s},
         ).all()
     return len(removed), len(queue_removed)
+
+
+def referenced_uploads(url: str) -> set[str]:
+    """Paths of stored uploads that a job row or a building still refers to (source and trajectory)."""
+    b = tables.buildings
+    query = union(
+        select(JOBS.c.source_path.label("path")),
+        select(JOBS.c.trajectory_path).where(JOBS.c.trajectory_path.is_not(None)),
+        select(b.c.source_path).where(b.c.source_path.is_not(None)),
+    )
+    with transaction(url) as connection:
+        return {str(path) for (path,) in connection.execute(query)}
 
 
 def submit_reprocessing(url: str) -> list[int]:
