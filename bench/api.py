@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from app.db.api_repository import create_api_key  # noqa: E402
+from app.db.key_repository import create_api_key  # noqa: E402
 from app.db.migrate import upgrade_head  # noqa: E402
 from app.db.settings import database_url  # noqa: E402
 from app.synth import generate, large_spec, write_scan  # noqa: E402

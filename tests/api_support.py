@@ -19,7 +19,7 @@ import pytest
 import uvicorn
 
 from app.api.main import create_app
-from app.db.api_repository import create_api_key
+from app.db.key_repository import create_api_key
 from app.synth import SUITE
 
 #: two storeys and a flight, rotated and far from the origin: input coordinates differ from the local frame

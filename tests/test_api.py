@@ -17,7 +17,7 @@ import pytest
 from api_support import Served, client, new_organisation, serving
 
 from app.constants import LeafClass
-from app.db.api_repository import create_api_key, revoke_api_key
+from app.db.key_repository import create_api_key, revoke_api_key
 from app.db.repository import save_building
 from app.octree.types import Octree
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from api_support import new_organisation, serving
 
-from app.db.api_repository import create_api_key
+from app.db.key_repository import create_api_key
 from app.db.repository import save_building
 from app.octree.types import Octree
 

@@ -88,6 +88,13 @@ def test_a_body_over_the_byte_cap_is_413_and_leaves_nothing(
     assert uploads(data_dir) == before
 
 
+def _content_length(reply: bytes) -> int:
+    """The Content-Length of a raw HTTP reply's headers (0 until they are complete or without one)."""
+    head = reply.split(b"\r\n\r\n", 1)[0].decode(errors="replace").lower()
+    values = [line.split(":", 1)[1] for line in head.split("\r\n") if line.startswith("content-length:")]
+    return int(values[0]) if values else 0
+
+
 def test_a_content_length_over_the_cap_is_refused_before_the_body(base_url: str, database_url: str) -> None:
     key = client(base_url, database_url, new_organisation("length")).headers["X-API-Key"]
     address = urlsplit(base_url)
@@ -97,8 +104,15 @@ def test_a_content_length_over_the_cap_is_refused_before_the_body(base_url: str,
     )
     with socket.create_connection((address.hostname, address.port), timeout=10) as sock:
         sock.sendall(request.encode())  # no body is ever sent: the answer cannot come from counting bytes
-        reply = sock.recv(65536).decode(errors="replace")
-    assert reply.startswith("HTTP/1.1 413") and "payload_too_large" in reply
+        reply = b""
+        # headers and body may arrive in separate segments: read until the body is complete
+        while b"\r\n\r\n" not in reply or len(reply.split(b"\r\n\r\n", 1)[1]) < _content_length(reply):
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            reply += chunk
+    text = reply.decode(errors="replace")
+    assert text.startswith("HTTP/1.1 413") and "payload_too_large" in text
 
 
 def test_a_cloud_over_the_point_cap_is_413(http: httpx.Client, tmp_path: Path) -> None:

@@ -19,7 +19,7 @@ from app import pipeline
 from app.api.georeference import building_exits
 from app.api.main import create_app
 from app.constants import CLASS_NAMES, MAX_RISER_M, MIN_STAIR_WIDTH_M, MIN_TREAD_M
-from app.db import api_repository, georef_repository
+from app.db import georef_repository, key_repository
 from app.db.graph_repository import load_graph
 from app.errors import NotFound
 from app.graph.types import NODE_FLOOR
@@ -237,8 +237,8 @@ def test_http_georeference_exits_and_indoorgml(building: Building) -> None:
 
 
 def _http_checks(client: TestClient, building: Building) -> None:
-    key = {"X-API-Key": api_repository.create_api_key(building.url, ORG)}
-    other = {"X-API-Key": api_repository.create_api_key(building.url, "other-org")}
+    key = {"X-API-Key": key_repository.create_api_key(building.url, ORG)}
+    other = {"X-API-Key": key_repository.create_api_key(building.url, "other-org")}
     base = f"/v1/buildings/{building.id}"
     local = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [20.0, 12.0, 3.0], [0.0, 12.0, 3.0]])
     angle = math.radians(30.0)

@@ -111,7 +111,7 @@ def test_served_page_is_per_organisation_and_routes_through_the_api(
 
     from app import pipeline, storage
     from app.api.main import create_app
-    from app.db.api_repository import create_api_key
+    from app.db.key_repository import create_api_key
 
     data_dir = tmp_path_factory.mktemp("viewer-data")
     monkeypatch.setenv("OCTONAV_DATA_DIR", str(data_dir))

@@ -53,7 +53,7 @@ def create_key(
     db: DbOption = None,
 ) -> None:
     """Create an API key and print it once (only its SHA-256 is stored)."""
-    from app.db.api_repository import create_api_key
+    from app.db.key_repository import create_api_key
 
     try:
         print(create_api_key(resolve_db(db), org, label))
@@ -67,7 +67,7 @@ def list_keys(
     db: DbOption = None,
 ) -> None:
     """List keys by prefix, organisation, label, creation and revocation time."""
-    from app.db.api_repository import list_api_keys
+    from app.db.key_repository import list_api_keys
 
     try:
         rows = list_api_keys(resolve_db(db), org)
@@ -87,7 +87,7 @@ def revoke_key(
     db: DbOption = None,
 ) -> None:
     """Revoke a key: requests with it get 401 from then on."""
-    from app.db.api_repository import revoke_api_key
+    from app.db.key_repository import revoke_api_key
 
     try:
         revoke_api_key(resolve_db(db), prefix)

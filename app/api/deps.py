@@ -12,7 +12,7 @@ from fastapi import Depends, Path, Request, Security
 from fastapi.security import APIKeyHeader, APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
 
 from app.api.settings import ApiSettings
-from app.db import api_repository
+from app.db import key_repository
 from app.errors import Unauthorized
 
 _header_key = APIKeyHeader(name="X-API-Key", auto_error=False, scheme_name="ApiKeyHeader")
@@ -68,7 +68,7 @@ def organisation(url: DbUrl, key: ApiKey) -> str:
     Unauthorized
         No key, or a key that is unknown or revoked.
     """
-    found = api_repository.organisation_for_key(url, key)
+    found = key_repository.organisation_for_key(url, key)
     if found is None:
         raise Unauthorized("invalid or revoked API key")
     return found

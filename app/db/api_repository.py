@@ -1,4 +1,6 @@
-"""Repository functions of the REST API: API keys and the buildings, leaves and graph one organisation sees.
+"""Repository functions of the REST API: the buildings, leaves and graph one organisation sees.
+
+API keys live in :mod:`app.db.key_repository`.
 
 Every query is scoped to an organisation: a building of another organisation is reported exactly like a
 building that does not exist (:class:`~app.errors.NotFound`), so ids leak nothing across tenants.
@@ -8,9 +10,7 @@ building's :class:`~app.pipeline.LocalFrame` (:func:`building_frame`).
 
 from __future__ import annotations
 
-import hashlib
 import math
-import secrets
 from datetime import datetime
 from typing import Any
 
@@ -23,26 +23,21 @@ from sqlalchemy import (
     column,
     delete,
     func,
-    insert,
     literal,
     or_,
     select,
     table,
     tuple_,
     union_all,
-    update,
 )
 from sqlalchemy.dialects.postgresql import aggregate_order_by
 
 from app.db import tables
 from app.db.connection import transaction
+from app.db.key_repository import key_sha256
 from app.errors import Conflict, NotFound, Unauthorized
 from app.pipeline import LocalFrame
 
-#: every key starts with this, so a leaked key is recognisable in logs and secret scanners
-KEY_PREFIX = "onv_"
-#: characters of a key stored in clear (``api_keys.prefix``) to tell keys apart in listings
-SHOWN_PREFIX_CHARS = 12
 ACTIVE_JOB_STATES = ("queued", "running")
 #: decimals of GeoJSON coordinates (0.1 mm)
 GEOJSON_DIGITS = 4
@@ -83,71 +78,6 @@ _edges = table(
     ),
     schema=tables.SCHEMA,
 )
-
-
-def key_sha256(key: str) -> str:
-    """Hex SHA-256 of an API key: the only form in which a key is stored."""
-    return hashlib.sha256(key.encode()).hexdigest()
-
-
-def create_api_key(url: str, organisation: str, label: str | None = None) -> str:
-    """Create an API key for ``organisation`` and return it in clear; this is the only time it is known.
-
-    Raises
-    ------
-    ValueError
-        If ``organisation`` is empty.
-    """
-    if not organisation.strip():
-        raise ValueError("organisation must not be empty")
-    key = KEY_PREFIX + secrets.token_urlsafe(32)
-    with transaction(url) as connection:
-        connection.execute(
-            insert(tables.api_keys).values(
-                organisation=organisation,
-                prefix=key[:SHOWN_PREFIX_CHARS],
-                key_sha256=key_sha256(key),
-                label=label,
-            )
-        )
-    return key
-
-
-def organisation_for_key(url: str, key: str) -> str | None:
-    """The organisation of an unrevoked key, None for an unknown or revoked one."""
-    keys = tables.api_keys
-    query = select(keys.c.organisation).where(
-        keys.c.key_sha256 == key_sha256(key), keys.c.revoked_at.is_(None)
-    )
-    with transaction(url) as connection:
-        return connection.execute(query).scalar_one_or_none()
-
-
-def list_api_keys(url: str, organisation: str | None = None) -> list[dict[str, Any]]:
-    """Prefix, organisation, label and dates of every key (never the key or its hash)."""
-    keys = tables.api_keys
-    query = select(keys.c.prefix, keys.c.organisation, keys.c.label, keys.c.created_at, keys.c.revoked_at)
-    if organisation is not None:
-        query = query.where(keys.c.organisation == organisation)
-    with transaction(url) as connection:
-        return [dict(row) for row in connection.execute(query.order_by(keys.c.id)).mappings()]
-
-
-def revoke_api_key(url: str, prefix: str) -> None:
-    """Revoke the key whose shown prefix is ``prefix``.
-
-    Raises
-    ------
-    NotFound
-        No unrevoked key has this prefix.
-    """
-    keys = tables.api_keys
-    statement = (
-        update(keys).where(keys.c.prefix == prefix, keys.c.revoked_at.is_(None)).values(revoked_at=func.now())
-    )
-    with transaction(url) as connection:
-        if connection.execute(statement).rowcount == 0:
-            raise NotFound(f"no active API key with prefix {prefix!r}")
 
 
 def _owned(building_id: int, organisation: str) -> Any:

@@ -19,7 +19,7 @@ from app.api.errors import error_responses
 from app.api.georeference import in_crs
 from app.api.routes.buildings import parse_numbers
 from app.api.schemas import BoxClosureIn, RouteFeature, RouteRequest
-from app.db import api_repository
+from app.db import api_repository, key_repository
 from app.errors import NoRoute
 from app.pipeline import LocalFrame
 from app.profiles import ActorProfile, profile_from_dict
@@ -55,7 +55,7 @@ _access: dict[tuple[str, str, int], tuple[float, LocalFrame, datetime]] = {}
 def _building_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
     """:func:`api_repository.route_building`, remembered for ``ACCESS_TTL_S`` per key and building (only
     successes: an unknown key or building is asked again every time)."""
-    cache_key, now = (url, api_repository.key_sha256(key), building_id), time.monotonic()
+    cache_key, now = (url, key_repository.key_sha256(key), building_id), time.monotonic()
     hit = _access.get(cache_key)
     if hit is not None and now - hit[0] < ACCESS_TTL_S:
         return hit[1], hit[2]
@@ -84,7 +84,7 @@ def _route(
     if not feature["properties"]["reachable"]:
         raise NoRoute(feature["properties"]["reason"])
     if crs is not None:
-        organisation = api_repository.organisation_for_key(url, key) or ""
+        organisation = key_repository.organisation_for_key(url, key) or ""
         feature = in_crs(feature, url, organisation, building_id, crs)
     return JSONResponse(feature)
 
