@@ -55,14 +55,20 @@ def post_georeference(
     return record
 
 
+def _required_georeference(url: str, org: str, building_id: int) -> dict[str, Any]:
+    """The building's georeference record; InvalidConfig when it has none (a ``crs`` needs one)."""
+    record = georef_repository.get_georeference(url, org, building_id)
+    if record is None:
+        raise InvalidConfig(f"building {building_id} is not georeferenced; POST its control points first")
+    return record
+
+
 def _output(url: str, org: str, building_id: int, crs: str | None) -> tuple[Any, int | None]:
     """Local frame -> output coordinates, and the output EPSG code (None: the input coordinates)."""
     frame: LocalFrame = api_repository.building_frame(url, org, building_id)
-    record = georef_repository.get_georeference(url, org, building_id)
     if crs is None:
         return frame.to_input, None
-    if record is None:
-        raise InvalidConfig(f"building {building_id} is not georeferenced; POST its control points first")
+    record = _required_georeference(url, org, building_id)
     epsg = georef.parse_crs(crs)
     return (lambda xyz: georef.to_crs(frame.to_input(xyz), record, epsg)), epsg
 
@@ -77,10 +83,7 @@ def in_crs(obj: Any, url: str, org: str, building_id: int, crs: str | None) -> A
     """
     if crs is None:
         return obj
-    record = georef_repository.get_georeference(url, org, building_id)
-    if record is None:
-        raise InvalidConfig(f"building {building_id} is not georeferenced; POST its control points first")
-    return georef.transform_geojson(obj, record, georef.parse_crs(crs))
+    return georef.transform_geojson(obj, _required_georeference(url, org, building_id), georef.parse_crs(crs))
 
 
 def building_exits(url: str, building_id: int, graph: NavGraph) -> Any:
