@@ -58,6 +58,11 @@ class LocalFrame:
     rotation_rad: float
     """Rotation about z that aligns the building with the axes."""
 
+    @classmethod
+    def from_degrees(cls, origin_xyz: Any, rotation_deg: float) -> LocalFrame:
+        """The frame as it is stored: origin (3,) and rotation in degrees (buildings row, summary.json)."""
+        return cls(origin=np.asarray(origin_xyz, np.float64), rotation_rad=math.radians(float(rotation_deg)))
+
     def to_local(self, xyz: np.ndarray) -> np.ndarray:
         return align.rotate_about_z(xyz - self.origin, -self.rotation_rad, _PIVOT)
 

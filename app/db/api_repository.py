@@ -158,7 +158,7 @@ def building_frame(url: str, organisation: str, building_id: int) -> LocalFrame:
         row = connection.execute(query).first()
     if row is None:
         raise NotFound(f"no building with id {building_id}")
-    return LocalFrame(origin=np.array(row[:3], np.float64), rotation_rad=math.radians(row[3]))
+    return LocalFrame.from_degrees(row[:3], row[3])
 
 
 def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
@@ -187,7 +187,7 @@ def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, da
         raise Unauthorized("invalid or revoked API key")
     if row[0] is None:
         raise NotFound(f"no building with id {building_id}")
-    frame = LocalFrame(origin=np.array(row[1:4], np.float64), rotation_rad=math.radians(row[4]))
+    frame = LocalFrame.from_degrees(row[1:4], row[4])
     return frame, row[5]
 
 

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -62,10 +61,7 @@ def load_frame(out_dir: Path) -> LocalFrame:
     path = Path(out_dir) / "summary.json"
     try:
         frame = json.loads(path.read_text())["frame"]
-        return LocalFrame(
-            origin=np.asarray(frame["origin"], np.float64),
-            rotation_rad=math.radians(float(frame["rotation_deg"])),
-        )
+        return LocalFrame.from_degrees(frame["origin"], frame["rotation_deg"])
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise NotFound(f"{path}: no readable frame; run `octonav process ... --out {out_dir}` first") from exc
 

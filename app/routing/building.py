@@ -7,10 +7,7 @@ processing the building again (or any other update of its row) makes the next qu
 from __future__ import annotations
 
 import functools
-import math
 from datetime import datetime
-
-import numpy as np
 
 from app.db.graph_repository import building_frame, load_graph
 from app.pipeline import LocalFrame
@@ -67,4 +64,4 @@ def frame_for_building(url: str, building_id: int) -> LocalFrame:
         The database cannot be reached.
     """
     origin, rotation_deg, _ = building_frame(url, building_id)
-    return LocalFrame(origin=np.asarray(origin, np.float64), rotation_rad=math.radians(rotation_deg))
+    return LocalFrame.from_degrees(origin, rotation_deg)
