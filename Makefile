@@ -11,6 +11,8 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 APT_PACKAGES := python3-venv $(if $(DATABASE_URL),,postgresql-15 postgresql-15-postgis-3)
 # The viewer's browser test drives headless Chromium; only `make test` needs it.
 TEST_APT_PACKAGES := chromium fonts-dejavu-core
+# bench/api.py loads the API with wrk (a C load generator: a Python client would take the server's cores).
+BENCH_APT_PACKAGES := wrk
 
 .PHONY: system-packages venv db test demo bench lint clean distclean
 
@@ -49,6 +51,7 @@ demo: db
 
 # Every benchmark runs; the target fails at the end when any of them missed one of its targets.
 bench: db
+	@$(MAKE) --no-print-directory system-packages EXTRA_APT_PACKAGES="$(BENCH_APT_PACKAGES)"
 	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/api.py bench/suite.py; do \
 	  echo "== $$script"; $(PY) "$$script" || missed="$$missed $$script"; \
 	done; \

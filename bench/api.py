@@ -5,8 +5,14 @@ target p95 <= 50 ms).
 Starts ``octonav serve`` and ``octonav worker`` as subprocesses against ``$DATABASE_URL`` (or the embedded
 cluster) with a temporary data directory and a fresh organisation, and writes ``bench/results/api.json``.
 
-    python bench/api.py                      # 2 M points, 20 clients, 600 route requests
-    python bench/api.py --points 300000 --requests 200   # a quick run
+The judged run is closed-loop: ``--clients`` keep-alive connections, each sending its next request as soon
+as the answer arrives, for ``--seconds``. Its load comes from ``wrk`` (Debian package ``wrk``; ``make bench``
+installs it) with ``bench/wrk_route.lua``: the load generator shares the machine's cores with the server, and
+wrk costs ~0.1 ms of CPU per request where a Python client costs 2-4 ms (it is reported too, as
+``route_python_client``, not judged). One client (service time) and clients with think time use Python.
+
+    python bench/api.py                      # 2 M points, 20 clients for 20 s
+    python bench/api.py --points 300000 --seconds 5   # a quick run
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -34,6 +41,7 @@ from app.db.settings import database_url  # noqa: E402
 from app.synth import generate, large_spec, write_scan  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
+WRK_SCRIPT = Path(__file__).parent / "wrk_route.lua"
 TARGET_P95_MS = 50.0
 
 
@@ -147,11 +155,53 @@ def load(
     }
 
 
+def wrk_load(
+    base_url: str,
+    key: str,
+    building_id: int,
+    pairs: list[tuple[str, str]],
+    clients: int,
+    seconds: float,
+    work: Path,
+) -> dict[str, Any]:
+    """``clients`` closed-loop connections from ``wrk`` (two threads) cycling through ``pairs``."""
+    paths = Path(work) / "route_paths.txt"
+    paths.write_text(
+        "".join(f"/v1/buildings/{building_id}/route?from={start}&to={goal}\n" for start, goal in pairs)
+    )
+    done = subprocess.run(
+        [
+            "wrk",
+            f"--threads={min(2, clients)}",
+            f"--connections={clients}",
+            f"--duration={seconds:g}s",
+            "--timeout=10s",
+            f"--script={WRK_SCRIPT}",
+            base_url,
+        ],
+        env={**os.environ, "OCTONAV_PATHS": str(paths), "OCTONAV_KEY": key},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stats = json.loads(done.stdout.strip().splitlines()[-1])
+    return {
+        "clients": clients,
+        "load_generator": "wrk",
+        "requests": stats["requests"],
+        "throughput_rps": round(stats["requests"] / stats["duration_s"], 1),
+        **{k: round(stats[k], 1) for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")},
+        "non_2xx": stats["non_2xx"],
+        "socket_errors": stats["socket_errors"],
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=2_000_000)
     parser.add_argument("--clients", type=int, default=20)
-    parser.add_argument("--requests", type=int, default=600)
+    parser.add_argument("--seconds", type=float, default=20.0, help="length of the judged closed-loop run")
+    parser.add_argument("--pairs", type=int, default=2000, help="distinct random route queries")
     parser.add_argument(
         "--server-workers", type=int, default=2, help="uvicorn processes (one per core: routes are CPU)"
     )
@@ -160,6 +210,8 @@ def main() -> int:
         "--think-s", type=float, default=1.0, help="pause of each client between requests in the second run"
     )
     args = parser.parse_args()
+    if shutil.which("wrk") is None:
+        raise SystemExit("bench/api.py needs wrk: apt-get install wrk (make bench installs it)")
 
     url = database_url()
     upgrade_head(url)
@@ -195,12 +247,13 @@ def main() -> int:
             with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as http:
                 job, upload_s, finished_s = upload_and_process(http, scan_path)
                 building_id = job["building_id"]
-                pairs = route_pairs(http, building_id, args.requests, args.seed)
+                pairs = route_pairs(http, building_id, args.pairs, args.seed)
             # warm every server process (each loads the router and its portal tables once)
-            load(base_url, key, building_id, pairs[:32], 2 * args.server_workers)
-            single = load(base_url, key, building_id, pairs[: max(1, len(pairs) // 8)], 1)
-            routes = load(base_url, key, building_id, pairs, args.clients)
-            paced = load(base_url, key, building_id, pairs[: len(pairs) // 3], args.clients, args.think_s)
+            wrk_load(base_url, key, building_id, pairs, args.clients, 5, Path(work))
+            single = load(base_url, key, building_id, pairs[:200], 1)
+            routes = wrk_load(base_url, key, building_id, pairs, args.clients, args.seconds, Path(work))
+            python_client = load(base_url, key, building_id, pairs[:600], args.clients)
+            paced = load(base_url, key, building_id, pairs[:200], args.clients, args.think_s)
             file_mb = round(scan_path.stat().st_size / 1e6, 1)
         finally:
             for process in (worker, server):
@@ -214,9 +267,10 @@ def main() -> int:
         "server_workers": args.server_workers,
         "route_one_client": single,
         "route": routes,
+        "route_python_client": python_client,
         "route_with_think_time": paced,
         "target_p95_ms": TARGET_P95_MS,
-        "p95_within_target": routes["p95_ms"] <= TARGET_P95_MS,
+        "p95_within_target": routes["p95_ms"] <= TARGET_P95_MS and routes["non_2xx"] == 0,
         "cpu_count": os.cpu_count(),
     }
     RESULTS.mkdir(exist_ok=True)
@@ -224,8 +278,13 @@ def main() -> int:
     print(json.dumps(report, indent=2))
     met = report["p95_within_target"]
     print(
-        f"route endpoint p95 {routes['p95_ms']} ms under {args.clients} clients (closed loop) "
-        f"<= {TARGET_P95_MS:g} ms: {'met' if met else 'MISSED'}"
+        f"route endpoint p95 {routes['p95_ms']} ms at {routes['throughput_rps']} requests/s under "
+        f"{args.clients} clients (closed loop, wrk; {routes['non_2xx']} not 2xx) <= {TARGET_P95_MS:g} ms: "
+        f"{'met' if met else 'MISSED'}"
+    )
+    print(
+        f"(the same from {args.clients} Python threads: p95 {python_client['p95_ms']} ms at "
+        f"{python_client['throughput_rps']} requests/s; reported, not judged)"
     )
     print(
         f"(with {args.think_s:g} s think time: p95 {paced['p95_ms']} ms at "

@@ -16,6 +16,7 @@ from app.errors import NotFound
 from app.graph.types import EDGE_STAIR, NODE_FLOOR, NavGraph
 from app.octree.types import Octree
 from app.outputs.route_geojson import load_frame, route_from_dir
+from app.profiles import BUILTIN_PROFILES
 from app.routing import frame_for_building, load_router, load_router_for_building, route_query
 from app.synth import SUITE, generate, write_scan
 
@@ -72,9 +73,13 @@ def test_database_router_routes_like_graph_npz(stored: Stored) -> None:
     assert router.graph.n_nodes == stored.result.graph.n_nodes
     assert router.graph.n_edges == stored.result.graph.n_edges
     start, goal = stored.ends
+    # the database router answers from portal tables; so does this one (a search may pick another path of
+    # the same length, which smooths differently)
+    file_router = load_router(stored.out_dir / "graph.npz")
+    file_router.prepare(tuple(BUILTIN_PROFILES.values()))
     for profile in ("person", "wheelchair"):
         from_db = route_query(router, frame, start, goal, profile)
-        from_file = route_from_dir(stored.out_dir, start, goal, profile)
+        from_file = route_query(file_router, file_frame, start, goal, profile)
         # summary.json rounds the rotation to 1e-3 degrees, the buildings row keeps it: millimetres apart
         db_props, file_props = from_db["properties"], from_file["properties"]
         for key in ("length_m", "walking_time_s", "min_clearance_m"):
@@ -161,3 +166,33 @@ def test_route_query_rejects_profile_files(stored: Stored, tmp_path: Path) -> No
     with pytest.raises(UnknownProfile):
         route_query(router, load_frame(stored.out_dir), start, goal, str(custom))
     assert route_from_dir(stored.out_dir, start, goal, str(custom))["properties"]["reachable"]
+
+
+def test_concurrent_first_queries_load_the_graph_once(
+    stored: Stored, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from app.db.graph_repository import building_frame
+    from app.routing import building
+
+    real, loads = building.load_graph, []
+
+    def slow_load(url: str, building_id: int) -> NavGraph:
+        loads.append(building_id)
+        time.sleep(0.3)  # every query arrives while the first load runs
+        return real(url, building_id)
+
+    monkeypatch.setattr(building, "load_graph", slow_load)
+    building_id = stored.result.building_id
+    assert building_id is not None
+    _, _, updated_at = building_frame(stored.url, building_id)
+    with building._routers_lock:
+        building._routers.clear()
+    with ThreadPoolExecutor(4) as pool:
+        versions = [(stored.url, building_id, updated_at)] * 4
+        routers = list(pool.map(lambda v: building.router_for_version(*v), versions))
+    assert loads == [building_id]
+    assert all(r is routers[0] for r in routers)
+    assert building.cached_router(stored.url, building_id, updated_at) is routers[0]

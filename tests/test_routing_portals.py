@@ -16,7 +16,6 @@ from app.profiles import ActorProfile
 from app.routing import Router
 from app.routing.portals import portal_nodes, table_path
 from app.routing.router import TABLES_AFTER_QUERIES
-from app.routing.search import shortest_path
 
 NARROW = ActorProfile("narrow", 0.2, 1.0, 0.2, True, 1.0, 1.0)
 
@@ -56,11 +55,13 @@ def check_exact(router: Router, profile: ActorProfile, rng: np.random.Generator,
         goals = np.unique(rng.choice(pool, size=int(rng.integers(1, 4))))
         same += int(np.any(layer[goals] == layer[start]))
         reference = dijkstra(pg.csr, indices=start)[goals].min()
-        path = table_path(tables, start, goals)
+        path = table_path(tables, pg.search, start, goals)
         assert path is not None and path[0] == start and path[-1] in goals
         assert path_length(pg.csr, path) == pytest.approx(reference, rel=1e-5, abs=1e-6)
-        searched = shortest_path(pg.csr, pg.row, router._xyz_t, pg.landmarks, start, goals)
-        assert path_length(pg.csr, searched) == pytest.approx(reference, rel=1e-5, abs=1e-6)
+        searched = pg.search.path(start, goals)
+        assert searched is not None and searched[0][0] == start and searched[0][-1] in goals
+        assert path_length(pg.csr, searched[0]) == pytest.approx(reference, rel=1e-5, abs=1e-6)
+        assert searched[1] == pytest.approx(reference, rel=1e-5, abs=1e-6)
     return same
 
 
@@ -86,7 +87,7 @@ def test_same_floor_route_over_a_bridge_uses_the_portals() -> None:
     floor = np.flatnonzero((graph.node_layer == 0) & router.profile_graph(NARROW).node_allowed)
     west = floor[graph.node_xyz[floor, 0] < 1.0]
     east = floor[graph.node_xyz[floor, 0] > 3.0]
-    path = table_path(tables, int(west[0]), east[:1])
+    path = table_path(tables, router.profile_graph(NARROW).search, int(west[0]), east[:1])
     assert path is not None and np.any(graph.node_layer[path] == 1)  # over the bridge
     check_exact(router, NARROW, np.random.default_rng(3), 20)
 

@@ -11,7 +11,12 @@ routers from PostGIS. :func:`route_query` (GeoJSON in input coordinates) lives i
 
 from typing import Any
 
-from app.routing.building import frame_for_building, load_router_for_building, router_for_version
+from app.routing.building import (
+    cached_router,
+    frame_for_building,
+    load_router_for_building,
+    router_for_version,
+)
 from app.routing.closures import BoxClosure, Closure, PolygonClosure, closed_mask
 from app.routing.router import Route, Router, load_router
 from app.routing.steps import turn_by_turn
@@ -22,6 +27,7 @@ __all__ = [
     "PolygonClosure",
     "Route",
     "Router",
+    "cached_router",
     "closed_mask",
     "frame_for_building",
     "load_router",

@@ -6,7 +6,8 @@ processing the building again (or any other update of its row) makes the next qu
 
 from __future__ import annotations
 
-import functools
+import threading
+from collections import OrderedDict
 from datetime import datetime
 
 from app.db.graph_repository import building_frame, load_graph
@@ -18,11 +19,24 @@ from app.routing.router import Router
 #: ~40 MB of portal tables per built-in profile that may use stairs)
 CACHED_BUILDINGS = 4
 
+_routers: OrderedDict[tuple[str, int, datetime], Router] = OrderedDict()  # least recently used first
+_routers_lock = threading.Lock()
+_loading: dict[tuple[str, int, datetime], threading.Lock] = {}  # one load per version at a time
 
-@functools.lru_cache(maxsize=CACHED_BUILDINGS)
+
+def cached_router(url: str, building_id: int, updated_at: datetime) -> Router | None:
+    """The router of that building version if this process holds it already, else None (no I/O)."""
+    with _routers_lock:
+        router = _routers.get((url, building_id, updated_at))
+        if router is not None:
+            _routers.move_to_end((url, building_id, updated_at))
+        return router
+
+
 def router_for_version(url: str, building_id: int, updated_at: datetime) -> Router:
     """The router of a stored building whose row has ``updated_at`` (read by the caller, e.g. in the query
-    that checks the request's key), cached per version, with the portal tables of the built-in profiles.
+    that checks the request's key), cached per version (the ``CACHED_BUILDINGS`` used last), with the
+    portal tables of the built-in profiles.
 
     Raises
     ------
@@ -31,8 +45,23 @@ def router_for_version(url: str, building_id: int, updated_at: datetime) -> Rout
     DatabaseUnavailable
         The database cannot be reached.
     """
-    router = Router(load_graph(url, building_id))
-    router.prepare(tuple(BUILTIN_PROFILES.values()))
+    version = (url, building_id, updated_at)
+    router = cached_router(*version)
+    if router is not None:
+        return router
+    with _routers_lock:
+        loading = _loading.setdefault(version, threading.Lock())
+    with loading:  # requests arriving while the graph loads wait for that load instead of starting theirs
+        router = cached_router(*version)
+        if router is None:
+            router = Router(load_graph(url, building_id))
+            router.prepare(tuple(BUILTIN_PROFILES.values()))
+            with _routers_lock:
+                _routers[version] = router
+                while len(_routers) > CACHED_BUILDINGS:
+                    _routers.popitem(last=False)
+    with _routers_lock:
+        _loading.pop(version, None)
     return router
 
 

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.routing.kernels import ClosureArrays, bodies_touch
+
 
 @dataclass(frozen=True)
 class BoxClosure:
@@ -43,7 +45,7 @@ def closed_mask(
     Parameters
     ----------
     xyz : (n, 3) float64 footprint centres on the walking surface
-    half_size_m : (n,) float64 half footprint side (0 for points)
+    half_size_m : (n,) float64 half footprint side (0 for points), or a scalar
 
     Returns
     -------
@@ -54,33 +56,29 @@ def closed_mask(
     ...             radius_m=0.25, height_m=1.8).tolist()
     [True, False]
     """
-    grow = half_size_m + radius_m
-    closed = np.zeros(len(xyz), bool)
-    for closure in closures:
-        if isinstance(closure, BoxClosure):
-            lo, hi = closure.lo, closure.hi
-            inside = np.all(
-                (xyz[:, :2] + grow[:, None] >= lo[:2]) & (xyz[:, :2] - grow[:, None] <= hi[:2]), 1
-            )
-            inside &= (xyz[:, 2] <= hi[2]) & (xyz[:, 2] + height_m >= lo[2])
-        else:
-            inside = _near_polygon(xyz[:, :2], closure.xy, grow)
-            inside &= (xyz[:, 2] <= closure.z_max_m) & (xyz[:, 2] + height_m >= closure.z_min_m)
-        closed |= inside
-    return closed
-
-
-def _near_polygon(xy: np.ndarray, polygon: np.ndarray, reach_m: np.ndarray) -> np.ndarray:
-    """Points inside ``polygon`` or within ``reach_m`` of its boundary (even-odd rule, vectorised)."""
-    a, b = polygon, np.roll(polygon, -1, axis=0)
-    px, py = xy[:, None, 0], xy[:, None, 1]
-    crosses = ((a[:, 1] > py) != (b[:, 1] > py)) & (
-        px
-        < (b[:, 0] - a[:, 0]) * (py - a[:, 1]) / np.where(b[:, 1] == a[:, 1], 1.0, b[:, 1] - a[:, 1])
-        + a[:, 0]
+    return bodies_touch(
+        np.ascontiguousarray(xyz, np.float64),
+        np.ascontiguousarray(np.broadcast_to(half_size_m, len(xyz)), np.float64),
+        float(radius_m),
+        float(height_m),
+        closure_arrays(closures),
     )
-    inside = np.count_nonzero(crosses, axis=1) % 2 == 1
-    ab = b - a
-    t = np.clip(((xy[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
-    distance = np.linalg.norm(xy[:, None, :] - (a + t[..., None] * ab), axis=-1).min(axis=1)
-    return inside | (distance <= reach_m)
+
+
+def closure_arrays(closures: tuple[Closure, ...]) -> ClosureArrays:
+    """``closures`` as the arrays the compiled kernels take (empty arrays for none)."""
+    if not closures:
+        return NO_CLOSURES
+    boxes = [np.concatenate([c.lo, c.hi]) for c in closures if isinstance(c, BoxClosure)]
+    polygons = [c for c in closures if isinstance(c, PolygonClosure)]
+    sizes = [len(p.xy) for p in polygons]
+    return ClosureArrays(
+        boxes=np.array(boxes, np.float64).reshape(-1, 6),
+        polygon_xy=np.concatenate([np.asarray(p.xy, np.float64) for p in polygons] or [np.zeros((0, 2))]),
+        polygon_start=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+        polygon_z=np.array([(p.z_min_m, p.z_max_m) for p in polygons], np.float64).reshape(-1, 2),
+    )
+
+
+#: no closures (the common case: built once)
+NO_CLOSURES = ClosureArrays(np.zeros((0, 6)), np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros((0, 2)))

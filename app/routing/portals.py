@@ -7,8 +7,8 @@ nodes at the feet and heads of the flights). One Dijkstra from each portal over 
 paid once per profile, gives distances ``D`` (P, n) and shortest-path trees, so
 
 * start and goal on different layers: ``d(s, t) = min_p D[p, s] + D[p, t]``, the path read off tree p;
-* start and goal on one layer: the shortest path either stays on the layer (a Dijkstra on that layer's
-  own subgraph, bounded by the portal distance) or leaves it and so passes a portal: the smaller wins.
+* start and goal on one layer: the shortest path either stays on the layer (an A* kept on that layer,
+  bounded by the portal distance) or leaves it and so passes a portal: the smaller wins.
 
 Several goals are one vectorised minimum over portals and goals. The tables hold the open graph: routes
 with closures search the graph without the closed nodes instead (:mod:`app.routing.search`).
@@ -22,6 +22,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from app.routing.search import SearchGraph, walk_back
+
 #: portals per Dijkstra call while the tables are built (bounds the float64 scratch to 16 x n)
 PORTAL_BATCH = 16
 #: relative slack on the portal bound given to a layer's search (float32 table rounding)
@@ -30,20 +32,17 @@ BOUND_SLACK = 1e-6
 
 @dataclass(frozen=True)
 class PortalTables:
-    """Portal distance tables of one profile's graph and the per-layer subgraphs."""
+    """Portal distance tables of one profile's graph."""
 
     portals: np.ndarray  # (P,) int64 portal node ids
     distance_m: np.ndarray  # (P, n) float32 shortest distance from each portal (inf: unreachable)
     predecessor: np.ndarray  # (P, n) int32 previous node on the path from the portal (-1: none)
     node_layer: np.ndarray  # (n,) int64 layer of every node
-    layer_nodes: tuple[np.ndarray, ...]  # per layer (n_l,) int64 node ids, ascending
-    layer_csr: tuple[csr_matrix, ...]  # per layer (n_l, n_l) edges within the layer, local ids
 
     @property
     def nbytes(self) -> int:
-        """Memory of the tables and the layer subgraphs [bytes]."""
-        layers = sum(c.data.nbytes + c.indices.nbytes + c.indptr.nbytes for c in self.layer_csr)
-        return int(self.distance_m.nbytes + self.predecessor.nbytes + layers)
+        """Memory of the tables [bytes]."""
+        return int(self.distance_m.nbytes + self.predecessor.nbytes)
 
 
 def portal_nodes(row: np.ndarray, col: np.ndarray, node_layer: np.ndarray) -> np.ndarray:
@@ -87,30 +86,13 @@ def build_portal_tables(
         d, p = dijkstra(csr, indices=batch, return_predecessors=True)
         distance[first : first + len(batch)] = d
         predecessor[first : first + len(batch)] = np.maximum(p, -1)
-    order = np.argsort(layer, kind="stable")
-    bounds = np.searchsorted(layer[order], np.arange(int(layer.max(initial=-1)) + 2))
-    nodes = tuple(order[bounds[k] : bounds[k + 1]] for k in range(len(bounds) - 1))
-    subgraphs = tuple(_sub_csr(csr, ids) for ids in nodes)
-    return PortalTables(portals, distance, predecessor, layer, nodes, subgraphs)
+    return PortalTables(portals, distance, predecessor, layer)
 
 
-def _sub_csr(csr: csr_matrix, ids: np.ndarray) -> csr_matrix:
-    sub = csr[ids][:, ids].tocsr()
-    sub.indices, sub.indptr = sub.indices.astype(np.int32), sub.indptr.astype(np.int32)
-    return sub
-
-
-def _tree_path(predecessor: np.ndarray, node: int) -> list[int]:
-    """Nodes from ``node`` back to the tree's root along ``predecessor`` (n,)."""
-    chain = [node]
-    while predecessor[chain[-1]] >= 0:
-        chain.append(int(predecessor[chain[-1]]))
-    return chain
-
-
-def table_path(tables: PortalTables, start: int, goals: np.ndarray) -> list[int] | None:
-    """Nodes of a shortest path from ``start`` to the nearest of ``goals`` (g,) int64, or None if none is
-    reachable. Exact (the module docstring says why); ties between equally short paths go either way."""
+def table_path(tables: PortalTables, search: SearchGraph, start: int, goals: np.ndarray) -> np.ndarray | None:
+    """(k,) int64 nodes of a shortest path from ``start`` to the nearest of ``goals`` (g,) int64 on the
+    profile graph ``search`` the tables were built on, or None if none is reachable. Exact (the module
+    docstring says why); ties between equally short paths go either way."""
     t, goals = tables, np.asarray(goals, np.int64)
     best, path = np.inf, None
     if len(t.portals):
@@ -119,15 +101,11 @@ def table_path(tables: PortalTables, start: int, goals: np.ndarray) -> list[int]
         if np.isfinite(via[p, g]):
             best = float(via[p, g])
             tree = t.predecessor[p]
-            path = _tree_path(tree, start) + _tree_path(tree, int(goals[g]))[::-1][1:]
+            path = np.concatenate([walk_back(tree, start), walk_back(tree, goals[g])[::-1][1:]])
     layer = int(t.node_layer[start])
     local_goals = goals[t.node_layer[goals] == layer]
     if len(local_goals):
-        ids = t.layer_nodes[layer]
-        local = np.searchsorted(ids, np.concatenate([[start], local_goals]))
-        limit = best * (1 + BOUND_SLACK) + BOUND_SLACK
-        d, pred = dijkstra(t.layer_csr[layer], indices=int(local[0]), limit=limit, return_predecessors=True)
-        k = int(np.argmin(d[local[1:]]))
-        if d[local[1 + k]] < best * (1 - BOUND_SLACK) or (path is None and np.isfinite(d[local[1 + k]])):
-            path = [int(ids[v]) for v in _tree_path(pred, int(local[1 + k]))[::-1]]
+        local = search.path(start, local_goals, layer=layer, limit_m=best * (1 + BOUND_SLACK) + BOUND_SLACK)
+        if local is not None and (local[1] < best * (1 - BOUND_SLACK) or path is None):
+            path = local[0]
     return path

@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import connected_components
 
 from app.graph.types import EDGE_FLOOR, EDGE_STAIR, NODE_FLOOR, ClearanceRaster, NavGraph
 from app.profiles import ActorProfile
-from app.routing.search import landmark_distances
+from app.routing.search import SearchGraph, landmark_distances
 
 #: landmarks per profile: one per pair of layers that meet (stair ends), then far corners (farthest point)
 LANDMARKS = 8
@@ -24,8 +24,8 @@ class ProfileGraph:
     row: np.ndarray  # (nnz,) int32 source node of each CSR entry
     node_allowed: np.ndarray  # (n,) bool
     component: np.ndarray  # (n,) int64 connected component per node, -1 where not allowed
-    edge_index: np.ndarray  # (k,) indices into the router's edge arrays of the allowed edges
     landmarks: np.ndarray  # (LANDMARKS, n) float64 distances from the landmark nodes
+    search: SearchGraph  # the same graph for the compiled A*
 
 
 def symmetric_csr(src: np.ndarray, dst: np.ndarray, length_m: np.ndarray, n: int) -> csr_matrix:
@@ -72,7 +72,8 @@ def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> 
     _, first = np.unique(np.sort(pairs, axis=1), axis=0, return_index=True)
     seeds = e.src[crossing[np.sort(first)]]
     landmarks = landmark_distances(csr, seeds, max(LANDMARKS, len(seeds)))
-    return ProfileGraph(csr, csr_rows(csr), allowed, component, index, landmarks)
+    search = SearchGraph.from_csr(csr, g.node_xyz, g.node_layer, landmarks)
+    return ProfileGraph(csr, csr_rows(csr), allowed, component, landmarks, search)
 
 
 @dataclass(frozen=True)

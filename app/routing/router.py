@@ -18,22 +18,15 @@ from pathlib import Path
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import cKDTree
 
 from app.errors import NoRoute, OutsideBuilding
 from app.graph.types import NODE_FLOOR, NODE_STAIR, NavGraph, load_npz
 from app.profiles import ActorProfile
 from app.routing.closures import Closure, closed_mask
 from app.routing.portals import PortalTables, build_portal_tables, table_path
-from app.routing.profile_graph import (
-    ProfileGraph,
-    csr_rows,
-    filter_for_profile,
-    symmetric_csr,
-    with_corner_edges,
-)
-from app.routing.search import shortest_path
+from app.routing.profile_graph import ProfileGraph, filter_for_profile, symmetric_csr, with_corner_edges
 from app.routing.smoothing import Sight, drop_collinear, pull_string, tighten
+from app.routing.snapping import NodeGrid
 from app.routing.steps import turn_by_turn
 
 #: a query point may lie this far above the walking surface it is snapped to (a hand on a rail, an eye)
@@ -88,9 +81,7 @@ class Router:
         self._queries: dict[ActorProfile, int] = {}
         self._sight = Sight(graph)
         self._edges = with_corner_edges(graph)
-        self._tree = cKDTree(graph.node_xyz[:, :2])
-        self._xyz_t = np.ascontiguousarray(graph.node_xyz.T, np.float64)
-        self._max_half_m = float(graph.node_size_m.max(initial=0.0)) / 2
+        self._nodes = NodeGrid.of(graph.node_xyz, graph.node_size_m)
 
     @functools.cached_property
     def _full_csr(self) -> csr_matrix:
@@ -114,6 +105,10 @@ class Router:
                 pg.csr, pg.row, self.graph.node_layer, max_bytes=MAX_TABLES_BYTES
             )
         return self._tables[profile]
+
+    def has_tables(self, profile: ActorProfile) -> bool:
+        """Whether a query of ``profile`` without closures is a table look-up now (its tables are built)."""
+        return self._tables.get(profile) is not None
 
     def prepare(self, profiles: tuple[ActorProfile, ...]) -> None:
         """Build the filtered graphs and portal tables of ``profiles`` now (a server, before its first
@@ -149,18 +144,10 @@ class Router:
         """
         g = self.graph
         point = np.asarray(xyz, np.float64)
-        near = np.asarray(
-            self._tree.query_ball_point(point[:2], self._max_half_m + SNAP_HORIZONTAL_TOLERANCE_M, p=np.inf),
-            np.int64,
+        node = self._nodes.node_under(
+            point, SNAP_HORIZONTAL_TOLERANCE_M, SNAP_BELOW_SURFACE_M, SNAP_ABOVE_SURFACE_M
         )
-        offset = np.abs(g.node_xyz[near, :2] - point[:2]).max(axis=1) - g.node_size_m[near] / 2
-        below = point[2] - g.node_xyz[near, 2]
-        keep = (
-            (offset <= SNAP_HORIZONTAL_TOLERANCE_M)
-            & (below >= -SNAP_BELOW_SURFACE_M)
-            & (below <= SNAP_ABOVE_SURFACE_M)
-        )
-        if not keep.any():
+        if node < 0:
             lo, hi = g.node_xyz.min(axis=0), g.node_xyz.max(axis=0)
             inside = bool(
                 np.all(point[:2] >= lo[:2])
@@ -172,11 +159,6 @@ class Router:
                 f"point ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) is {where}: "
                 f"no walkable surface under it"
             )
-        near, offset, below = near[keep], offset[keep], below[keep]
-        # the highest surface below the point is the one it stands on; the closest footprint among those
-        top = np.flatnonzero(below <= below.min() + 0.05)
-        pick = top[np.argmin(offset[top])]
-        node = int(near[pick])
         usable = self.profile_graph(profile).node_allowed
         if closed is not None:
             usable = usable & ~closed
@@ -217,8 +199,8 @@ class Router:
         """
         g, pg = self.graph, self.profile_graph(profile)
         targets = np.atleast_2d(np.asarray(targets_xyz, np.float64))
-        closed, csr, row = None, pg.csr, pg.row
-        if closures:
+        closed = None
+        if closures:  # closed nodes are left out of the search (and so are their edges)
             closed = closed_mask(
                 g.node_xyz,
                 g.node_size_m.astype(np.float64) / 2,
@@ -226,11 +208,6 @@ class Router:
                 radius_m=profile.radius_m,
                 height_m=profile.height_m,
             )
-            e = pg.edge_index[
-                ~(closed[self._edges.src[pg.edge_index]] | closed[self._edges.dst[pg.edge_index]])
-            ]
-            csr = symmetric_csr(self._edges.src[e], self._edges.dst[e], self._edges.length_m[e], g.n_nodes)
-            row = csr_rows(csr)
         start, start_on = self.snap(start_xyz, profile, closed)
         snapped = self._snap_targets(targets, profile, closed)
         goals = np.array(
@@ -240,12 +217,13 @@ class Router:
             raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
         tables = None if closures else self._tables_for_query(profile)
         if tables is None:  # closures change distances (rare) or the tables would be too large: search
-            path = shortest_path(csr, row, self._xyz_t, pg.landmarks, start, goals)
+            found = pg.search.path(start, goals, blocked=closed)
+            path = None if found is None else found[0]
         else:
-            path = table_path(tables, start, goals)
+            path = table_path(tables, pg.search, start, goals)
         if path is None:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
-        target_index = next(i for i, (n, _) in enumerate(snapped) if n == path[-1])
+        target_index = next(i for i, (n, _) in enumerate(snapped) if n == int(path[-1]))
         end_on = snapped[target_index][1]
         return self._finish(
             path,
@@ -305,49 +283,28 @@ class Router:
         g, sight = self.graph, self._sight
         xyz = g.node_xyz[nodes].copy()
         layers = g.node_layer[nodes[[0, -1]]].astype(np.int64)
-        candidates = []
+        ends = []
         for index, (point, stands) in ((0, start), (-1, end)):
             reach_m = math.dist(np.asarray(point)[:2], xyz[index, :2])
-            candidates.append(
+            candidates = (
                 np.asarray(point, np.float64)[None, :2]
                 if stands
                 else sight.nearest_fits(int(layers[index]), point, profile, reach_m)[:NEAREST_FIT_TRIES]
             )
-        start_at, end_at = self._first_in_sight(layers, candidates, xyz[[0, -1]], profile, closures)
-        if start_at is not None:
-            nodes, xyz = np.insert(nodes, 0, nodes[0]), np.insert(xyz, 0, start_at, axis=0)
-        if end_at is not None:
-            nodes, xyz = np.append(nodes, nodes[-1]), np.append(xyz, end_at[None], axis=0)
-        if len(nodes) == 1:  # both ends on one node centre: still a line from one to the other
-            nodes, xyz = np.repeat(nodes, 2), np.repeat(xyz, 2, axis=0)
+            ends.append(sight.first_in_sight(int(layers[index]), candidates, xyz[index], profile, closures))
+        start_at, end_at = ends
+        head = [] if start_at is None else [start_at]
+        tail = [] if end_at is None else [end_at]
+        if len(head) + len(nodes) + len(tail) == 1:  # both ends on one node centre: still a line
+            head = [xyz[0]]
+        if head or tail:
+            nodes = np.concatenate([nodes[:1]] * len(head) + [nodes] + [nodes[-1:]] * len(tail))
+            xyz = np.vstack([*head, xyz, *tail])
         return nodes, xyz
-
-    def _first_in_sight(
-        self,
-        layers: np.ndarray,
-        candidates_xy: list[np.ndarray],
-        centres: np.ndarray,
-        profile: ActorProfile,
-        closures: tuple[Closure, ...],
-    ) -> list[np.ndarray | None]:
-        """Per end q the first of ``candidates_xy[q]`` (m_q, 2), put on layer ``layers[q]``'s surface, from
-        which the body fits in a straight line to the node centre ``centres[q]`` (3,); None if none does.
-        All ends' candidates are tested in one batch."""
-        end = np.repeat(np.arange(len(centres)), [len(c) for c in candidates_xy])
-        xy = np.concatenate([np.asarray(c, np.float64)[:, :2] for c in candidates_xy])
-        at = self._sight.on_surface_many(layers[end], xy, centres[end, 2])
-        apart = np.hypot(*(at[:, :2] - centres[end, :2]).T) > 1e-9
-        end, at = end[apart], at[apart]
-        seen = self._sight.sight_lines(layers[end], at, centres[end], profile, closures)
-        firsts: list[np.ndarray | None] = []
-        for q in range(len(centres)):
-            hits = np.flatnonzero(~np.isnan(seen) & (end == q))
-            firsts.append(at[hits[0]] if len(hits) else None)
-        return firsts
 
     def _finish(
         self,
-        path: list[int],
+        path: np.ndarray,
         profile: ActorProfile,
         closures: tuple[Closure, ...],
         start: tuple[np.ndarray, bool],

@@ -1,20 +1,23 @@
-"""Exact shortest paths in compiled code: A* as Dijkstra on reduced edge weights (ALT heuristic).
+"""Exact shortest paths in compiled code: A* with the ALT heuristic.
 
-``networkx.astar_path`` runs in Python: about 860 ms per query on a 143 k-node three-storey graph.
-``scipy.sparse.csgraph.dijkstra`` is compiled but has no heuristic, so A* is expressed through it: with a
-consistent heuristic ``h`` (a lower bound of the distance to the goal that changes along an edge by at most
-the edge's length), Dijkstra on the weights ``w(u, v) - h(u) + h(v) >= 0`` settles nodes in A*'s order, and
-its ``limit`` bounds the search to the nodes A* would expand. ``h`` is the larger of the straight-line
-distance and the landmark bound ``|d(L, goal) - d(L, v)|`` (ALT: Goldberg & Harrenstein 2005) over a few
-landmarks per profile (the stair ends and far corners), which steers searches between storeys to the stairs
-instead of flooding every floor. Measured on that graph (bench/routing.py, 200 pairs): Dijkstra balls
-p95 128 ms, straight-line A* 67 ms, with 8 landmarks 42 ms (search alone).
-Closures only remove edges, so the landmark distances of the open graph remain lower bounds.
+``networkx.astar_path`` runs in Python: about 860 ms per query on a 143 k-node three-storey graph. The A*
+here is the same algorithm compiled with numba (binary heap, lazy deletion): it touches only the nodes it
+settles, where ``scipy.sparse.csgraph.dijkstra`` (used for the landmark and portal tables, which need whole
+trees) allocates, validates and returns arrays over the whole graph on every call. ``h`` is the larger of
+the straight-line distance and the landmark bound ``|d(L, goal) - d(L, v)|`` (ALT: Goldberg & Harrenstein
+2005) over a few landmarks per profile (the stair ends and far corners), which steers searches between
+storeys to the stairs instead of flooding every floor. Closures only remove nodes, so the landmark
+distances of the open graph remain lower bounds.
 """
 
 from __future__ import annotations
 
+import heapq
+import math
+from dataclasses import dataclass
+
 import numpy as np
+from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -22,8 +25,8 @@ from scipy.sparse.csgraph import dijkstra
 FAR_M = 1e6
 #: landmarks a query's heuristic uses per goal (the tightest at its start)
 LANDMARKS_PER_QUERY = 3
-#: reduced weights are clipped to this (rounding of float32 edge lengths; scipy drops zero weights)
-MIN_REDUCED_M = 1e-9
+#: relative shrink of the straight-line bound (edge lengths are float32-rounded straight lines)
+STRAIGHT_SLACK = 1e-6
 
 
 def landmark_distances(csr: csr_matrix, seeds: np.ndarray, count: int) -> np.ndarray:
@@ -41,70 +44,132 @@ def landmark_distances(csr: csr_matrix, seeds: np.ndarray, count: int) -> np.nda
     return np.where(np.isfinite(distance), distance, FAR_M)
 
 
-def heuristic(
-    xyz_t: np.ndarray, landmarks: np.ndarray, goals: np.ndarray, start: int | None = None
-) -> np.ndarray:
-    """(n,) lower bound of the distance from every node to the nearest of ``goals`` (0 at each goal).
+@dataclass(frozen=True)
+class SearchGraph:
+    """One profile's graph as the compiled A* reads it: CSR arrays, node positions and layers, landmarks."""
 
-    ``xyz_t`` (3, n) float64 node positions by coordinate (contiguous rows: the passes over all nodes
-    run on contiguous memory, in place where they can; this runs on every query). With ``start``, only
-    the ``LANDMARKS_PER_QUERY`` landmarks with the tightest bound at the start are used per goal (the
-    others add little there and cost a pass over all nodes each; any subset is still a consistent bound).
-    """
-    h = np.full(xyz_t.shape[1], np.inf)
-    for goal in goals:
-        delta = xyz_t - xyz_t[:, goal, None]
-        delta *= delta
-        bound = np.sqrt(delta.sum(axis=0))
-        to_goal = landmarks[:, goal]
-        usable = np.flatnonzero(to_goal < FAR_M)
-        if start is not None and len(usable) > LANDMARKS_PER_QUERY:
-            at_start = landmarks[usable, start]
-            gain = np.where(at_start < FAR_M, np.abs(at_start - to_goal[usable]), -1.0)
-            usable = usable[np.argsort(gain)[-LANDMARKS_PER_QUERY:]]
-        if len(usable):
-            spread = landmarks[usable] - to_goal[usable, None]
-            np.abs(spread, out=spread)
-            np.maximum(bound, spread.max(axis=0), out=bound)
-        np.minimum(h, bound, out=h)
-    return h
+    indptr: np.ndarray  # (n + 1,) int64
+    indices: np.ndarray  # (nnz,) int64 target node of each directed edge
+    weights: np.ndarray  # (nnz,) float64 edge length [m]
+    xyz: np.ndarray  # (n, 3) float64 node positions [m]
+    node_layer: np.ndarray  # (n,) int64
+    landmarks: np.ndarray  # (k, n) float64 from :func:`landmark_distances`
+
+    @classmethod
+    def from_csr(
+        cls, csr: csr_matrix, xyz: np.ndarray, node_layer: np.ndarray, landmarks: np.ndarray
+    ) -> SearchGraph:
+        """The search graph of the symmetric edge-length CSR ``csr`` (n, n)."""
+        return cls(
+            indptr=csr.indptr.astype(np.int64),
+            indices=csr.indices.astype(np.int64),
+            weights=csr.data.astype(np.float64),
+            xyz=np.ascontiguousarray(xyz, np.float64),
+            node_layer=np.asarray(node_layer, np.int64),
+            landmarks=np.ascontiguousarray(landmarks, np.float64),
+        )
+
+    def path(
+        self,
+        start: int,
+        goals: np.ndarray,
+        *,
+        blocked: np.ndarray | None = None,
+        layer: int = -1,
+        limit_m: float = math.inf,
+    ) -> tuple[np.ndarray, float] | None:
+        """A shortest path from ``start`` to the nearest of ``goals`` (g,) int64 and its length [m], or None
+        when no goal is reachable within ``limit_m``.
+
+        ``blocked`` (n,) bool removes nodes (closed space); ``layer >= 0`` keeps the search on that layer.
+        Returns the (k,) int64 nodes from ``start`` to the goal reached.
+        """
+        found, length = _astar(
+            self.indptr,
+            self.indices,
+            self.weights,
+            self.xyz,
+            self.node_layer,
+            self.landmarks,
+            int(start),
+            np.asarray(goals, np.int64),
+            np.zeros(0, np.bool_) if blocked is None else np.asarray(blocked, np.bool_),
+            int(layer),
+            float(limit_m),
+            LANDMARKS_PER_QUERY,
+        )
+        return None if len(found) == 0 else (found, float(length))
 
 
-def _walk_back(predecessors: np.ndarray, node: int) -> list[int]:
-    """Nodes from ``node`` back to the search source along ``predecessors``."""
-    chain = [node]
-    while predecessors[chain[-1]] >= 0:
-        chain.append(int(predecessors[chain[-1]]))
+@njit(cache=True, nogil=True)
+def walk_back(predecessor, node):  # type: ignore[no-untyped-def]
+    """(k,) int64 nodes from ``node`` back to its tree's root along ``predecessor`` (n,) (-1: the root)."""
+    count, at = 1, node
+    while predecessor[at] >= 0:
+        at = predecessor[at]
+        count += 1
+    chain = np.empty(count, np.int64)
+    chain[0] = node
+    for k in range(1, count):
+        chain[k] = predecessor[chain[k - 1]]
     return chain
 
 
-def shortest_path(
-    csr: csr_matrix, row: np.ndarray, xyz_t: np.ndarray, landmarks: np.ndarray, start: int, goals: np.ndarray
-) -> list[int] | None:
-    """Nodes of a shortest path from ``start`` to the nearest of ``goals``, or None when none is reachable.
+@njit(cache=True, nogil=True)
+def _astar(indptr, indices, weights, xyz, node_layer, landmarks, start, goals, blocked, layer, limit_m, per_goal):  # type: ignore[no-untyped-def]  # noqa: E501
+    """A* from ``start`` to the nearest of ``goals``; (path (k,) int64, length) or (empty, inf).
 
-    Parameters
-    ----------
-    csr : (n, n) symmetric CSR of edge lengths, int32 indices; row : (nnz,) source node of each entry
-    xyz_t : (3, n) float64 node positions by coordinate; landmarks : (k, n) from :func:`landmark_distances`
-    start : int; goals : (g,) int64
-
-    Every goal has ``h = 0``, so its reduced distance is its true distance less ``h(start)``: the first goal
-    within the limit is the nearest one.
+    The heuristic is, for the nearest goal, the larger of the straight-line distance and the landmark bound
+    ``|d(L, goal) - d(L, v)|`` over the ``per_goal`` landmarks with the tightest bound at the start (any
+    subset is a consistent bound). Removing nodes or edges only lengthens paths, so it stays a lower bound
+    on a layer or with blocked nodes.
     """
-    h = heuristic(xyz_t, landmarks, goals, start)
-    reduced = csr.data - h.take(row)
-    reduced += h.take(csr.indices)
-    np.maximum(reduced, MIN_REDUCED_M, out=reduced)
-    graph = csr_matrix((reduced, csr.indices, csr.indptr), shape=csr.shape)
-    limit, reached = 0.05 * float(h[start]) + 1.0, -1
-    while True:
-        distance, predecessors = dijkstra(graph, indices=start, limit=limit, return_predecessors=True)
-        best = int(goals[np.argmin(distance[goals])])
-        if np.isfinite(distance[best]):
-            return _walk_back(predecessors, best)[::-1]
-        if not np.isfinite(limit):
-            return None
-        count = int(np.isfinite(distance).sum())
-        # a search that stopped growing may still have a frontier beyond one long edge: finish it unbounded
-        reached, limit = count, np.inf if count == reached else limit * 3
+    n, landmark_count, goal_count = indptr.shape[0] - 1, landmarks.shape[0], goals.shape[0]
+    use = np.full((goal_count, per_goal), -1, np.int64)
+    for q in range(goal_count):
+        gain = np.full(landmark_count, -math.inf)
+        for m in range(landmark_count):
+            to_goal, at_start = landmarks[m, goals[q]], landmarks[m, start]
+            if to_goal < FAR_M:
+                gain[m] = abs(at_start - to_goal) if at_start < FAR_M else -1.0
+        order = np.argsort(-gain)
+        for k in range(min(per_goal, landmark_count)):
+            if gain[order[k]] > -math.inf:
+                use[q, k] = order[k]
+    is_goal = np.zeros(n, np.bool_)
+    is_goal[goals] = True
+    check_blocked = blocked.shape[0] > 0
+    distance = np.full(n, math.inf)
+    predecessor = np.full(n, -1, np.int64)
+    settled = np.zeros(n, np.bool_)
+    distance[start] = 0.0
+    heap = [(0.0, start)]
+    while len(heap):
+        f, u = heapq.heappop(heap)
+        if settled[u]:
+            continue
+        if f > limit_m:
+            break
+        settled[u] = True
+        if is_goal[u]:
+            return walk_back(predecessor, u)[::-1].copy(), distance[u]
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            if settled[v] or (check_blocked and blocked[v]) or (layer >= 0 and node_layer[v] != layer):
+                continue
+            through = distance[u] + weights[e]
+            if through < distance[v]:
+                distance[v], predecessor[v] = through, u
+                bound = math.inf
+                for q in range(goal_count):
+                    g = goals[q]
+                    dx, dy, dz = xyz[v, 0] - xyz[g, 0], xyz[v, 1] - xyz[g, 1], xyz[v, 2] - xyz[g, 2]
+                    # edge lengths are float32-rounded distances: shrink the straight line to stay below
+                    here = math.sqrt(dx * dx + dy * dy + dz * dz) * (1.0 - STRAIGHT_SLACK)
+                    for k in range(per_goal):
+                        m = use[q, k]
+                        if m >= 0:
+                            here = max(here, abs(landmarks[m, g] - landmarks[m, v]))
+                    bound = min(bound, here)
+                heapq.heappush(heap, (through + bound, v))
+    return np.zeros(0, np.int64), math.inf

@@ -1,11 +1,9 @@
 """Sight lines on a graph's clearance rasters: where an actor fits along a straight line.
 
-Every layer's raster of one profile is kept raveled in one stacked array, so a single call tests lines on any
-mix of layers: string pulling and tightening batch the lines of all the route's layers together. A call
-costs far more in fixed numpy overhead than per sample (measured ~5:1 on a 200-pair benchmark), so callers
-batch many lines per call rather than testing few short ones. Per sample a call takes one look-up in a
-per-profile raster that holds the clearance where the body fits and no step beside the cell is too high, and
-a code where it does not fit or a step is near; only lines near a step read the surface heights.
+Every layer's raster of one profile is kept raveled in one stacked array (:class:`Stack`), which the compiled
+kernels of :mod:`app.routing.kernels` walk. Per sample a line takes one look-up in a per-profile raster that
+holds the clearance where the body fits and no step beside the cell is too high, and a code where it does not
+fit or a step is near; only samples near a step read the surface heights.
 """
 
 from __future__ import annotations
@@ -17,10 +15,8 @@ import numpy as np
 
 from app.graph.types import NavGraph
 from app.profiles import ActorProfile
-from app.routing.closures import Closure, closed_mask
-
-#: codes in ``Stack.fit_clearance_m``: the body does not fit, or it fits next to a step above its own
-UNFIT, NEAR_STEP = -2.0, -1.0
+from app.routing.closures import Closure, closure_arrays
+from app.routing.kernels import NEAR_STEP, UNFIT, first_in_sight, lines_clearance
 
 
 @dataclass(frozen=True)
@@ -35,6 +31,24 @@ class Stack:
     shape: np.ndarray  # (layers, 2) int64
     origin_xy_m: np.ndarray  # (layers, 2) float64
     cell_m: np.ndarray  # (layers,) float64
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """Rasters for the kernels: fit codes, clearance, surface, offset, shape, origin, cell."""
+        return (
+            self.fit_clearance_m,
+            self.clearance_m,
+            self.surface_z_m,
+            self.offset,
+            self.shape,
+            self.origin_xy_m,
+            self.cell_m,
+        )
+
+
+def body_of(profile: ActorProfile) -> tuple[float, float, float]:
+    """The actor's (max step, radius, height) [m] as the kernels take them."""
+    return float(profile.max_step_m), float(profile.radius_m), float(profile.height_m)
 
 
 class Sight:
@@ -135,6 +149,26 @@ class Sight:
         )
         return np.column_stack([xy, np.where(np.isfinite(z), z, fallback_z)])
 
+    def first_in_sight(
+        self,
+        raster_id: int,
+        candidates_xy: np.ndarray,
+        centre: np.ndarray,
+        profile: ActorProfile,
+        closures: tuple[Closure, ...],
+    ) -> np.ndarray | None:
+        """(3,) the first of ``candidates_xy`` (m, 2+), put on the layer's surface, from which ``profile``
+        fits in a straight line to ``centre`` (3,); None if none does (a candidate on the centre neither)."""
+        found, z = first_in_sight(
+            self.stack(profile).arrays,
+            int(raster_id),
+            np.ascontiguousarray(np.asarray(candidates_xy, np.float64)[:, :2]),
+            np.asarray(centre, np.float64),
+            body_of(profile),
+            closure_arrays(closures),
+        )
+        return None if found < 0 else np.array([candidates_xy[found][0], candidates_xy[found][1], z])
+
     def line_of_sight(
         self,
         raster_id: int,
@@ -159,59 +193,18 @@ class Sight:
         layer ``raster_id`` (scalar or (m,)), NaN where the actor does not fit all along it.
 
         Samples every half cell: each must be walkable with clearance and headroom for the body, the surface
-        may not jump by more than the actor's step between samples, and the body may not touch a closure.
-        All lines are sampled in one go.
+        may not jump by more than the actor's step between samples, and the body may not touch a closure
+        (:func:`app.routing.kernels.line_clearance`).
         """
-        s = self.stack(profile)
         a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-        result = np.full(len(a), np.nan)
-        if len(a) == 0:
-            return result
-        rid = _per_line(raster_id, len(a))
-        cell = s.cell_m[rid][:, None]
-        # lines in cell units of their layer; a straight line leaves the box of its cells only at its ends
-        start = (a[:, :2] - s.origin_xy_m[rid]) / cell
-        delta = (b[:, :2] - a[:, :2]) / cell
-        shape = s.shape[rid]
-        end = start + delta
-        inside = np.all((np.minimum(start, end) >= 0) & (np.maximum(start, end) < shape), axis=1)
-        lines = np.flatnonzero(inside)
-        if len(lines) < len(a):
-            rid, start, delta, shape = rid[lines], start[lines], delta[lines], shape[lines]
-        n = np.maximum(2, np.ceil(2 * np.hypot(delta[:, 0], delta[:, 1])).astype(np.int64) + 1)
-        # per line: start, delta, first cell of its layer, its row length, samples - 1 (one repeat per call)
-        line_terms = np.column_stack([start, delta, s.offset[rid], shape[:, 1], n - 1])
-        if len(lines) == 0:
-            return result
-        cells, first = _sample_cells(line_terms, n)
-        least = np.minimum.reduceat(s.fit_clearance_m.take(cells), first)
-        near_step = np.flatnonzero(least == NEAR_STEP)
-        if len(near_step):  # the body fits all along: is the surface jump between two samples above its step?
-            mine = np.repeat(least == NEAR_STEP, n)
-            sub_first = np.zeros(len(near_step), np.int64)
-            np.cumsum(n[near_step][:-1], out=sub_first[1:])
-            jump = np.zeros(int(mine.sum()), bool)
-            step_m = np.abs(np.diff(s.surface_z_m.take(cells[mine])))
-            np.greater(step_m, profile.max_step_m + 1e-6, out=jump[:-1])
-            jump[sub_first + n[near_step] - 1] = False
-            least[near_step] = np.where(
-                np.logical_or.reduceat(jump, sub_first), UNFIT,
-                np.minimum.reduceat(s.clearance_m.take(cells[mine]), sub_first),
-            )  # fmt: skip
-        if closures:
-            line = np.repeat(np.arange(len(n)), n)
-            t = (np.arange(len(line)) - first[line]) / (n - 1)[line]
-            xy = a[lines[line], :2] + t[:, None] * (b[lines[line], :2] - a[lines[line], :2])
-            touched = closed_mask(
-                np.column_stack([xy, s.surface_z_m.take(cells)]),
-                np.zeros(len(xy)),
-                closures,
-                radius_m=profile.radius_m,
-                height_m=profile.height_m,
-            )
-            least[np.logical_or.reduceat(touched, first)] = UNFIT
-        result[lines] = np.where(least >= 0, least, np.nan)
-        return result
+        return lines_clearance(
+            self.stack(profile).arrays,
+            _per_line(raster_id, len(a)),
+            a,
+            b,
+            *body_of(profile),
+            closure_arrays(closures),
+        )
 
 
 def _per_line(raster_id: int | np.ndarray, m: int) -> np.ndarray:
@@ -240,25 +233,3 @@ def _next_to_step(surface_z_m: np.ndarray, max_step_m: float) -> np.ndarray:
         near[here] |= big
         near[there] |= big
     return near
-
-
-def _sample_cells(line_terms: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(sum(count),) int64 stacked cell index of every sample of each line, and (m,) int64 the first sample
-    of each line.
-
-    ``line_terms`` (m, 7) float64 holds per line its start and delta in cells, its layer's first cell and row
-    length, and its sample count - 1 (``count`` (m,) int64); sample ``k`` sits at
-    ``start + k / (count - 1) * delta``.
-    """
-    first = np.zeros(len(count), np.int64)
-    np.cumsum(count[:-1], out=first[1:])
-    terms = np.repeat(line_terms, count, axis=0)
-    k = np.arange(len(terms), dtype=np.float64)
-    k -= np.repeat(first, count)
-    k /= terms[:, 6]
-    x = np.floor(terms[:, 0] + k * terms[:, 2])
-    y = np.floor(terms[:, 1] + k * terms[:, 3])
-    x *= terms[:, 5]
-    x += y
-    x += terms[:, 4]
-    return x.astype(np.int64), first

@@ -27,6 +27,8 @@ def turn_by_turn(xyz: np.ndarray, kind: np.ndarray, storey: np.ndarray) -> tuple
     steps: list[str] = []
     run_m, pending_deg = 0.0, 0.0
     heading: float | None = None
+    # plain floats: a route has a few dozen vertices, and numpy scalars cost more than the arithmetic
+    xyz, kind, storey = np.asarray(xyz).tolist(), np.asarray(kind).tolist(), np.asarray(storey).tolist()
     i = 0
     while i < len(xyz) - 1:
         if kind[i] == NODE_STAIR or kind[i + 1] == NODE_STAIR:
@@ -36,17 +38,17 @@ def turn_by_turn(xyz: np.ndarray, kind: np.ndarray, storey: np.ndarray) -> tuple
             if run_m > 0:
                 steps.append(f"go {max(1, round(run_m))} m")
             run_m, heading, pending_deg = 0.0, None, 0.0
-            direction = "up" if xyz[j, 2] > xyz[i, 2] else "down"
+            direction = "up" if xyz[j][2] > xyz[i][2] else "down"
             arrival = f" to storey {int(storey[j])}" if kind[j] == NODE_FLOOR else ""
             steps.append(f"take the stairs {direction}{arrival}")
             i = j
             continue
-        delta = xyz[i + 1, :2] - xyz[i, :2]
-        length = float(np.hypot(*delta))
+        dx, dy = xyz[i + 1][0] - xyz[i][0], xyz[i + 1][1] - xyz[i][1]
+        length = math.hypot(dx, dy)
         if length < 1e-9:  # a query point on its node centre
             i += 1
             continue
-        new_heading = math.degrees(math.atan2(delta[1], delta[0]))
+        new_heading = math.degrees(math.atan2(dy, dx))
         if heading is not None:
             pending_deg += (new_heading - heading + 180.0) % 360.0 - 180.0
         heading = new_heading

@@ -3,16 +3,25 @@
 A route request is CPU-bound (the route itself); its database work is one query, checking the key and the
 building's ownership and reading its frame and graph version together, and that answer is reused for
 ``ACCESS_TTL_S`` seconds per key and building.
+
+The endpoints are ``async``: a request that is a table look-up on warm caches (the key's access and the
+building's router in memory, a built-in profile, no closures, no output CRS) is answered on the event loop
+in a millisecond or two, so concurrent requests are served one after another in arrival order instead of
+sharing the interpreter in the thread pool (where every request in flight takes as long as all of them
+together). Anything that waits for the database, loads a graph or searches (closures, custom profiles) runs
+in the thread pool.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ApiKey, DbUrl, ResourceId
 from app.api.errors import error_responses
@@ -22,8 +31,8 @@ from app.api.schemas import BoxClosureIn, RouteFeature, RouteRequest
 from app.db import api_repository, key_repository
 from app.errors import NoRoute
 from app.pipeline import LocalFrame
-from app.profiles import ActorProfile, profile_from_dict
-from app.routing import route_query, router_for_version
+from app.profiles import BUILTIN_PROFILES, ActorProfile, profile_from_dict
+from app.routing import Router, cached_router, route_query, router_for_version
 
 router = APIRouter(prefix="/v1/buildings", tags=["routing"], responses=error_responses(401, 404, 422))
 
@@ -52,41 +61,82 @@ OutputCrs = Annotated[
 _access: dict[tuple[str, str, int], tuple[float, LocalFrame, datetime]] = {}
 
 
+def _cached_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime] | None:
+    """The remembered answer of :func:`api_repository.route_building`, or None when it is older than
+    ``ACCESS_TTL_S`` or was never asked (no I/O)."""
+    hit = _access.get((url, key_repository.key_sha256(key), building_id))
+    if hit is not None and time.monotonic() - hit[0] < ACCESS_TTL_S:
+        return hit[1], hit[2]
+    return None
+
+
 def _building_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
     """:func:`api_repository.route_building`, remembered for ``ACCESS_TTL_S`` per key and building (only
     successes: an unknown key or building is asked again every time)."""
-    cache_key, now = (url, key_repository.key_sha256(key), building_id), time.monotonic()
-    hit = _access.get(cache_key)
-    if hit is not None and now - hit[0] < ACCESS_TTL_S:
-        return hit[1], hit[2]
+    hit = _cached_access(url, key, building_id)
+    if hit is not None:
+        return hit
     frame, updated_at = api_repository.route_building(url, key, building_id)
     if len(_access) >= ACCESS_CACHE_SIZE:
         _access.clear()
-    _access[cache_key] = (now, frame, updated_at)
+    _access[(url, key_repository.key_sha256(key), building_id)] = (time.monotonic(), frame, updated_at)
     return frame, updated_at
 
 
-def _route(
-    url: str,
-    key: str,
-    building_id: int,
-    start: list[float],
-    targets: list[list[float]] | list[float],
-    profile: str | ActorProfile,
-    boxes: list[list[float]],
-    polygons: list[dict[str, Any]],
-    crs: str | None = None,
+@dataclass(frozen=True)
+class _Query:
+    """One route request, parsed: input coordinates, a built-in profile name or a custom profile."""
+
+    start: list[float]
+    targets: list[list[float]] | list[float]  # one x, y, z or several
+    profile: str | ActorProfile
+    boxes: list[list[float]]
+    polygons: list[dict[str, Any]]
+    crs: str | None
+
+    @property
+    def is_lookup(self) -> bool:
+        """Answered from portal tables once warm: a built-in profile, no closures, input coordinates."""
+        plain = not self.boxes and not self.polygons and self.crs is None
+        return plain and isinstance(self.profile, str) and self.profile in BUILTIN_PROFILES
+
+
+def _warm(url: str, key: str, building_id: int, query: _Query) -> tuple[LocalFrame, Router] | None:
+    """The frame and router when ``query`` needs neither the database nor a search: a look-up whose key
+    access and router are cached, with the profile's tables built; else None (no I/O)."""
+    access = _cached_access(url, key, building_id) if query.is_lookup else None
+    if access is None:
+        return None
+    router_ = cached_router(url, building_id, access[1])
+    if router_ is None or not router_.has_tables(BUILTIN_PROFILES[str(query.profile)]):
+        return None
+    return access[0], router_
+
+
+def _answer(
+    url: str, key: str, building_id: int, query: _Query, warm: tuple[LocalFrame, Router] | None = None
 ) -> JSONResponse:
-    # key, ownership, frame and graph version in one (cached) query; the router is cached per graph version
-    frame, updated_at = _building_access(url, key, building_id)
-    router_ = router_for_version(url, building_id, updated_at)
-    feature = route_query(router_, frame, start, targets, profile, avoid_boxes=boxes, avoid_polygons=polygons)
+    if warm is None:
+        # key, ownership, frame and graph version in one (cached) query; the router is cached per version
+        frame, updated_at = _building_access(url, key, building_id)
+        warm = frame, router_for_version(url, building_id, updated_at)
+    frame, router_ = warm
+    q = query
+    feature = route_query(router_, frame, q.start, q.targets, q.profile, q.boxes, q.polygons)
     if not feature["properties"]["reachable"]:
         raise NoRoute(feature["properties"]["reason"])
-    if crs is not None:
+    if q.crs is not None:
         organisation = key_repository.organisation_for_key(url, key) or ""
-        feature = in_crs(feature, url, organisation, building_id, crs)
+        feature = in_crs(feature, url, organisation, building_id, q.crs)
     return JSONResponse(feature)
+
+
+async def _route(url: str, key: str, building_id: int, query: _Query) -> JSONResponse:
+    """Answer on the event loop when warm (see the module docstring), else in the thread pool."""
+    warm = _warm(url, key, building_id, query)
+    if warm is not None:
+        return _answer(url, key, building_id, query, warm)
+    return await run_in_threadpool(_answer, url, key, building_id, query)
 
 
 @router.get(
@@ -95,7 +145,7 @@ def _route(
     responses=_ROUTE_RESPONSES,
     summary="Shortest route between two points for a built-in profile",
 )
-def get_route(
+async def get_route(
     building_id: ResourceId,
     url: DbUrl,
     key: ApiKey,
@@ -109,10 +159,15 @@ def get_route(
     ] = [],  # noqa: B006 - FastAPI copies defaults per request
     crs: OutputCrs = None,
 ) -> JSONResponse:
-    targets = [parse_numbers(t, (3,), "to").tolist() for t in to]
-    boxes = [parse_numbers(box, (6,), "avoid").tolist() for box in avoid]
-    start_xyz = parse_numbers(start, (3,), "from").tolist()
-    return _route(url, key, building_id, start_xyz, targets, profile, boxes, [], crs)
+    query = _Query(
+        start=parse_numbers(start, (3,), "from").tolist(),
+        targets=[parse_numbers(t, (3,), "to").tolist() for t in to],
+        profile=profile,
+        boxes=[parse_numbers(box, (6,), "avoid").tolist() for box in avoid],
+        polygons=[],
+        crs=crs,
+    )
+    return await _route(url, key, building_id, query)
 
 
 @router.post(
@@ -121,7 +176,7 @@ def get_route(
     responses=_ROUTE_RESPONSES,
     summary="Route with a custom profile, closed boxes or polygons and several targets",
 )
-def post_route(
+async def post_route(
     building_id: ResourceId, query: RouteRequest, url: DbUrl, key: ApiKey, crs: OutputCrs = None
 ) -> JSONResponse:
     profile: str | ActorProfile
@@ -135,4 +190,5 @@ def post_route(
         for c in query.closures
         if not isinstance(c, BoxClosureIn)
     ]
-    return _route(url, key, building_id, query.start, query.to, profile, boxes, polygons, crs)
+    parsed = _Query(query.start, query.to, profile, boxes, polygons, crs)
+    return await _route(url, key, building_id, parsed)
