@@ -138,6 +138,30 @@ def test_route_crosses_storeys_and_matches_the_file_based_query(
     )
 
 
+def test_a_warm_route_is_answered_on_the_event_loop_like_a_cold_one_in_the_thread_pool(
+    uploaded: dict[str, Any], http: httpx.Client, route_ends: Path, database_url: str
+) -> None:
+    from app.api.routes import route as route_endpoint
+
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal)), "profile": "firefighter"}
+    query = route_endpoint._Query(start, goal, "firefighter", [], [], None)
+    key = http.headers["X-API-Key"]
+    route_endpoint._access.clear()  # the server runs in this process: make the next request ask the database
+    assert route_endpoint._warm(database_url, key, building_id, query) is None
+    cold = http.get(f"/v1/buildings/{building_id}/route", params=params)
+    assert cold.status_code == 200, cold.text
+    assert route_endpoint._warm(database_url, key, building_id, query) is not None
+    warm = http.get(f"/v1/buildings/{building_id}/route", params=params)
+    assert warm.json() == cold.json()
+    # closures, custom profiles and another CRS are never look-ups: they go to the thread pool
+    assert not route_endpoint._Query(start, goal, "firefighter", [[0, 0, 0, 1, 1, 1]], [], None).is_lookup
+    assert not route_endpoint._Query(start, goal, "firefighter", [], [], "EPSG:4326").is_lookup
+    outside = http.get(f"/v1/buildings/{building_id}/route", params={**params, "from": "-999,-999,0"})
+    assert outside.status_code == 422 and outside.json()["error"]["code"] == "outside_building"
+
+
 def test_unreachable_and_closed_routes_are_404_with_the_reason(
     uploaded: dict[str, Any], http: httpx.Client, route_ends
 ) -> None:
