@@ -151,3 +151,15 @@ def test_tables_without_portals_answer_from_the_search_on_the_layer() -> None:
     route = router.route(np.array([0.6, 0.6, 0.0]), np.array([5.4, 0.6, 0.0]), PERSON)
     assert route.length_m == pytest.approx(4.8, abs=1e-6)
     assert len(route.xyz) == 2 and math.isclose(route.xyz[0, 1], 0.6)
+
+
+def test_sight_lines_refuse_a_layer_the_graph_does_not_have() -> None:
+    # the compiled kernels read rasters without bounds checks: a bad layer id must not reach them
+    router = Router(grid_graph(two_storeys()))
+    line = np.array([[1.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
+    assert np.isfinite(router._sight.sight_lines(0, *line, PERSON, ())).all()
+    for layer in (-1, 3):
+        with pytest.raises(ValueError, match="no layer"):
+            router._sight.sight_lines(layer, *line, PERSON, ())
+        with pytest.raises(ValueError, match="no layer"):
+            router._sight.first_in_sight(layer, line[0], line[1][0], PERSON, ())

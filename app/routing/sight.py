@@ -159,6 +159,8 @@ class Sight:
     ) -> np.ndarray | None:
         """(3,) the first of ``candidates_xy`` (m, 2+), put on the layer's surface, from which ``profile``
         fits in a straight line to ``centre`` (3,); None if none does (a candidate on the centre neither)."""
+        if not 0 <= raster_id < len(self._cell):  # the kernels do not check indices
+            raise ValueError(f"no layer {raster_id}: the graph has {len(self._cell)}")
         found, z = first_in_sight(
             self.stack(profile).arrays,
             int(raster_id),
@@ -197,9 +199,12 @@ class Sight:
         (:func:`app.routing.kernels.line_clearance`).
         """
         a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+        layers = _per_line(raster_id, len(a))
+        if len(layers) and not 0 <= layers.min() <= layers.max() < len(self._cell):
+            raise ValueError(f"no layer {layers.min()}..{layers.max()}: the graph has {len(self._cell)}")
         return lines_clearance(
             self.stack(profile).arrays,
-            _per_line(raster_id, len(a)),
+            layers,
             a,
             b,
             *body_of(profile),
