@@ -70,7 +70,7 @@ class Router:
 
     Each profile's graph is filtered once, with its landmark distances; from its second query on (or after
     :meth:`prepare`) its portal tables make a query a table look-up (:func:`app.routing.portals.table_path`)
-    instead of an A* search in compiled code (:func:`app.routing.search.shortest_path`, still used with
+    instead of an A* search in compiled code (:meth:`app.routing.search.SearchGraph.path`, still used with
     closures), plus smoothing on the rasters.
     """
 

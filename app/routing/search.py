@@ -21,7 +21,7 @@ from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-#: distances standing in for "unreachable from this landmark" (keeps the reduced weights finite)
+#: distances standing in for "unreachable from this landmark" (keeps the landmark bounds finite)
 FAR_M = 1e6
 #: landmarks a query's heuristic uses per goal (the tightest at its start)
 LANDMARKS_PER_QUERY = 3
