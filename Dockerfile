@@ -15,7 +15,8 @@ COPY migrations migrations
 COPY sql sql
 COPY app app
 
-RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out data && chown octonav out data
-ENV OCTONAV_DATA_DIR=/srv/octonav/data
+RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out data .numba && chown octonav out data .numba
+# the routing kernels' machine code (numba): compiled by the first process, reused by the others
+ENV OCTONAV_DATA_DIR=/srv/octonav/data NUMBA_CACHE_DIR=/srv/octonav/.numba
 USER octonav
 CMD ["octonav", "--help"]

@@ -163,3 +163,17 @@ def test_sight_lines_refuse_a_layer_the_graph_does_not_have() -> None:
             router._sight.sight_lines(layer, *line, PERSON, ())
         with pytest.raises(ValueError, match="no layer"):
             router._sight.first_in_sight(layer, line[0], line[1][0], PERSON, ())
+
+
+def test_kernels_compile_without_a_disk_cache_where_numba_has_no_cache_location() -> None:
+    # code numba cannot locate a cache for (here: no source file; in production a read-only install run by
+    # a user without a writable home) makes njit(cache=True) refuse the function at decoration
+    import numba
+
+    from app.routing.jit import compiled
+
+    namespace: dict[str, object] = {}
+    exec("def add_one(x):\n    return x + 1\n", namespace)
+    with pytest.raises(RuntimeError, match="no locator"):
+        numba.njit(cache=True)(namespace["add_one"])
+    assert compiled(namespace["add_one"])(41) == 42  # type: ignore[type-var]

@@ -16,7 +16,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from app.routing.jit import compiled
 
 #: codes in ``fit_clearance_m``: the body does not fit, or it fits next to a step above its own
 UNFIT, NEAR_STEP = -2.0, -1.0
@@ -33,7 +34,7 @@ class ClosureArrays(NamedTuple):
     polygon_z: np.ndarray  # (p, 2) float64 z_min, z_max of each prism
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def body_touches(x, y, z, grow_m, height_m, closed):  # type: ignore[no-untyped-def]
     """Whether a body on the surface at (x, y, z), its footprint grown by ``grow_m``, touches a closure."""
     boxes, polygon_xy, polygon_start, polygon_z = closed
@@ -68,7 +69,7 @@ def body_touches(x, y, z, grow_m, height_m, closed):  # type: ignore[no-untyped-
     return False
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def bodies_touch(xyz, half_size_m, radius_m, height_m, closed):  # type: ignore[no-untyped-def]
     """(n,) bool :func:`body_touches` for footprints of half side ``half_size_m`` (n,) at ``xyz`` (n, 3)."""
     out = np.zeros(xyz.shape[0], np.bool_)
@@ -77,7 +78,7 @@ def bodies_touch(xyz, half_size_m, radius_m, height_m, closed):  # type: ignore[
     return out
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def surface_z(rasters, layer, x, y, fallback_z):  # type: ignore[no-untyped-def]
     """Walking-surface height of ``layer`` under (x, y); ``fallback_z`` off the raster or the surface."""
     _, _, surface, offset, shape, origin, cell = rasters
@@ -89,7 +90,7 @@ def surface_z(rasters, layer, x, y, fallback_z):  # type: ignore[no-untyped-def]
     return z if math.isfinite(z) else fallback_z
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def line_clearance(rasters, layer, ax, ay, bx, by, max_step_m, radius_m, height_m, closed):  # type: ignore[no-untyped-def]
     """Least clearance along the line (ax, ay)-(bx, by) on ``layer``, NaN where the body does not fit.
 
@@ -132,7 +133,7 @@ def line_clearance(rasters, layer, ax, ay, bx, by, max_step_m, radius_m, height_
     return least
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def lines_clearance(rasters, layers, a, b, max_step_m, radius_m, height_m, closed):  # type: ignore[no-untyped-def]
     """(m,) :func:`line_clearance` of the lines ``a[i]``-``b[i]`` ((m, 2+)) on ``layers`` (m,)."""
     out = np.empty(a.shape[0])
@@ -143,7 +144,7 @@ def lines_clearance(rasters, layers, a, b, max_step_m, radius_m, height_m, close
     return out
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def first_in_sight(rasters, layer, candidates, centre, body, closed):  # type: ignore[no-untyped-def]
     """The first of ``candidates`` (m, 2) from which the body fits in a straight line to ``centre`` (3,)
     on ``layer`` (a candidate on the centre itself does not count): (its index, its surface height; the
@@ -158,7 +159,7 @@ def first_in_sight(rasters, layer, candidates, centre, body, closed):  # type: i
     return -1, math.nan
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def drop_collinear(xyz, layer):  # type: ignore[no-untyped-def]
     """(q,) int64 indices of the vertices of ``xyz`` (k, 3) to keep: a vertex on the straight line between
     its neighbours on one layer (``layer`` (k,)) goes, since the line of sight past it is the same two legs.
@@ -176,12 +177,12 @@ def drop_collinear(xyz, layer):  # type: ignore[no-untyped-def]
     return np.flatnonzero(keep)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _sight(rasters, layer, xyz, i, j, body, closed):  # type: ignore[no-untyped-def]
     return line_clearance(rasters, layer, xyz[i, 0], xyz[i, 1], xyz[j, 0], xyz[j, 1], *body, closed)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def pull_string(rasters, layer, xyz, leg_clearance, body, closed):  # type: ignore[no-untyped-def]
     """Greedy line-of-sight shortcuts within each run of vertices on one layer.
 
@@ -228,7 +229,7 @@ def pull_string(rasters, layer, xyz, leg_clearance, body, closed):  # type: igno
     return keep[:q].copy(), clear[: q - 1].copy()
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def tighten(rasters, layer, xyz, clearance, body, closed, split):  # type: ignore[no-untyped-def]
     """Slide inner vertices of ``xyz`` (k, 3) (in place) towards the chord of their neighbours while both
     sight lines hold; ``clearance`` (k - 1,) per segment is updated in place.

@@ -17,9 +17,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+
+from app.routing.jit import compiled
 
 #: distances standing in for "unreachable from this landmark" (keeps the landmark bounds finite)
 FAR_M = 1e6
@@ -101,7 +102,7 @@ class SearchGraph:
         return None if len(found) == 0 else (found, float(length))
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def walk_back(predecessor, node):  # type: ignore[no-untyped-def]
     """(k,) int64 nodes from ``node`` back to its tree's root along ``predecessor`` (n,) (-1: the root)."""
     count, at = 1, node
@@ -115,7 +116,7 @@ def walk_back(predecessor, node):  # type: ignore[no-untyped-def]
     return chain
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _astar(indptr, indices, weights, xyz, node_layer, landmarks, start, goals, blocked, layer, limit_m, per_goal):  # type: ignore[no-untyped-def]  # noqa: E501
     """A* from ``start`` to the nearest of ``goals``; (path (k,) int64, length) or (empty, inf).
 

@@ -11,7 +11,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from app.routing.jit import compiled
 
 #: edge of the plan grid that buckets node centres [m]
 BUCKET_M = 0.5
@@ -72,7 +73,7 @@ class NodeGrid:
         )
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _node_under(origin, nx, ny, start, order, xyz, half, reach, x, y, z, tolerance, below_max, above_max):  # type: ignore[no-untyped-def]  # noqa: E501
     i0 = max(0, math.floor((x - reach - origin[0]) / BUCKET_M))
     i1 = min(nx - 1, math.floor((x + reach - origin[0]) / BUCKET_M))
