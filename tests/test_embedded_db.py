@@ -14,7 +14,7 @@ import psycopg
 import pytest
 from sqlalchemy import create_engine, inspect
 
-from app.db import embedded, settings
+from app.db import embedded, pg_binaries, settings
 from app.db.migrate import current_revision, head_revision, upgrade_head
 from app.db.settings import psycopg_url, sqlalchemy_url
 from app.db.tables import SCHEMA, metadata
@@ -75,11 +75,11 @@ def test_crashed_cluster_with_stale_pid_is_restarted(private_data_dir: Path) -> 
 def test_missing_server_binaries_name_the_debian_package(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    monkeypatch.setattr(embedded, "PG_LIB_DIR", tmp_path)
-    monkeypatch.setenv(embedded.BINDIR_ENV, str(tmp_path))
+    monkeypatch.setattr(pg_binaries, "PG_LIB_DIR", tmp_path)
+    monkeypatch.setenv(pg_binaries.BINDIR_ENV, str(tmp_path))
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(DatabaseUnavailable, match="postgresql-15-postgis-3"):
-        embedded.find_bindir()
+        pg_binaries.find_bindir()
 
 
 def test_explicit_url_wins_over_environment_and_embedded(monkeypatch: pytest.MonkeyPatch) -> None:

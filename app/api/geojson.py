@@ -19,7 +19,7 @@ def _rounded(values: np.ndarray) -> list[Any]:
 def leaf_features(page: dict[str, np.ndarray], frame: LocalFrame) -> list[dict[str, Any]]:
     """One Feature per leaf: its footprint square (rotated into input coordinates) at its bottom height.
 
-    ``page`` holds the columns of :func:`app.db.api_repository.leaves_page` ((k,) and (k, 3) arrays).
+    ``page`` holds the columns of :func:`app.db.feature_repository.leaves_page` ((k,) and (k, 3) arrays).
     """
     lo, hi = page["lo"], page["hi"]
     k = lo.shape[0]

@@ -1,6 +1,7 @@
-"""Repository functions of the REST API: the buildings, leaves and graph one organisation sees.
+"""Repository functions of the REST API: the buildings one organisation sees, lists, reads and deletes.
 
-API keys live in :mod:`app.db.key_repository`.
+API keys live in :mod:`app.db.key_repository`, the leaves and graph as GeoJSON in
+:mod:`app.db.feature_repository`.
 
 Every query is scoped to an organisation: a building of another organisation is reported exactly like a
 building that does not exist (:class:`~app.errors.NotFound`), so ids leak nothing across tenants.
@@ -10,74 +11,19 @@ building's :class:`~app.pipeline.LocalFrame` (:func:`building_frame`).
 
 from __future__ import annotations
 
-import math
 from datetime import datetime
 from typing import Any
 
-import numpy as np
-from sqlalchemy import (
-    JSON,
-    Text,
-    and_,
-    cast,
-    column,
-    delete,
-    func,
-    literal,
-    or_,
-    select,
-    table,
-    tuple_,
-    union_all,
-)
-from sqlalchemy.dialects.postgresql import aggregate_order_by
+from sqlalchemy import and_, delete, func, select
 
 from app.db import tables
 from app.db.connection import transaction
+from app.db.feature_repository import graph_edges, graph_nodes
 from app.db.key_repository import key_sha256
 from app.errors import Conflict, NotFound, Unauthorized
 from app.pipeline import LocalFrame
 
 ACTIVE_JOB_STATES = ("queued", "running")
-#: decimals of GeoJSON coordinates (0.1 mm)
-GEOJSON_DIGITS = 4
-
-_nodes = table(
-    "graph_nodes",
-    *(
-        column(name)
-        for name in (
-            "building_id",
-            "id",
-            "geom",
-            "storey",
-            "kind",
-            "clearance_m",
-            "headroom_m",
-            "size_m",
-            "layer",
-        )
-    ),
-    schema=tables.SCHEMA,
-)
-_edges = table(
-    "graph_edges",
-    *(
-        column(name)
-        for name in (
-            "building_id",
-            "src",
-            "dst",
-            "geom",
-            "length_m",
-            "kind",
-            "step_m",
-            "clearance_m",
-            "headroom_m",
-        )
-    ),
-    schema=tables.SCHEMA,
-)
 
 
 def _owned(building_id: int, organisation: str) -> Any:
@@ -127,8 +73,12 @@ def get_building(url: str, organisation: str, building_id: int) -> dict[str, Any
     """
     b = tables.buildings
     counts = {
-        "graph_node_count": select(func.count()).select_from(_nodes).where(_nodes.c.building_id == b.c.id),
-        "graph_edge_count": select(func.count()).select_from(_edges).where(_edges.c.building_id == b.c.id),
+        "graph_node_count": select(func.count())
+        .select_from(graph_nodes)
+        .where(graph_nodes.c.building_id == b.c.id),
+        "graph_edge_count": select(func.count())
+        .select_from(graph_edges)
+        .where(graph_edges.c.building_id == b.c.id),
     }
     query = select(
         b,
@@ -215,151 +165,3 @@ def delete_building(url: str, organisation: str, building_id: int) -> None:
                 f"building {building_id} is being processed by job {job}; delete it when it is done"
             )
         connection.execute(delete(tables.buildings).where(tables.buildings.c.id == building_id))
-
-
-def leaves_page(
-    url: str,
-    building_id: int,
-    *,
-    occupied: bool,
-    leaf_class: int | None,
-    storey: int | None,
-    footprint_xy: np.ndarray | None,
-    z_range: tuple[float, float] | None,
-    after: tuple[int, int] | None,
-    limit: int,
-) -> dict[str, np.ndarray]:
-    """One keyset page of a building's leaves (local frame), ordered by ``(level, code)``.
-
-    Parameters
-    ----------
-    footprint_xy
-        (k, 2) float64 local-frame polygon the leaf's footprint must intersect.
-    z_range
-        Local-frame ``(z_min, z_max)`` the leaf's vertical extent must overlap.
-    after
-        ``(level, code)`` of the last leaf of the previous page.
-
-    Returns
-    -------
-    dict of ndarray
-        Columns ``level``, ``code``, ``point_count``, ``class``, ``storey`` (-1 for none), ``normal``
-        (k, 3) float (NaN for none), ``lo`` and ``hi`` (k, 3) float64 box corners; k <= ``limit``.
-    """
-    leaves = tables.leaves
-    geom = leaves.c.geom
-    query = select(
-        leaves.c.level,
-        leaves.c.code,
-        leaves.c.point_count,
-        leaves.c["class"],
-        func.coalesce(leaves.c.storey, -1),
-        leaves.c.nx,
-        leaves.c.ny,
-        leaves.c.nz,
-        func.ST_XMin(geom),
-        func.ST_YMin(geom),
-        func.ST_ZMin(geom),
-        func.ST_XMax(geom),
-        func.ST_YMax(geom),
-        func.ST_ZMax(geom),
-    ).where(leaves.c.building_id == building_id, leaves.c.occupied == occupied)
-    if leaf_class is not None:
-        query = query.where(leaves.c["class"] == leaf_class)
-    if storey is not None:
-        query = query.where(leaves.c.storey == storey)
-    if footprint_xy is not None:
-        area = func.ST_GeomFromText(literal(_polygon_wkt(footprint_xy)), 0)
-        query = query.where(geom.op("&&")(area), func.ST_Intersects(func.ST_Envelope(geom), area))
-    if z_range is not None:
-        query = query.where(func.ST_ZMax(geom) >= z_range[0], func.ST_ZMin(geom) <= z_range[1])
-    if after is not None:
-        query = query.where(
-            tuple_(leaves.c.level, leaves.c.code) > tuple_(literal(after[0]), literal(after[1]))
-        )
-    query = query.order_by(leaves.c.level, leaves.c.code).limit(limit)
-    with transaction(url) as connection:
-        rows = connection.execute(query).all()
-    values = np.array(rows, dtype=np.float64).reshape(len(rows), 14)
-    return {
-        "level": values[:, 0].astype(np.int64),
-        "code": np.array([row[1] for row in rows], dtype=np.int64),  # float64 would round 63-bit codes
-        "point_count": values[:, 2].astype(np.int64),
-        "class": values[:, 3].astype(np.int64),
-        "storey": values[:, 4].astype(np.int64),
-        "normal": values[:, 5:8],
-        "lo": values[:, 8:11],
-        "hi": values[:, 11:14],
-    }
-
-
-def _to_input(geom: Any, frame: LocalFrame) -> Any:
-    """PostGIS expression of ``geom`` mapped from the local frame to input coordinates (``to_input``)."""
-    cos, sin = math.cos(frame.rotation_rad), math.sin(frame.rotation_rad)
-    x0, y0, z0 = (float(v) for v in frame.origin)
-    return func.ST_Affine(geom, cos, -sin, 0.0, sin, cos, 0.0, 0.0, 0.0, 1.0, x0, y0, z0)
-
-
-def _features(geometry: Any, element: str, properties: dict[str, Any]) -> Any:
-    pairs = [part for key, value in properties.items() for part in (literal(key), value)]
-    return func.json_build_object(
-        "type",
-        "Feature",
-        "geometry",
-        cast(func.ST_AsGeoJSON(geometry, GEOJSON_DIGITS), JSON),
-        "properties",
-        func.json_build_object("element", element, *pairs),
-    )
-
-
-def graph_geojson(url: str, building_id: int, frame: LocalFrame, *, storey: int | None = None) -> str:
-    """A building's graph as one GeoJSON FeatureCollection text, in input coordinates (via ``frame``).
-
-    Nodes are Point features (``properties.element = "node"``), edges LineString features (``"edge"``);
-    with ``storey``, only the nodes of that storey and the edges touching them. The JSON is built by
-    PostgreSQL, so a graph of 100 000 edges never becomes Python objects.
-    """
-    node_props = {
-        name: _nodes.c[name]
-        for name in ("id", "kind", "storey", "clearance_m", "headroom_m", "size_m", "layer")
-    }
-    edge_props = {
-        name: _edges.c[name]
-        for name in ("src", "dst", "kind", "length_m", "step_m", "clearance_m", "headroom_m")
-    }
-    nodes = select(
-        _features(_to_input(_nodes.c.geom, frame), "node", node_props).label("feature"),
-        literal(0).label("part"),
-        _nodes.c.id.label("a"),
-        literal(0).label("b"),
-    ).where(_nodes.c.building_id == building_id)
-    edges = select(
-        _features(_to_input(_edges.c.geom, frame), "edge", edge_props).label("feature"),
-        literal(1).label("part"),
-        _edges.c.src.label("a"),
-        _edges.c.dst.label("b"),
-    ).where(_edges.c.building_id == building_id)
-    if storey is not None:
-        nodes = nodes.where(_nodes.c.storey == storey)
-        on_storey = select(_nodes.c.id).where(_nodes.c.building_id == building_id, _nodes.c.storey == storey)
-        edges = edges.where(or_(_edges.c.src.in_(on_storey), _edges.c.dst.in_(on_storey)))
-    parts = union_all(nodes, edges).subquery()
-    collection = select(
-        func.json_build_object(
-            "type",
-            "FeatureCollection",
-            "features",
-            func.coalesce(
-                func.json_agg(aggregate_order_by(parts.c.feature, parts.c.part, parts.c.a, parts.c.b)),
-                cast(literal("[]"), JSON),
-            ),
-        ).cast(Text)
-    )
-    with transaction(url) as connection:
-        return str(connection.execute(collection).scalar_one())
-
-
-def _polygon_wkt(corners_xy: np.ndarray) -> str:
-    """WKT of the closed polygon through ``corners_xy`` ((k, 2) float)."""
-    ring = [*np.asarray(corners_xy, np.float64).tolist(), list(corners_xy[0])]
-    return "POLYGON((" + ",".join(f"{float(x)!r} {float(y)!r}" for x, y in ring) + "))"

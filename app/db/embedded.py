@@ -12,10 +12,10 @@ The server listens on 127.0.0.1 only, on a free port chosen at first start (and 
 one is taken), with a random password, and without a Unix socket (socket paths are length-limited and
 another user's socket directory may not be writable).
 
-PostgreSQL refuses to run as root, so when invoked as root every server binary runs as the ``postgres``
-user (``runuser``), which then owns the data dir. That user must be able to traverse the data dir's parents;
-when it cannot reach the default ``.pgdata`` (a clone under ``/root``, say), the cluster lives in
-``/var/tmp/octonav-pgdata-<hash>`` and ``.pgdata`` is a symlink to it.
+When invoked as root every server binary runs as the ``postgres`` user (``app.db.cluster_owner``), which
+must be able to traverse the data dir's parents; when it cannot reach the default ``.pgdata`` (a clone
+under ``/root``, say), the cluster lives in ``/var/tmp/octonav-pgdata-<hash>`` and ``.pgdata`` is a
+symlink to it.
 
 Command line: ``python -m app.db.embedded start|stop|status|url|destroy``.
 """
@@ -27,30 +27,23 @@ import fcntl
 import hashlib
 import json
 import os
-import pwd
 import secrets
 import shutil
 import socket
-import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import psycopg
 
+from app.db.cluster_owner import SUPERUSER, give_to_owner, owner_can_reach, run_as_owner
+from app.db.pg_binaries import check_postgis, find_bindir
+from app.db.postmaster import clear_stale_pid, is_running
 from app.errors import DatabaseUnavailable
 
-PG_MAJOR = 15
 DATABASE_NAME = "octonav"
-SUPERUSER = "postgres"
 DATA_DIR_ENV = "OCTONAV_PGDATA"
 """Environment variable overriding the data dir (relative paths are relative to the current directory)."""
-BINDIR_ENV = "OCTONAV_PG_BINDIR"
-"""Environment variable naming the directory holding initdb, pg_ctl and postgres."""
-PG_LIB_DIR = Path("/usr/lib/postgresql")
-"""Where Debian installs one ``<major>/bin`` per PostgreSQL version."""
-APT_HINT = f"sudo apt-get install -y postgresql-{PG_MAJOR} postgresql-{PG_MAJOR}-postgis-3"
 START_TIMEOUT_S = 60
 
 # Server settings for a private development cluster. synchronous_commit=off keeps crash safety (only the
@@ -72,35 +65,6 @@ def project_root() -> Path:
     return checkout if (checkout / "pyproject.toml").is_file() else Path.cwd()
 
 
-def _running_as_root() -> bool:
-    return os.geteuid() == 0
-
-
-def _owner_prefix() -> list[str]:
-    """Command prefix that runs a server binary as the cluster owner."""
-    if not _running_as_root():
-        return []
-    try:
-        pwd.getpwnam(SUPERUSER)
-    except KeyError:
-        raise DatabaseUnavailable(
-            f"running as root but there is no '{SUPERUSER}' user to own the embedded cluster; "
-            f"install it with `{APT_HINT}` or set DATABASE_URL"
-        ) from None
-    if shutil.which("runuser"):
-        return ["runuser", "-u", SUPERUSER, "--"]
-    return ["setpriv", f"--reuid={SUPERUSER}", f"--regid={SUPERUSER}", "--init-groups", "--"]
-
-
-def _owner_can_reach(directory: Path) -> bool:
-    """Whether the cluster owner can traverse ``directory`` (or its nearest existing ancestor)."""
-    if not _running_as_root():
-        return True
-    while not directory.exists() and directory != directory.parent:
-        directory = directory.parent
-    return subprocess.run([*_owner_prefix(), "test", "-x", str(directory)], cwd="/").returncode == 0
-
-
 def data_dir(path: str | os.PathLike[str] | None = None) -> Path:
     """Resolve the data dir: ``path`` > ``$OCTONAV_PGDATA`` > ``<project root>/.pgdata`` (real path).
 
@@ -112,71 +76,20 @@ def data_dir(path: str | os.PathLike[str] | None = None) -> Path:
     chosen = path if path is not None else os.environ.get(DATA_DIR_ENV)
     if chosen is not None:
         target = Path(chosen).expanduser().absolute()
-        if not _owner_can_reach(target.parent):
+        if not owner_can_reach(target.parent):
             raise DatabaseUnavailable(
                 f"the '{SUPERUSER}' user cannot reach {target.parent} (a parent lacks o+x); choose a "
                 f"data dir outside it with {DATA_DIR_ENV}=/var/tmp/octonav-pgdata or set DATABASE_URL"
             )
         return target.resolve()
     default = project_root() / ".pgdata"
-    if default.is_symlink() or _owner_can_reach(default.parent):
+    if default.is_symlink() or owner_can_reach(default.parent):
         return default.resolve()
     digest = hashlib.sha1(str(default).encode()).hexdigest()[:12]
     fallback = Path("/var/tmp") / f"octonav-pgdata-{digest}"
     fallback.mkdir(mode=0o700, exist_ok=True)
     default.symlink_to(fallback, target_is_directory=True)
     return fallback
-
-
-def find_bindir() -> Path:
-    """Directory holding ``initdb``, ``pg_ctl`` and ``postgres`` (PostgreSQL 15 preferred).
-
-    Raises
-    ------
-    DatabaseUnavailable
-        If no PostgreSQL server binaries are installed.
-    """
-    candidates = [Path(os.environ[BINDIR_ENV])] if os.environ.get(BINDIR_ENV) else []
-    candidates.append(PG_LIB_DIR / str(PG_MAJOR) / "bin")
-    versions = [path for path in PG_LIB_DIR.glob("*/bin") if path.parent.name.isdigit()]
-    candidates += sorted(versions, key=lambda path: int(path.parent.name), reverse=True)
-    if on_path := shutil.which("initdb"):
-        candidates.append(Path(on_path).resolve().parent)
-    for bindir in candidates:
-        if all((bindir / tool).is_file() for tool in ("initdb", "pg_ctl", "postgres")):
-            return bindir
-    raise DatabaseUnavailable(
-        f"PostgreSQL server binaries (initdb, pg_ctl) not found in /usr/lib/postgresql/*/bin or PATH; "
-        f"install them with `{APT_HINT}` (or point {BINDIR_ENV} at them, or set DATABASE_URL)"
-    )
-
-
-def _check_postgis(bindir: Path) -> None:
-    pg_config = bindir / "pg_config"
-    if not pg_config.is_file():
-        return  # cannot locate the share dir; CREATE EXTENSION will say what is missing
-    sharedir = subprocess.run([str(pg_config), "--sharedir"], capture_output=True, text=True).stdout.strip()
-    if sharedir and not (Path(sharedir) / "extension" / "postgis.control").is_file():
-        raise DatabaseUnavailable(
-            f"PostGIS is not installed for the PostgreSQL in {bindir} (no {sharedir}/extension/"
-            f"postgis.control); install it with `{APT_HINT}` or set DATABASE_URL"
-        )
-
-
-def _run_owner(args: list[str], *, check: bool = True) -> subprocess.CompletedProcess[str]:
-    # cwd=/ because the owner may not be allowed into the caller's working directory
-    done = subprocess.run([*_owner_prefix(), *args], cwd="/", capture_output=True, text=True)
-    if check and done.returncode != 0:
-        raise DatabaseUnavailable(
-            f"{Path(args[0]).name} failed (exit {done.returncode}): {(done.stderr or done.stdout).strip()}"
-        )
-    return done
-
-
-def _give_to_owner(path: Path) -> None:
-    if _running_as_root():
-        entry = pwd.getpwnam(SUPERUSER)
-        os.chown(path, entry.pw_uid, entry.pw_gid)
 
 
 def _free_port() -> int:
@@ -213,14 +126,14 @@ def _write_state(root: Path, state: dict[str, object]) -> None:
     path = root / "octonav.json"
     path.touch(mode=0o600)
     path.write_text(json.dumps(state, indent=2) + "\n")
-    _give_to_owner(path)
+    give_to_owner(path)
 
 
 def _write_server_conf(cluster: Path, port: int) -> None:
     settings = {**_SERVER_SETTINGS, "port": str(port)}
     conf = cluster / "octonav.conf"
     conf.write_text("".join(f"{name} = {value}\n" for name, value in settings.items()))
-    _give_to_owner(conf)
+    give_to_owner(conf)
 
 
 def _initdb(root: Path, bindir: Path) -> None:
@@ -228,9 +141,9 @@ def _initdb(root: Path, bindir: Path) -> None:
     pwfile = root / "initdb.pw"
     pwfile.touch(mode=0o600)
     pwfile.write_text(password + "\n")
-    _give_to_owner(pwfile)
+    give_to_owner(pwfile)
     try:
-        _run_owner(
+        run_as_owner(
             [
                 str(bindir / "initdb"),
                 "-D",
@@ -259,53 +172,6 @@ def _url(state: dict[str, object], database: str) -> str:
     return f"postgresql://{state['user']}:{state['password']}@127.0.0.1:{state['port']}/{database}"
 
 
-def _proc_stat(pid: int) -> tuple[str, str, int] | None:
-    """(command name, state letter, parent pid) of a process, None if there is none."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    name_end = stat.rindex(")")
-    state, parent = stat[name_end + 2 :].split()[:2]
-    return stat[stat.index("(") + 1 : name_end], state, int(parent)
-
-
-def _postmaster_pid(root: Path) -> int | None:
-    try:
-        return int((root / "cluster" / "postmaster.pid").read_text().split()[0])
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def _is_running(root: Path) -> bool:
-    """Whether the postmaster of ``postmaster.pid`` is a live postgres process.
-
-    ``pg_ctl status`` only asks whether the pid exists, which is also true of a zombie (a container whose
-    init does not reap) and of an unrelated process that got the pid after a reboot.
-    """
-    pid = _postmaster_pid(root)
-    stat = None if pid is None else _proc_stat(pid)
-    return stat is not None and stat[1] != "Z" and stat[0].startswith("postgres")
-
-
-def _clear_stale_pid(root: Path) -> None:
-    """Remove a ``postmaster.pid`` whose pid is a zombie or another program (the server refuses to start).
-
-    A vanished pid is left to the server, which then also checks that no orphaned backend still uses the
-    old shared memory. Orphans of a zombie postmaster are still its children: wait for them to exit.
-    """
-    pid = _postmaster_pid(root)
-    if pid is None or _proc_stat(pid) is None:
-        return
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline and any(
-        stat is not None and stat[2] == pid
-        for stat in (_proc_stat(int(entry)) for entry in os.listdir("/proc") if entry.isdigit())
-    ):
-        time.sleep(0.1)
-    (root / "cluster" / "postmaster.pid").unlink(missing_ok=True)
-
-
 def _start(root: Path, bindir: Path) -> None:
     state = _read_state(root)
     if not _port_is_free(int(str(state["port"]))):
@@ -313,7 +179,7 @@ def _start(root: Path, bindir: Path) -> None:
         _write_server_conf(root / "cluster", int(str(state["port"])))
         _write_state(root, state)
     log = root / "cluster" / "server.log"
-    done = _run_owner(
+    done = run_as_owner(
         [
             str(bindir / "pg_ctl"),
             "start",
@@ -359,15 +225,15 @@ def ensure_cluster(path: str | os.PathLike[str] | None = None) -> str:
         If the PostgreSQL or PostGIS packages are missing or the server cannot start.
     """
     bindir = find_bindir()
-    _check_postgis(bindir)
+    check_postgis(bindir)
     root = data_dir(path)
     root.mkdir(mode=0o700, parents=True, exist_ok=True)
-    _give_to_owner(root)
+    give_to_owner(root)
     with _locked(root):
         if not (root / "cluster" / "PG_VERSION").is_file():
             _initdb(root, bindir)
-        if not _is_running(root):
-            _clear_stale_pid(root)
+        if not is_running(root / "cluster"):
+            clear_stale_pid(root / "cluster", START_TIMEOUT_S)
             _start(root, bindir)
         state = _read_state(root)
     _create_database(state)
@@ -377,7 +243,7 @@ def ensure_cluster(path: str | os.PathLike[str] | None = None) -> str:
 def cluster_url(path: str | os.PathLike[str] | None = None) -> str | None:
     """URL of the embedded cluster if it is running, else None (never starts it)."""
     root = data_dir(path)
-    if not (root / "octonav.json").is_file() or not _is_running(root):
+    if not (root / "octonav.json").is_file() or not is_running(root / "cluster"):
         return None
     return _url(_read_state(root), DATABASE_NAME)
 
@@ -389,9 +255,9 @@ def stop_cluster(path: str | os.PathLike[str] | None = None) -> bool:
         return False
     bindir = find_bindir()
     with _locked(root):
-        if not _is_running(root):
+        if not is_running(root / "cluster"):
             return False
-        _run_owner([str(bindir / "pg_ctl"), "stop", "-D", str(root / "cluster"), "-m", "fast", "-w", "-s"])
+        run_as_owner([str(bindir / "pg_ctl"), "stop", "-D", str(root / "cluster"), "-m", "fast", "-w", "-s"])
     return True
 
 

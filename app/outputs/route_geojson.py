@@ -14,7 +14,8 @@ from app.errors import InvalidConfig, NoRoute, NotFound, UnknownProfile
 from app.pipeline import LocalFrame
 from app.profiles import BUILTIN_PROFILES, ActorProfile, load_profile
 from app.routing.closures import Closure, PolygonClosure
-from app.routing.router import Route, Router, load_router
+from app.routing.route_shape import Route
+from app.routing.router import Router, load_router
 
 InputPolygon = Mapping[str, Any] | Sequence[Any]
 """A closed prism in input coordinates: ``{"xy": [[x, y], ...], "z_min": z0, "z_max": z1}`` or the tuple

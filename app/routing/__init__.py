@@ -1,6 +1,7 @@
 """Multi-storey routing for actor profiles on a building's navigation graph.
 
-:mod:`~app.routing.router` answers queries (snapping, search, result); :mod:`~app.routing.profile_graph`
+:mod:`~app.routing.router` answers queries (snapping, search), :mod:`~app.routing.route_shape` shapes
+and measures the result; :mod:`~app.routing.profile_graph`
 filters the graph per profile; :mod:`~app.routing.portals` answers shortest paths from per-profile portal
 tables, :mod:`~app.routing.search` with the exact A* in compiled code (closures);
 :mod:`~app.routing.closures`, :mod:`~app.routing.smoothing` and :mod:`~app.routing.steps` handle closed
@@ -18,7 +19,8 @@ from app.routing.building import (
     router_for_version,
 )
 from app.routing.closures import BoxClosure, Closure, PolygonClosure, closed_mask
-from app.routing.router import Route, Router, load_router
+from app.routing.route_shape import Route
+from app.routing.router import Router, load_router
 from app.routing.steps import turn_by_turn
 
 __all__ = [

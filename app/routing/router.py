@@ -4,15 +4,14 @@ One :class:`NavGraph` serves every profile: :class:`Router` filters it per profi
 stairs, step) into a cached sparse graph, snaps query points to the storey under them, finds the shortest
 path (to the nearest of several targets if asked) from per-profile portal tables (:mod:`app.routing.portals`;
 A* in compiled code, :mod:`app.routing.search`, when closures change the graph),
-removes closed space (boxes or polygons, e.g. a fire zone) and pulls the path taut on the clearance rasters
-so it runs straight where the body fits instead of zig-zagging through node centres. Local frame throughout.
+removes closed space (boxes or polygons, e.g. a fire zone) and hands the path to
+:class:`app.routing.route_shape.RouteShaper`, which pulls it taut on the clearance rasters so it runs straight
+where the body fits instead of zig-zagging through node centres. Local frame throughout.
 """
 
 from __future__ import annotations
 
 import functools
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,14 +19,14 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from app.errors import NoRoute, OutsideBuilding
-from app.graph.types import NODE_FLOOR, NODE_STAIR, NavGraph, load_npz
+from app.graph.types import NavGraph, load_npz
 from app.profiles import ActorProfile
 from app.routing.closures import Closure, closed_mask
 from app.routing.portals import PortalTables, build_portal_tables, table_path
 from app.routing.profile_graph import ProfileGraph, filter_for_profile, symmetric_csr, with_corner_edges
-from app.routing.smoothing import Sight, drop_collinear, pull_string, tighten
+from app.routing.route_shape import Route, RouteShaper
+from app.routing.smoothing import Sight
 from app.routing.snapping import NodeGrid
-from app.routing.steps import turn_by_turn
 
 #: a query point may lie this far above the walking surface it is snapped to (a hand on a rail, an eye)
 SNAP_ABOVE_SURFACE_M = 2.5
@@ -37,32 +36,10 @@ SNAP_BELOW_SURFACE_M = 0.3
 SNAP_HORIZONTAL_TOLERANCE_M = 0.10
 #: how far along the walkable surface a point may be moved to reach space where the actor fits
 SNAP_SEARCH_M = 1.5
-#: cells nearest a point where the body does not fit that are tried as the route's end
-NEAREST_FIT_TRIES = 8
 #: a profile's portal tables are built at its second query without closures (the first one searches)
 TABLES_AFTER_QUERIES = 2
 #: largest portal tables of one profile [bytes]; a graph needing more (a huge uniform grid) is searched
 MAX_TABLES_BYTES = 128e6
-
-
-@dataclass(frozen=True)
-class Route:
-    """A route for one actor; ``xyz`` (k, 3) float64 local vertices on the walking surface."""
-
-    xyz: np.ndarray
-    vertex_kind: np.ndarray
-    """(k,) int8 NODE_FLOOR / NODE_STAIR of the surface under each vertex."""
-    vertex_storey: np.ndarray
-    """(k,) int16 storey of each vertex (stairs: the lower storey of the flight)."""
-    length_m: float
-    storeys: tuple[int, ...]
-    """Storeys whose floors the route walks on, in order."""
-    uses_stairs: bool
-    min_clearance_m: float
-    walking_time_s: float
-    steps: tuple[str, ...]
-    target_index: int
-    """Which of the requested targets the route reaches (0 for a single target)."""
 
 
 class Router:
@@ -80,6 +57,7 @@ class Router:
         self._tables: dict[ActorProfile, PortalTables | None] = {}
         self._queries: dict[ActorProfile, int] = {}
         self._sight = Sight(graph)
+        self._shaper = RouteShaper(graph, self._sight)
         self._edges = with_corner_edges(graph)
         self._nodes = NodeGrid.of(graph.node_xyz, graph.node_size_m)
 
@@ -225,14 +203,14 @@ class Router:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == int(path[-1]))
         end_on = snapped[target_index][1]
-        return self._finish(
+        return self._shaper.shape(
             path,
             profile,
             closures,
             (start_xyz, start_on),
             (targets[target_index], end_on),
             target_index,
-            smooth,
+            smooth=smooth,
         )
 
     def _snap_targets(
@@ -261,94 +239,6 @@ class Router:
         return (
             f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
             f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
-        )
-
-    def _with_query_points(
-        self,
-        nodes: np.ndarray,
-        profile: ActorProfile,
-        closures: tuple[Closure, ...],
-        start: tuple[np.ndarray, bool],
-        end: tuple[np.ndarray, bool],
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Node centres of the path with the query points (or the nearest cells where the body fits to
-        points it does not fit at) added as its ends.
-
-        ``start`` and ``end`` are a query point (3,) and whether the actor stands at it. An end point joins
-        the path when the body fits in a straight line from it to the end node's centre (no wall, step or
-        closure between), so string pulling then starts from the point itself. A point the body does not
-        fit at moves to the nearest such cell no farther than the node centre.
-        Returns the (k,) node of each vertex (an end point takes its end node's) and the (k, 3) vertices.
-        """
-        g, sight = self.graph, self._sight
-        xyz = g.node_xyz[nodes].copy()
-        layers = g.node_layer[nodes[[0, -1]]].astype(np.int64)
-        ends = []
-        for index, (point, stands) in ((0, start), (-1, end)):
-            reach_m = math.dist(np.asarray(point)[:2], xyz[index, :2])
-            candidates = (
-                np.asarray(point, np.float64)[None, :2]
-                if stands
-                else sight.nearest_fits(int(layers[index]), point, profile, reach_m)[:NEAREST_FIT_TRIES]
-            )
-            ends.append(sight.first_in_sight(int(layers[index]), candidates, xyz[index], profile, closures))
-        start_at, end_at = ends
-        head = [] if start_at is None else [start_at]
-        tail = [] if end_at is None else [end_at]
-        if len(head) + len(nodes) + len(tail) == 1:  # both ends on one node centre: still a line
-            head = [xyz[0]]
-        if head or tail:
-            nodes = np.concatenate([nodes[:1]] * len(head) + [nodes] + [nodes[-1:]] * len(tail))
-            xyz = np.vstack([*head, xyz, *tail])
-        return nodes, xyz
-
-    def _finish(
-        self,
-        path: np.ndarray,
-        profile: ActorProfile,
-        closures: tuple[Closure, ...],
-        start: tuple[np.ndarray, bool],
-        end: tuple[np.ndarray, bool],
-        target_index: int,
-        smooth: bool,
-    ) -> Route:
-        g = self.graph
-        nodes, xyz = self._with_query_points(np.asarray(path, np.int64), profile, closures, start, end)
-        layer = g.node_layer[nodes]
-        if smooth:
-            keep = drop_collinear(xyz, layer)
-            # a merged leg runs through the node footprints it replaced: their least clearance bounds it
-            legs = np.minimum.reduceat(g.node_clearance_m[nodes], keep)[:-1]
-            legs = np.minimum(legs, g.node_clearance_m[nodes[keep[1:]]])
-            xyz, nodes, layer = xyz[keep], nodes[keep], layer[keep]
-            keep, segment_clearance = pull_string(self._sight, layer, xyz, legs, profile, closures)
-            xyz, nodes, layer = xyz[keep], nodes[keep], layer[keep]
-            segment_clearance = tighten(self._sight, layer, xyz, segment_clearance, profile, closures)
-        else:
-            clearance = g.node_clearance_m[nodes].astype(float)
-            segment_clearance = list(np.minimum(clearance[:-1], clearance[1:]))
-        kind, storey = g.node_kind[nodes], g.node_storey[nodes]
-        seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
-        on_stairs = (kind[:-1] == NODE_STAIR) | (kind[1:] == NODE_STAIR)
-        time_s = float(
-            np.sum(np.where(on_stairs, seg / profile.stair_speed_mps, seg / profile.walking_speed_mps))
-        )
-        floor_storeys = storey[kind == NODE_FLOOR]
-        visited = tuple(int(s) for i, s in enumerate(floor_storeys) if i == 0 or s != floor_storeys[i - 1])
-        min_clearance = (
-            float(min(segment_clearance)) if segment_clearance else float(g.node_clearance_m[nodes].min())
-        )
-        return Route(
-            xyz=xyz,
-            vertex_kind=kind,
-            vertex_storey=storey,
-            length_m=float(seg.sum()),
-            storeys=visited,
-            uses_stairs=bool(np.any(kind == NODE_STAIR)),
-            min_clearance_m=min_clearance,
-            walking_time_s=time_s,
-            steps=turn_by_turn(xyz, kind, storey),
-            target_index=target_index,
         )
 
 

@@ -19,7 +19,7 @@ from app.api.geojson import leaf_features
 from app.api.georeference import CrsQuery, in_crs
 from app.api.schemas import Building, BuildingPage, GraphCollection, LeafCollection
 from app.constants import CLASS_NAMES
-from app.db import api_repository
+from app.db import api_repository, feature_repository
 from app.errors import InvalidConfig, NotFound
 
 router = APIRouter(prefix="/v1/buildings", tags=["buildings"], responses=error_responses(401, 404, 422))
@@ -172,7 +172,7 @@ def leaves(
         if z is not None:
             z_range = (float(z.min() - frame.origin[2]), float(z.max() - frame.origin[2]))
     after = decode_cursor(cursor, 2) if cursor else None
-    page = api_repository.leaves_page(
+    page = feature_repository.leaves_page(
         url,
         building_id,
         occupied=occupied,
@@ -202,7 +202,7 @@ def graph(
     crs: CrsQuery = None,
 ) -> Response:
     frame = api_repository.building_frame(url, organisation, building_id)
-    document = api_repository.graph_geojson(url, building_id, frame, storey=storey)
+    document = feature_repository.graph_geojson(url, building_id, frame, storey=storey)
     if crs is not None:
         collection = in_crs(json.loads(document), url, organisation, building_id, crs)
         return JSONResponse(collection)
