@@ -8,16 +8,16 @@ import math
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
 import psycopg
 import pytest
 import xmlschema
-from fastapi.testclient import TestClient
+from api_support import running_server
 from lxml import etree
 
 from app import pipeline
 from app.api.georeference import building_exits
-from app.api.main import create_app
 from app.constants import CLASS_NAMES, MAX_RISER_M, MIN_STAIR_WIDTH_M, MIN_TREAD_M
 from app.db import georef_repository, key_repository
 from app.db.graph_repository import load_graph
@@ -232,11 +232,11 @@ def test_georeference_repository_keeps_the_record_per_organisation(building: Bui
 
 
 def test_http_georeference_exits_and_indoorgml(building: Building) -> None:
-    with TestClient(create_app(building.url)) as client:
+    with running_server(building.url) as base_url, httpx.Client(base_url=base_url, timeout=60) as client:
         _http_checks(client, building)
 
 
-def _http_checks(client: TestClient, building: Building) -> None:
+def _http_checks(client: httpx.Client, building: Building) -> None:
     key = {"X-API-Key": key_repository.create_api_key(building.url, ORG)}
     other = {"X-API-Key": key_repository.create_api_key(building.url, "other-org")}
     base = f"/v1/buildings/{building.id}"

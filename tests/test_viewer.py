@@ -9,8 +9,10 @@ import shutil
 from collections import Counter
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
+from api_support import running_server
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -107,10 +109,7 @@ def test_a_title_with_markup_is_escaped(building: Path, tmp_path: Path) -> None:
 def test_served_page_is_per_organisation_and_routes_through_the_api(
     database_url: str, tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from fastapi.testclient import TestClient
-
     from app import pipeline, storage
-    from app.api.main import create_app
     from app.db.key_repository import create_api_key
 
     data_dir = tmp_path_factory.mktemp("viewer-data")
@@ -122,7 +121,7 @@ def test_served_page_is_per_organisation_and_routes_through_the_api(
     key = create_api_key(database_url, "viewer-org")
     other = create_api_key(database_url, "viewer-other")
     view = f"/v1/buildings/{result.building_id}/view"
-    with TestClient(create_app(database_url)) as http:
+    with running_server(database_url) as base_url, httpx.Client(base_url=base_url, timeout=60) as http:
         assert http.get(view).status_code == 401
         assert http.get(view, params={"api_key": other}).status_code == 404
         page = http.get(view, params={"api_key": key})
