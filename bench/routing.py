@@ -191,7 +191,7 @@ def summary(values: list[float]) -> dict[str, float]:
     }
 
 
-#: targets of the routing issue
+#: routing targets: query p95 [ms], floor-node reduction against a uniform grid, length ratio to the reference
 TARGET_P95_MS = 20.0
 TARGET_NODE_REDUCTION = 5.0
 TARGET_LENGTH_RATIO = 1.05
