@@ -73,12 +73,8 @@ def get_building(url: str, organisation: str, building_id: int) -> dict[str, Any
     """
     b = tables.buildings
     counts = {
-        "graph_node_count": select(func.count())
-        .select_from(graph_nodes)
-        .where(graph_nodes.c.building_id == b.c.id),
-        "graph_edge_count": select(func.count())
-        .select_from(graph_edges)
-        .where(graph_edges.c.building_id == b.c.id),
+        f"graph_{name}_count": select(func.count()).select_from(rows).where(rows.c.building_id == b.c.id)
+        for name, rows in (("node", graph_nodes), ("edge", graph_edges))
     }
     query = select(
         b,

@@ -1,5 +1,5 @@
-"""Repository functions of the navigation graph: the only place with SQL for graph_nodes, graph_edges and
-graph_layers.
+"""Repository functions of the navigation graph: writing and loading graph_nodes, graph_edges and
+graph_layers (the API's GeoJSON of the graph and its counts are read in :mod:`app.db.feature_repository`).
 
 Nodes and edges are bulk-written with binary COPY (:mod:`app.db.copy`); the per-layer clearance rasters the
 router smooths paths on are stored as raw little-endian float32 arrays in ``graph_layers``. All coordinates
