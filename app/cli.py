@@ -75,6 +75,8 @@ def process(
                 database_url=resolve_db(db) if db else None,
                 ctx=ctx,
             )
+    for warning in result.summary["warnings"]:
+        err.print(f"warning: {warning}", highlight=False, soft_wrap=True)
     print_summary(result.summary)
     out.print(f"outputs: {out_dir / 'labelled.laz'}  {out_dir / 'summary.json'}")
 

@@ -55,6 +55,21 @@ def stair_records(enrichment: Enrichment, frame: LocalFrame) -> list[dict[str, A
     return records
 
 
+#: the warning a scan without any walkable level gets (summary.json ``warnings``, one stderr line)
+NO_FLOOR_WARNING = (
+    "no walkable floor was found: no horizontal surface in the scan holds a storey floor (a capture aimed "
+    "at the ceiling, or a scan of walls only), so there is no walkable space and no route can be computed"
+)
+
+
+def scan_warnings(enrichment: Enrichment) -> list[str]:
+    """Plain statements about what the scan does not contain, for the user to act on."""
+    warnings = []
+    if not any(not s.landing for s in enrichment.storeys.storeys):
+        warnings.append(NO_FLOOR_WARNING)
+    return warnings
+
+
 def build_summary(
     *,
     input_path: Path,
@@ -100,6 +115,7 @@ def build_summary(
             for s in enrichment.storeys.storeys
         ],
         "stairs": stair_records(enrichment, frame),
+        "warnings": scan_warnings(enrichment),
         "class_point_counts": {name: int(leaf_counts[code]) for code, name in CLASS_NAMES.items()},
         "timings_s": dict(timings_s),
         "config": config.to_dict(),

@@ -122,6 +122,11 @@ class Router:
         """
         g = self.graph
         point = np.asarray(xyz, np.float64)
+        if len(g.node_xyz) == 0:
+            raise NoRoute(
+                "the building has no walkable surface: no walkable floor was found in the scan "
+                "(see the warnings in summary.json)"
+            )
         node = self._nodes.node_under(
             point, SNAP_HORIZONTAL_TOLERANCE_M, SNAP_BELOW_SURFACE_M, SNAP_ABOVE_SURFACE_M
         )
