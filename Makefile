@@ -52,7 +52,7 @@ demo: db
 # Every benchmark runs; the target fails at the end when any of them missed one of its targets.
 bench: db
 	@$(MAKE) --no-print-directory system-packages EXTRA_APT_PACKAGES="$(BENCH_APT_PACKAGES)"
-	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/api.py bench/suite.py; do \
+	@missed=""; for script in bench/octree.py bench/pipeline.py bench/graph.py bench/routing.py bench/api.py bench/suite.py bench/generalization.py; do \
 	  echo "== $$script"; $(PY) "$$script" || missed="$$missed $$script"; \
 	done; \
 	if [ -n "$$missed" ]; then echo "targets missed in:$$missed" >&2; exit 1; fi
