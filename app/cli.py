@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -178,12 +179,34 @@ def synth(
     ] = None,
     trajectory: Annotated[bool | None, typer.Option("--trajectory/--no-trajectory")] = None,
     seed: Annotated[int | None, typer.Option(help="random seed")] = None,
+    random_plan: Annotated[
+        int | None,
+        typer.Option("--random", help="scan random building plan SEED with the walking scanner instead"),
+    ] = None,
+    family: Annotated[
+        str | None, typer.Option(help="building family of --random (default: drawn from the seed)")
+    ] = None,
 ) -> None:
     """Generate a synthetic multi-storey building with ground truth (OUT.laz, OUT.truth.npz, OUT.traj.las)."""
     from app import synth as synthetic
     from app.errors import InvalidConfig
 
+    if random_plan is not None:
+        given = {"--suite": suite, "--storeys": storeys, "--directions": directions, "--landing": landing,
+                 "--open-risers": open_risers, "--dropped-ceiling": dropped_ceiling, "--furniture": furniture,
+                 "--entrance": entrance, "--rotation": rotation, "--offset": offset, "--noise": noise,
+                 "--trajectory": trajectory, "--seed": seed}
+        with user_errors():
+            clash = [name for name, value in given.items() if value is not None]
+            if clash:
+                raise InvalidConfig(
+                    f"--random takes only --family, --points, --density; not {', '.join(clash)}"
+                )
+        _synth_random(out_path, random_plan, family, points, density)
+        return
     with user_errors():
+        if family is not None:
+            raise InvalidConfig("--family needs --random SEED")
         if suite is not None and suite not in synthetic.SUITE:
             raise InvalidConfig(f"unknown suite building {suite!r}; choose from {', '.join(synthetic.SUITE)}")
         spec = synthetic.SUITE[suite] if suite else synthetic.BuildingSpec()
@@ -216,6 +239,81 @@ def synth(
                 paths = synthetic.write_scan(scan, out_path)
     for path in paths:
         out.print(str(path))
+
+
+SIM_SCAN_MODULES = ("trimesh", "embreex", "shapely", "mapbox_earcut")
+
+
+def _simulate_and_print(build_scene: Callable[[], Any], out_path: Path, points: int | None,
+                        density: float | None, seed: int, modules: tuple[str, ...]) -> None:
+    """Check the request, build the scene, walk and scan it, write the files and print their paths.
+
+    A missing package of the ``[sim]`` extra is one line and exit 2, like any bad input.
+    """
+    import importlib.util
+
+    from app.errors import InvalidConfig
+
+    with user_errors():
+        from app.sim.simulate import check_request
+
+        check_request(out_path, points, density, seed)
+        missing = [m for m in modules if importlib.util.find_spec(m) is None]
+        if missing:
+            raise InvalidConfig(f"simulated scans need the [sim] extra (missing {', '.join(missing)}): "
+                                "pip install 'octonav[sim]'")
+    from app.sim.simulate import simulate_scene
+
+    with user_errors(), stage_progress(("build", "simulate"), err) as ctx:
+        with ctx.stage("build"):
+            scene = build_scene()
+        with ctx.stage("simulate"):
+            result = simulate_scene(scene, out_path, points=points, density_per_m2=density, seed=seed)
+    for path in result.paths:
+        out.print(str(path))
+
+
+def _synth_random(out_path: Path, seed: int, family: str | None, points: int | None,
+                  density: float | None) -> None:
+    """``octonav synth OUT --random SEED``: a random building plan scanned by the walking scanner."""
+    from app.errors import InvalidConfig
+    from app.sim.scene import FAMILIES
+
+    with user_errors():
+        if family is not None and family not in FAMILIES:
+            raise InvalidConfig(f"unknown building family {family!r}; choose from {', '.join(FAMILIES)}")
+
+    def build() -> Any:
+        from app.sim.plans import random_scene
+
+        return random_scene(seed, family=family)
+
+    _simulate_and_print(build, out_path, points, density, seed, SIM_SCAN_MODULES)
+
+
+@app.command()
+def simulate(
+    model_path: Annotated[Path, typer.Argument(help="IFC building model (.ifc)")],
+    out_path: Annotated[Path, typer.Argument(help="OUT.laz (also writes OUT.truth.npz, OUT.traj.las)")],
+    points: Annotated[int | None, typer.Option(help="exact number of points")] = None,
+    density: Annotated[
+        float | None, typer.Option(help="mean points per m^2 of the surfaces seen (default 500)")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="random seed of the walk and the scanner")] = 0,
+) -> None:
+    """Scan an IFC model with a simulated walking scanner (OUT.laz, OUT.traj.las, OUT.truth.npz)."""
+    from app.errors import NotFound
+
+    with user_errors():
+        if not model_path.is_file():
+            raise NotFound(f"{model_path} does not exist")
+
+    def build() -> Any:
+        from app.sim.ifc import scene_from_ifc
+
+        return scene_from_ifc(model_path)
+
+    _simulate_and_print(build, out_path, points, density, seed, ("ifcopenshell", *SIM_SCAN_MODULES))
 
 
 @app.command()

@@ -64,10 +64,17 @@ SCORED = ("floor", "ceiling", "wall", "stair", "obstacle")
 
 #: targets of the navigation model on this bench (reported as met / missed)
 TARGETS = {
-    "macro_f1_median": 0.95, "macro_f1_p5": 0.90, "family_macro_f1_median": 0.93,
-    "obstacle_precision_median": 0.85, "storeys_found": 0.99, "storeys_false": 0.01,
-    "flights_detected": 0.98, "flights_detected_per_type": 0.95, "reachability_right": 0.98,
-    "reachability_right_through_doors": 0.99, "length_ratio_p95": 1.05,
+    "macro_f1_median": 0.95,
+    "macro_f1_p5": 0.90,
+    "family_macro_f1_median": 0.93,
+    "obstacle_precision_median": 0.85,
+    "storeys_found": 0.99,
+    "storeys_false": 0.01,
+    "flights_detected": 0.98,
+    "flights_detected_per_type": 0.95,
+    "reachability_right": 0.98,
+    "reachability_right_through_doors": 0.99,
+    "length_ratio_p95": 1.05,
 }
 
 
@@ -93,10 +100,15 @@ def density_for(seed: int) -> float:
 def all_cases(smoke: bool) -> list[Case]:
     if smoke:
         cap = SMOKE_MAX_POINTS
-        randoms = [Case("random", f"random-{s}", s, d, max_points=cap) for s, d in ((0, 200.0), (1, 600.0),
-                                                                                   (2, 120.0), (3, 400.0))]
-        return [*randoms, Case("ifc", "IfcOpenHouse_IFC4@300", 0, 300.0, str(IFC_DIR / "IfcOpenHouse_IFC4.ifc"),
-                               cap), Case("real", "laser_room_pcl1", path=str(REAL_DIR / "laser_room_pcl1.laz"))]
+        randoms = [
+            Case("random", f"random-{s}", s, d, max_points=cap)
+            for s, d in ((0, 200.0), (1, 600.0), (2, 120.0), (3, 400.0))
+        ]
+        return [
+            *randoms,
+            Case("ifc", "IfcOpenHouse_IFC4@300", 0, 300.0, str(IFC_DIR / "IfcOpenHouse_IFC4.ifc"), cap),
+            Case("real", "laser_room_pcl1", path=str(REAL_DIR / "laser_room_pcl1.laz")),
+        ]
     cases = [Case("random", f"random-{s}", s, density_for(s)) for s in SEEDS]
     for model in sorted(IFC_DIR.glob("*.ifc")):
         cases += [Case("ifc", f"{model.stem}@{d:.0f}", i, d, str(model)) for i, d in enumerate(IFC_DENSITIES)]
@@ -113,10 +125,6 @@ def density_band(density: float) -> str:
 
 # -- one case (runs in a worker process) -----------------------------------------------------------------
 
-def _budget(scene: Any, density: float, max_points: int) -> int:
-    """Points for a scan at ``density``: about half of the mesh area faces the inside and is seen."""
-    return int(min(max_points, max(20_000, density * 0.5 * float(scene.face_areas().sum()))))
-
 
 def _score_labels(out_dir: Path, truth: dict[str, np.ndarray], summary: dict[str, Any]) -> dict[str, Any]:
     import laspy
@@ -126,38 +134,48 @@ def _score_labels(out_dir: Path, truth: dict[str, np.ndarray], summary: dict[str
 
     labelled = laspy.read(out_dir / "labelled.laz")
     found = np.array([s["floor_z"] for s in summary["storeys"] if not s["landing"]], np.float64)
-    report = evaluate_arrays(np.asarray(labelled.classification), np.asarray(labelled[STOREY_DIMENSION]),
-                             found, truth).to_dict()
+    report = evaluate_arrays(
+        np.asarray(labelled.classification), np.asarray(labelled[STOREY_DIMENSION]), found, truth
+    ).to_dict()
     classes = report["classes"]
     with_support = [classes[c]["f1"] for c in SCORED if classes[c]["support"]]
     partial = np.asarray(truth.get("storey_partial", np.zeros(len(truth["storey_floor_z"]), bool)), bool)
     true_z = np.asarray(truth["storey_floor_z"], np.float64)
-    matched = (np.abs(true_z[:, None] - found[None, :]) <= 0.25).any(axis=1) if found.size else \
-        np.zeros(len(true_z), bool)
+    matched = (
+        (np.abs(true_z[:, None] - found[None, :]) <= 0.25).any(axis=1)
+        if found.size
+        else np.zeros(len(true_z), bool)
+    )
     fractions = report["flights"]["stair_fraction"]
     flight_ids = np.unique(truth["flight"][truth["flight"] >= 0])
     types = [str(truth["flight_type"][f]) for f in flight_ids] if "flight_type" in truth else []
     return {
         "macro_f1": float(np.mean(with_support)) if with_support else 0.0,
         "classes": classes,
-        "storeys": {"true": int(len(true_z)), "found": int(matched.sum()), "false": report["storeys"]["false"],
-                    "partial_true": int(partial.sum()), "partial_found": int((matched & partial).sum()),
-                    "found_total": int(len(found))},
-        "flights": [{"type": t, "stair_fraction": float(f), "detected": bool(f >= 0.5)}
-                    for t, f in zip(types, fractions, strict=False)],
+        "storeys": {
+            "true": int(len(true_z)),
+            "found": int(matched.sum()),
+            "false": report["storeys"]["false"],
+            "partial_true": int(partial.sum()),
+            "partial_found": int((matched & partial).sum()),
+            "found_total": int(len(found)),
+        },
+        "flights": [
+            {"type": t, "stair_fraction": float(f), "detected": bool(f >= 0.5)}
+            for t, f in zip(types, fractions, strict=False)
+        ],
     }
 
 
-def _score_routes(scene: Any, out_dir: Path, seed: int) -> list[dict[str, Any]]:
+def _score_routes(scene: Any, grid: Any, out_dir: Path, seed: int) -> list[dict[str, Any]]:
     from app.errors import OctonavError
     from app.outputs.route_geojson import route_from_dir
     from app.profiles import BUILTIN_PROFILES
     from app.sim.reference import reference_pairs
-    from app.sim.walkgrid import WalkGrid
 
-    grid = WalkGrid.build(scene)
-    pairs = reference_pairs(scene, grid, n_pairs=PAIRS_PER_BUILDING, rng=np.random.default_rng([seed, 7]),
-                            profiles=PROFILES)
+    pairs = reference_pairs(
+        scene, grid, n_pairs=PAIRS_PER_BUILDING, rng=np.random.default_rng([seed, 7]), profiles=PROFILES
+    )
     rows = []
     for pair in pairs:
         profile = BUILTIN_PROFILES[pair.profile]
@@ -167,10 +185,17 @@ def _score_routes(scene: Any, out_dir: Path, seed: int) -> list[dict[str, Any]]:
             reason = feature["properties"].get("reason", "")
         except OctonavError as exc:
             feature, reachable, reason = None, False, str(exc)
-        row = {"profile": pair.profile, "same_storey": bool(pair.same_storey),
-               "through_door": bool(pair.through_door), "reference_reachable": bool(pair.reachable),
-               "reference_length_m": float(pair.length_m), "reachable": reachable, "reason": reason[:160],
-               "length_ratio": None, "collision": None}
+        row = {
+            "profile": pair.profile,
+            "same_storey": bool(pair.same_storey),
+            "through_door": bool(pair.through_door),
+            "reference_reachable": bool(pair.reachable),
+            "reference_length_m": float(pair.length_m),
+            "reachable": reachable,
+            "reason": reason[:160],
+            "length_ratio": None,
+            "collision": None,
+        }
         if reachable and feature is not None and feature["geometry"] is not None:
             line = np.asarray(feature["geometry"]["coordinates"], np.float64)
             row["collision"] = bool(grid.collision_fraction(line, profile) > COLLISION_SHARE)
@@ -189,20 +214,22 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
     try:
         out_dir = work / case.name
         if case.kind == "real":
-            from app.sim.annotations import score_capture
-
             import laspy
+
+            from app.sim.annotations import score_capture
 
             result = pipeline.process(Path(case.path), out_dir)
             labelled = laspy.read(out_dir / "labelled.laz")
             annotations = json.loads((REAL_DIR / "annotations.json").read_text())
             xyz = np.c_[labelled.x, labelled.y, labelled.z]
-            row["capture"] = score_capture(xyz, np.asarray(labelled.classification), result.summary,
-                                           annotations[case.name]).to_dict()
+            row["capture"] = score_capture(
+                xyz, np.asarray(labelled.classification), result.summary, annotations[case.name]
+            ).to_dict()
             row["points"] = int(len(xyz))
             row["process_s"] = round(float(sum(result.summary["timings_s"].values())), 2)
             return row
         from app.sim.simulate import simulate_scene
+        from app.sim.walkgrid import WalkGrid
 
         if case.kind == "random":
             from app.sim.plans import random_scene
@@ -215,8 +242,18 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
         row["family"] = scene.family or case.kind
         row["stair_types"] = sorted({f.stair_type for f in scene.flights})
         laz = work / f"{case.name}.laz"
-        sim = simulate_scene(scene, laz, points=_budget(scene, case.density_per_m2, case.max_points),
-                             seed=case.seed)
+        t0 = time.perf_counter()
+        grid = WalkGrid.build(scene)  # one grid for the scanner's walk and the reference routes
+        row["walk_grid_s"] = round(time.perf_counter() - t0, 2)
+        sim = simulate_scene(
+            scene,
+            laz,
+            density_per_m2=case.density_per_m2,
+            max_points=case.max_points,
+            seed=case.seed,
+            grid=grid,
+        )
+        row["simulate_s"] = round(sim.seconds, 2)
         row["points"], row["density_per_m2"] = int(sim.n_points), float(sim.density_per_m2)
         row["density_band"] = density_band(float(sim.density_per_m2))
         t0 = time.perf_counter()
@@ -226,7 +263,9 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
         with np.load(laz.with_suffix(".truth.npz")) as npz:
             truth = {k: npz[k] for k in npz.files}
         row.update(_score_labels(out_dir, truth, result.summary))
-        row["routes"] = _score_routes(scene, out_dir, case.seed)
+        t0 = time.perf_counter()
+        row["routes"] = _score_routes(scene, grid, out_dir, case.seed)
+        row["routes_s"] = round(time.perf_counter() - t0, 2)
     except Exception as exc:  # a crash is a result of the bench, reported, never hidden
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["traceback"] = traceback.format_exc(limit=6)
@@ -242,12 +281,17 @@ def _run_in_worker(case: Case) -> dict[str, Any]:
 
 # -- aggregation -----------------------------------------------------------------------------------------
 
+
 def _stats(values: list[float]) -> dict[str, float | int | None]:
     if not values:
         return {"n": 0, "min": None, "p5": None, "median": None}
     a = np.asarray(values, np.float64)
-    return {"n": int(len(a)), "min": float(a.min()), "p5": float(np.percentile(a, 5)),
-            "median": float(np.median(a))}
+    return {
+        "n": int(len(a)),
+        "min": float(a.min()),
+        "p5": float(np.percentile(a, 5)),
+        "median": float(np.median(a)),
+    }
 
 
 def _share(numerator: int, denominator: int) -> float | None:
@@ -260,10 +304,13 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
     def group(members: list[dict[str, Any]]) -> dict[str, Any]:
         f1 = _stats([r["macro_f1"] for r in members])
-        per_class = {c: _stats([r["classes"][c]["f1"] for r in members if r["classes"][c]["support"]])["median"]
-                     for c in SCORED}
-        obstacle_precision = _stats([r["classes"]["obstacle"]["precision"] for r in members
-                                     if r["classes"]["obstacle"]["support"]])["median"]
+        per_class = {
+            c: _stats([r["classes"][c]["f1"] for r in members if r["classes"][c]["support"]])["median"]
+            for c in SCORED
+        }
+        obstacle_precision = _stats(
+            [r["classes"]["obstacle"]["precision"] for r in members if r["classes"]["obstacle"]["support"]]
+        )["median"]
         st = [r["storeys"] for r in members]
         flights = [f for r in members for f in r["flights"]]
         routes = [x for r in members for x in r.get("routes", [])]
@@ -274,22 +321,29 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             ratios = [x["length_ratio"] for x in mine if x["length_ratio"] is not None]
             per_profile[profile] = {
                 "pairs": len(mine),
-                "reachability_right": _share(sum(x["reachable"] == x["reference_reachable"] for x in mine),
-                                             len(mine)),
+                "reachability_right": _share(
+                    sum(x["reachable"] == x["reference_reachable"] for x in mine), len(mine)
+                ),
                 "reachability_right_through_doors": _share(
-                    sum(x["reachable"] == x["reference_reachable"] for x in doors), len(doors)),
+                    sum(x["reachable"] == x["reference_reachable"] for x in doors), len(doors)
+                ),
                 "reference_reachable": sum(x["reference_reachable"] for x in mine),
                 "length_ratio_median": float(np.median(ratios)) if ratios else None,
                 "length_ratio_p95": float(np.percentile(ratios, 95)) if ratios else None,
                 "collisions": sum(bool(x["collision"]) for x in mine),
             }
         return {
-            "buildings": len(members), "macro_f1": f1, "class_f1_median": per_class,
+            "buildings": len(members),
+            "macro_f1": f1,
+            "class_f1_median": per_class,
             "obstacle_precision_median": obstacle_precision,
             "storeys_found": _share(sum(s["found"] for s in st), sum(s["true"] for s in st)),
             "storeys_false": _share(sum(s["false"] for s in st), sum(s["found_total"] for s in st)),
-            "partial_storeys_found": _share(sum(s["partial_found"] for s in st), sum(s["partial_true"] for s in st)),
-            "flights": len(flights), "flights_detected": _share(sum(f["detected"] for f in flights), len(flights)),
+            "partial_storeys_found": _share(
+                sum(s["partial_found"] for s in st), sum(s["partial_true"] for s in st)
+            ),
+            "flights": len(flights),
+            "flights_detected": _share(sum(f["detected"] for f in flights), len(flights)),
             "routes": per_profile,
         }
 
@@ -302,10 +356,11 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     by_type: dict[str, dict[str, Any]] = {}
     for stair_type in sorted({f["type"] for r in scored for f in r["flights"]}):
         flights = [f for r in scored for f in r["flights"] if f["type"] == stair_type]
-        by_type[stair_type] = {"flights": len(flights),
-                               "detected": _share(sum(f["detected"] for f in flights), len(flights)),
-                               "buildings": sum(any(f["type"] == stair_type for f in r["flights"])
-                                                for r in scored)}
+        by_type[stair_type] = {
+            "flights": len(flights),
+            "detected": _share(sum(f["detected"] for f in flights), len(flights)),
+            "buildings": sum(any(f["type"] == stair_type for f in r["flights"]) for r in scored),
+        }
     return {
         "random": group(random_rows) if random_rows else None,
         "ifc": {r["name"]: group([r]) for r in scored if r["kind"] == "ifc"},
@@ -334,28 +389,40 @@ def check_targets(summary: dict[str, Any]) -> dict[str, bool | None]:
     routes = g["routes"].values()
     ratios = [r["length_ratio_p95"] for r in routes if r["length_ratio_p95"] is not None]
     reach = [r["reachability_right"] for r in routes if r["reachability_right"] is not None]
-    doors = [r["reachability_right_through_doors"] for r in routes
-             if r["reachability_right_through_doors"] is not None]
+    doors = [
+        r["reachability_right_through_doors"]
+        for r in routes
+        if r["reachability_right_through_doors"] is not None
+    ]
     types = [t["detected"] for t in summary["by_stair_type"].values() if t["detected"] is not None]
     families = [f["macro_f1"]["median"] for f in summary["by_family"].values() if f["macro_f1"]["n"]]
     return {
         "macro_f1_median": at_least(g["macro_f1"]["median"], TARGETS["macro_f1_median"]),
         "macro_f1_p5": at_least(g["macro_f1"]["p5"], TARGETS["macro_f1_p5"]),
         "family_macro_f1_median": at_least(min(families, default=None), TARGETS["family_macro_f1_median"])
-        if families else None,
-        "obstacle_precision_median": at_least(g["obstacle_precision_median"], TARGETS["obstacle_precision_median"]),
+        if families
+        else None,
+        "obstacle_precision_median": at_least(
+            g["obstacle_precision_median"], TARGETS["obstacle_precision_median"]
+        ),
         "storeys_found": at_least(g["storeys_found"], TARGETS["storeys_found"]),
-        "storeys_false": None if g["storeys_false"] is None else g["storeys_false"] <= TARGETS["storeys_false"],
+        "storeys_false": None
+        if g["storeys_false"] is None
+        else g["storeys_false"] <= TARGETS["storeys_false"],
         "flights_detected": at_least(g["flights_detected"], TARGETS["flights_detected"]),
-        "flights_detected_per_type": at_least(min(types), TARGETS["flights_detected_per_type"]) if types else None,
+        "flights_detected_per_type": at_least(min(types), TARGETS["flights_detected_per_type"])
+        if types
+        else None,
         "reachability_right": at_least(min(reach), TARGETS["reachability_right"]) if reach else None,
         "reachability_right_through_doors": at_least(min(doors), TARGETS["reachability_right_through_doors"])
-        if doors else None,
+        if doors
+        else None,
         "length_ratio_p95": (max(ratios) <= TARGETS["length_ratio_p95"]) if ratios else None,
     }
 
 
 # -- tables ----------------------------------------------------------------------------------------------
+
 
 def _f(value: float | None, digits: int = 2) -> str:
     return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
@@ -367,12 +434,17 @@ def _pct(value: float | None) -> str:
 
 def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     """The bench's tables as Markdown (for the README)."""
-    lines = [f"{meta['buildings']} buildings ({meta['random']} random plans, {meta['ifc']} IFC scans, "
-             f"{meta['real']} real captures), {meta['seconds'] / 60:.1f} min on {meta['jobs']} processes; "
-             f"{len(summary['errors'])} cases failed to run.", ""]
-    head = ("| group | n | macro-F1 min / p5 / median | floor | ceiling | wall | stair | obstacle (prec.) | "
-            "storeys found / false (partial found) | flights | person reach / ratio p95 | firefighter | "
-            "wheelchair | collisions |")
+    lines = [
+        f"{meta['buildings']} buildings ({meta['random']} random plans, {meta['ifc']} IFC scans, "
+        f"{meta['real']} real captures), {meta['seconds'] / 60:.1f} min on {meta['jobs']} processes; "
+        f"{len(summary['errors'])} cases failed to run.",
+        "",
+    ]
+    head = (
+        "| group | n | macro-F1 min / p5 / median | floor | ceiling | wall | stair | obstacle (prec.) | "
+        "storeys found / false (partial found) | flights | person reach / ratio p95 | firefighter | "
+        "wheelchair | collisions |"
+    )
     lines += [head, "|" + "---|" * 14]
 
     def row(name: str, g: dict[str, Any]) -> str:
@@ -381,32 +453,48 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         def reach(p: str) -> str:
             return f"{_pct(r[p]['reachability_right'])} / {_f(r[p]['length_ratio_p95'], 3)}"
 
-        return (f"| {name} | {g['buildings']} | {_f(f1['min'])} / {_f(f1['p5'])} / {_f(f1['median'])} | "
-                f"{_f(c['floor'])} | {_f(c['ceiling'])} | {_f(c['wall'])} | {_f(c['stair'])} | "
-                f"{_f(c['obstacle'])} ({_f(g['obstacle_precision_median'])}) | "
-                f"{_pct(g['storeys_found'])} / {_pct(g['storeys_false'])} ({_pct(g['partial_storeys_found'])}) | "
-                f"{_pct(g['flights_detected'])} of {g['flights']} | {reach('person')} | {reach('firefighter')} | "
-                f"{reach('wheelchair')} | {sum(x['collisions'] for x in r.values())} |")
+        return (
+            f"| {name} | {g['buildings']} | {_f(f1['min'])} / {_f(f1['p5'])} / {_f(f1['median'])} | "
+            f"{_f(c['floor'])} | {_f(c['ceiling'])} | {_f(c['wall'])} | {_f(c['stair'])} | "
+            f"{_f(c['obstacle'])} ({_f(g['obstacle_precision_median'])}) | "
+            f"{_pct(g['storeys_found'])} / {_pct(g['storeys_false'])} ({_pct(g['partial_storeys_found'])}) | "
+            f"{_pct(g['flights_detected'])} of {g['flights']} | {reach('person')} | {reach('firefighter')} | "
+            f"{reach('wheelchair')} | {sum(x['collisions'] for x in r.values())} |"
+        )
 
     if summary["random"]:
         lines.append(row("**all random plans**", summary["random"]))
     lines += [row(f"family {k}", v) for k, v in summary["by_family"].items()]
     lines += [row(f"density {k} pts/m²", v) for k, v in summary["by_density_band"].items()]
     lines += [row(f"IFC {k}", v) for k, v in summary["ifc"].items()]
-    lines += ["", "| stair type | flights | buildings | detected (≥ 50 % of points stair) |", "|---|---|---|---|"]
-    lines += [f"| {k} | {v['flights']} | {v['buildings']} | {_pct(v['detected'])} |"
-              for k, v in summary["by_stair_type"].items()]
-    lines += ["", "| real capture | storeys found / expected | heights right | walls labelled wall | "
-              "ceiling labelled ceiling | warnings |", "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| stair type | flights | buildings | detected (≥ 50 % of points stair) |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {k} | {v['flights']} | {v['buildings']} | {_pct(v['detected'])} |"
+        for k, v in summary["by_stair_type"].items()
+    ]
+    lines += [
+        "",
+        "| real capture | storeys found / expected | heights right | walls labelled wall | "
+        "ceiling labelled ceiling | warnings |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, s in summary["real"].items():
         walls = ", ".join(f"{k} {_pct(v)}" for k, v in s["wall_fraction"].items()) or "–"
-        lines.append(f"| {name} | {s['storeys_found']} / {s['storeys_expected']} | {s['heights_right']} | "
-                     f"{walls} | {_pct(s['ceiling_fraction'])} | {len(s['warnings'])} |")
+        lines.append(
+            f"| {name} | {s['storeys_found']} / {s['storeys_expected']} | {s['heights_right']} | "
+            f"{walls} | {_pct(s['ceiling_fraction'])} | {len(s['warnings'])} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--smoke", action="store_true", help="six small cases (what the test suite runs)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     parser.add_argument("--limit", type=int, help="run only the first N cases (development)")
@@ -421,8 +509,10 @@ def main() -> int:
     console = Console(width=220, stderr=True)
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    with step_progress("buildings", len(cases)) as advance, \
-            ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    with (
+        step_progress("buildings", len(cases)) as advance,
+        ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool,
+    ):
         futures = {pool.submit(_run_in_worker, case): case for case in cases}
         for future in as_completed(futures):
             row = future.result()
@@ -436,21 +526,33 @@ def main() -> int:
     rows.sort(key=lambda r: (r["kind"], r["seed"], r["name"]))
     summary = summarise(rows)
     targets = check_targets(summary)
-    meta = {"buildings": len(rows), "random": sum(r["kind"] == "random" for r in rows),
-            "ifc": sum(r["kind"] == "ifc" for r in rows), "real": sum(r["kind"] == "real" for r in rows),
-            "seconds": time.perf_counter() - started, "jobs": args.jobs, "smoke": args.smoke}
+    meta = {
+        "buildings": len(rows),
+        "random": sum(r["kind"] == "random" for r in rows),
+        "ifc": sum(r["kind"] == "ifc" for r in rows),
+        "real": sum(r["kind"] == "real" for r in rows),
+        "seconds": time.perf_counter() - started,
+        "jobs": args.jobs,
+        "smoke": args.smoke,
+    }
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "generalization-smoke" if args.smoke else "generalization"
-    (args.out / f"{stem}.json").write_text(json.dumps({"meta": meta, "summary": summary, "targets": targets,
-                                                       "cases": rows}, indent=1, default=float))
+    (args.out / f"{stem}.json").write_text(
+        json.dumps(
+            {"meta": meta, "summary": summary, "targets": targets, "cases": rows}, indent=1, default=float
+        )
+    )
     table = markdown(summary, meta)
     (args.out / f"{stem}.md").write_text(table)
     print(table)
     for name, met in targets.items():
         print(f"target {name} {TARGETS[name]}: {'-' if met is None else ('met' if met else 'MISSED')}")
     if summary["errors"]:
-        print(f"{len(summary['errors'])} cases failed to run: " +
-              "; ".join(f"{e['name']}: {e['error']}" for e in summary["errors"][:5]), file=sys.stderr)
+        print(
+            f"{len(summary['errors'])} cases failed to run: "
+            + "; ".join(f"{e['name']}: {e['error']}" for e in summary["errors"][:5]),
+            file=sys.stderr,
+        )
         return 2
     return 0 if all(v is not False for v in targets.values()) or args.smoke else 1
 

@@ -76,11 +76,12 @@ def score_capture(xyz: np.ndarray, classification: np.ndarray, summary: dict[str
     tolerance = float(annotation.get("height_tolerance_m", DEFAULT_HEIGHT_TOLERANCE_M))
     found = [s for s in summary["storeys"] if not s["landing"]]
     expected = annotation["storeys"]
-    heights_right = len(found) == len(expected) and all(
-        any(abs(f["floor_z"] - e["floor_z"]) <= tolerance and abs(f["ceiling_z"] - e["ceiling_z"]) <= tolerance
-            for f in found)
-        for e in expected
-    )
+
+    def matches(f: dict[str, Any], e: dict[str, Any]) -> bool:
+        floor_off, ceiling_off = abs(f["floor_z"] - e["floor_z"]), abs(f["ceiling_z"] - e["ceiling_z"])
+        return floor_off <= tolerance and ceiling_off <= tolerance
+
+    heights_right = len(found) == len(expected) and all(any(matches(f, e) for f in found) for e in expected)
     walls = {}
     for name, box in annotation.get("walls", {}).items():
         lo, hi = np.asarray(box[:3], float), np.asarray(box[3:], float)

@@ -63,7 +63,8 @@ class RayCaster:
         face[ray[keep]] = tri[keep]
         return Hits(distance, face)
 
-    def all_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def all_hits(self, origins: np.ndarray,
+                 directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every triangle each ray crosses: (ray index, face index, distance), sorted by ray then distance."""
         origins = np.ascontiguousarray(origins, np.float64)
         directions = np.ascontiguousarray(directions, np.float64)

@@ -25,6 +25,7 @@ Class rules shared by every source (random plans and IFC models):
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -159,11 +160,12 @@ def scene_arrays(scene: Scene, prefix: str = "scene_") -> dict[str, np.ndarray]:
     return out
 
 
-def scene_from_arrays(arrays: dict[str, np.ndarray], prefix: str = "scene_", **tables: object) -> Scene:
+def scene_from_arrays(arrays: dict[str, np.ndarray], prefix: str = "scene_", **tables: Any) -> Scene:
     """Inverse of :func:`scene_arrays`; ``tables`` fill the remaining :class:`Scene` fields."""
-    per_face = {name: np.asarray(arrays[_prefixed(prefix, name)]) for name in _PER_FACE}
-    return Scene(vertices=np.asarray(arrays[_prefixed(prefix, "vertices")], np.float64),
-                 faces=np.asarray(arrays[_prefixed(prefix, "faces")], np.int64), **per_face, **tables)
+    values: dict[str, Any] = {name: np.asarray(arrays[_prefixed(prefix, name)]) for name in _PER_FACE}
+    values["vertices"] = np.asarray(arrays[_prefixed(prefix, "vertices")], np.float64)
+    values["faces"] = np.asarray(arrays[_prefixed(prefix, "faces")], np.int64)
+    return Scene(**values, **tables)
 
 
 # -- building meshes -------------------------------------------------------------------------------------
@@ -266,14 +268,18 @@ class SceneBuilder:
         """Add (m, 3, 3) triangles with their truth (scalars apply to all of them)."""
         tris = np.asarray(triangles, float).reshape(-1, 3, 3)
         m = len(tris)
-        self._parts.append(_Part(tris, np.broadcast_to(np.asarray(face_class, np.uint8), (m,)).copy(),
-                                 storey, flight, partial, np.broadcast_to(np.asarray(landing, bool), (m,)).copy(),
-                                 np.broadcast_to(np.asarray(walkable, bool), (m,)).copy(), transmit))
 
-    def add_box(self, lo: tuple[float, float, float], hi: tuple[float, float, float], *, top: int, bottom: int,
-                sides: int, rotation_deg: float = 0.0, about_xy: tuple[float, float] = (0.0, 0.0),
-                walkable_top: bool = False, **truth: object) -> None:
-        """An axis-aligned box (optionally rotated about a vertical axis) with a class for top, bottom, sides."""
+        def per_triangle(value: object, dtype: type) -> np.ndarray:
+            return np.broadcast_to(np.asarray(value, dtype), (m,)).copy()
+
+        self._parts.append(_Part(tris, per_triangle(face_class, np.uint8), storey, flight, partial,
+                                 per_triangle(landing, bool), per_triangle(walkable, bool), transmit))
+
+    def add_box(self, lo: tuple[float, float, float], hi: tuple[float, float, float], *, top: int,
+                bottom: int, sides: int, rotation_deg: float = 0.0,
+                about_xy: tuple[float, float] = (0.0, 0.0), walkable_top: bool = False,
+                **truth: object) -> None:
+        """An axis-aligned box (optionally turned about a vertical axis), a class for top, bottom, sides."""
         tris, label = box_triangles(np.asarray(lo), np.asarray(hi))
         if rotation_deg:
             tris = rotate_z(tris, rotation_deg, about_xy)
