@@ -320,6 +320,7 @@ def process(
                 enrichment=enrichment,
                 config=config,
                 timings_s=ctx.timings_s,
+                graph_nodes=len(graph.node_xyz),
             )
             # the database save runs on the server while this process writes the graph and waits for
             # labelled.laz

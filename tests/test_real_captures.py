@@ -85,4 +85,5 @@ def test_route_on_a_ceiling_only_capture_says_why(processed, tmp_path: Path) -> 
     assert run.returncode == 3, run.stderr
     feature = json.loads(run.stdout)
     assert feature["properties"]["reachable"] is False
-    assert "no walkable floor was found" in feature["properties"]["reason"]
+    assert "no walkable space" in feature["properties"]["reason"]
+    assert feature["properties"]["warnings"] == [NO_FLOOR_WARNING]

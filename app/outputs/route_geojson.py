@@ -209,7 +209,8 @@ def route_from_dir(
     Returns
     -------
     dict
-        One GeoJSON Feature; ``properties.reachable`` is False (with ``reason``) when there is no route.
+        One GeoJSON Feature; ``properties.reachable`` is False (with ``reason``, and the ``warnings`` of
+        ``summary.json``) when there is no route.
 
     Raises
     ------
@@ -222,6 +223,11 @@ def route_from_dir(
     graph_path = out_dir / "graph.npz"
     if not graph_path.is_file():
         raise NotFound(f"{graph_path} is missing; re-run `octonav process` to build the navigation graph")
-    return route_query(
+    feature = route_query(
         load_router(graph_path), frame, from_xyz_input, to_xyz_input, profile, avoid_boxes, avoid_polygons
     )
+    if feature["geometry"] is None:
+        # what the scan lacked (no walkable floor, ...) is often the reason behind a missing route
+        summary = json.loads((out_dir / "summary.json").read_text())
+        feature["properties"]["warnings"] = summary.get("warnings", [])
+    return feature

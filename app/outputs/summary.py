@@ -62,12 +62,18 @@ NO_FLOOR_WARNING = (
 )
 
 
-def scan_warnings(enrichment: Enrichment) -> list[str]:
+#: the warning a scan with storeys but no walkable space in its graph gets
+NO_WALKABLE_SPACE_WARNING = (
+    "no walkable space was found: storey floors were found but no part of them is wide and high enough for "
+    "any actor (a sparse scan, or floors hidden by clutter), so no route can be computed"
+)
+
+
+def scan_warnings(enrichment: Enrichment, graph_nodes: int) -> list[str]:
     """Plain statements about what the scan does not contain, for the user to act on."""
-    warnings = []
     if not any(not s.landing for s in enrichment.storeys.storeys):
-        warnings.append(NO_FLOOR_WARNING)
-    return warnings
+        return [NO_FLOOR_WARNING]
+    return [] if graph_nodes else [NO_WALKABLE_SPACE_WARNING]
 
 
 def build_summary(
@@ -80,6 +86,7 @@ def build_summary(
     enrichment: Enrichment,
     config: PipelineConfig,
     timings_s: dict[str, float],
+    graph_nodes: int,
 ) -> dict[str, Any]:
     """Assemble the JSON-able summary of one run (see ARCHITECTURE.md "CLI contract")."""
     z0 = float(frame.origin[2])
@@ -115,7 +122,7 @@ def build_summary(
             for s in enrichment.storeys.storeys
         ],
         "stairs": stair_records(enrichment, frame),
-        "warnings": scan_warnings(enrichment),
+        "warnings": scan_warnings(enrichment, graph_nodes),
         "class_point_counts": {name: int(leaf_counts[code]) for code, name in CLASS_NAMES.items()},
         "timings_s": dict(timings_s),
         "config": config.to_dict(),

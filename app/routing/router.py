@@ -124,7 +124,7 @@ class Router:
         point = np.asarray(xyz, np.float64)
         if len(g.node_xyz) == 0:
             raise NoRoute(
-                "the building has no walkable surface: no walkable floor was found in the scan "
+                "the building has no walkable space: the navigation graph has no node "
                 "(see the warnings in summary.json)"
             )
         node = self._nodes.node_under(

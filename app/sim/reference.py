@@ -110,9 +110,15 @@ def _in_doorway(xyz: np.ndarray, door: DoorTruth, *, margin_m: float) -> np.ndar
 def _rooms(grid: WalkGrid, pg: ProfileGraph, storey: np.ndarray, doors: tuple[DoorTruth, ...]) -> np.ndarray:
     """(S,) int64 room label of each span (-1: no room): the parts of each storey its doorways separate."""
     keep = storey >= 0
-    xyz = grid.span_xyz()
     for door in doors:
-        keep &= ~_in_doorway(xyz, door, margin_m=grid.cell_m)
+        # only the spans in the columns round the opening can be in it
+        reach = door.width_m / 2 + grid.cell_m + DOOR_HALF_DEPTH_M
+        lo, hi = door.centre_xyz[:2] - reach, door.centre_xyz[:2] + reach
+        ij = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + grid.cell_m, grid.cell_m),
+                                  np.arange(lo[1], hi[1] + grid.cell_m, grid.cell_m)), -1).reshape(-1, 2)
+        columns = np.unique(grid.column_of(ij))
+        _, spans = grid.spans_of_columns(columns[columns >= 0])
+        keep[spans[_in_doorway(grid.span_xyz(spans), door, margin_m=grid.cell_m)]] = False
     edges = pg.graph.tocoo()
     a, b = edges.row, edges.col
     inside = keep[a] & keep[b] & (storey[a] == storey[b])

@@ -45,6 +45,9 @@ MAX_RAMP_GRADIENT = 1.0 / 12.0
 #: how far an end of a route may lie from a usable span
 SNAP_HORIZONTAL_M = 0.5
 SNAP_VERTICAL_M = 0.5
+#: the first search of a route stops at this multiple of the straight distance plus the slack [-], [m]
+SEARCH_BOUND_FACTOR = 3.0
+SEARCH_BOUND_SLACK_M = 20.0
 #: spacing of the samples of :meth:`WalkGrid.collision_fraction`
 COLLISION_SAMPLE_M = 0.05
 #: clearances beyond this (or the profile's radius, if larger) are not resolved: reported as inf
@@ -563,7 +566,12 @@ class WalkGrid:
                 return ReferenceRoute(False, np.inf, np.zeros((0, 3)),
                                       f"{label}: no surface within 0.5 m where a {name} fits")
         start, goal = (int(s) for s in snapped)
-        dist, pred = csgraph.dijkstra(pg.graph, indices=start, return_predecessors=True)
+        # a search bounded near the straight distance settles most pairs at a fraction of the cost, and
+        # exactly (Dijkstra settles nodes in order of distance); only the rest search the whole graph
+        bound = SEARCH_BOUND_FACTOR * float(np.linalg.norm(ends[1] - ends[0])) + SEARCH_BOUND_SLACK_M
+        dist, pred = csgraph.dijkstra(pg.graph, indices=start, return_predecessors=True, limit=bound)
+        if not np.isfinite(dist[goal]):
+            dist, pred = csgraph.dijkstra(pg.graph, indices=start, return_predecessors=True)
         if not np.isfinite(dist[goal]):
             return ReferenceRoute(False, np.inf, np.zeros((0, 3)),
                                   f"no path for a {name}: start and goal are not connected")
