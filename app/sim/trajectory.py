@@ -1,7 +1,9 @@
 """The walk of a hand-held scanner through a scene: through every door, into every room, up every stair.
 
-The walk lives on the person's span graph of a :class:`~app.sim.walkgrid.WalkGrid` (a coarse one, 0.1 m,
-unless one is given): its largest connected part is what a surveyor can reach from the entrance. Waypoints
+The walk lives on the surveyor's span graph of a :class:`~app.sim.walkgrid.WalkGrid` (5 cm unless one is
+given): its largest connected part is what a surveyor can reach from the entrance. The surveyor is a
+careful walker who turns sideways and ducks (:data:`SURVEYOR`), so a scan also covers what only a
+narrow winding stair reaches; the routes octonav is judged on use the actor profiles. Waypoints
 are both sides of every door, both ends of every flight (taken one right after the other, so the walk
 passes the door and climbs the stair), and farthest-point samples every few metres of walkable area; they
 are visited greedily, nearest first by walking distance, along shortest paths that keep away from walls
@@ -17,11 +19,16 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from app.errors import InvalidConfig
+from app.profiles import ActorProfile
 from app.sim.scene import Scene
 from app.sim.walkgrid import ProfileGraph, WalkGrid, resample_polyline
 
-#: grid of the walk when none is given: coarse, as the walk only has to be sensible
-TRAJECTORY_CELL_M = 0.1
+#: grid of the walk when none is given: a 10 cm grid closes the tight winding stairs of houses (their
+#: headroom and width are resolved a cell too short)
+TRAJECTORY_CELL_M = 0.05
+#: the scanner's operator: turned sideways (0.4 m), ducking under a low soffit (1.7 m), taking a tall
+#: riser (0.25 m); walking speeds are set by :func:`walking_trajectory`
+SURVEYOR = ActorProfile("surveyor", 0.40, 1.70, 0.25, True, 1.0, 0.5)
 #: walkable area covered by one farthest-point waypoint: one every WAYPOINT_SPACING_M
 WAYPOINT_SPACING_M = 3.0
 #: farthest-point sampling runs over at most this many spans (drawn at random) to bound its cost
@@ -84,7 +91,7 @@ def walking_trajectory(scene: Scene, *, rng: np.random.Generator, grid: WalkGrid
     Raises
     ------
     InvalidConfig
-        A speed, height or step out of range, or a scene with no surface a person can stand on.
+        A speed, height or step out of range, or a scene with no surface the surveyor can stand on.
     """
     low, high = SPEED_RANGE_MPS
     if not low <= speed_mps <= high:
@@ -94,14 +101,14 @@ def walking_trajectory(scene: Scene, *, rng: np.random.Generator, grid: WalkGrid
     if not step_m > 0:
         raise InvalidConfig(f"trajectory step must be positive, got {step_m}")
     grid = grid if grid is not None else WalkGrid.build(scene, cell_m=TRAJECTORY_CELL_M)
-    person = grid.profile_graph("person")
-    if not person.fits.any():
-        raise InvalidConfig(f"scene {scene.name or '(unnamed)'!r} has no walkable surface a person fits on "
+    walker = grid.profile_graph(SURVEYOR)
+    if not walker.fits.any():
+        raise InvalidConfig(f"scene {scene.name or '(unnamed)'!r} has no walkable surface a surveyor fits on "
                             f"(no floor, ramp or stair marked walkable): there is nowhere to walk")
-    member = _largest_component(person)
-    start = _start_span(grid, person, member, rng)
-    waypoints = _waypoints(scene, grid, person, member, start, rng)
-    nodes = _tour(_walking_cost(person), start, waypoints)
+    member = _largest_component(walker)
+    start = _start_span(grid, walker, member, rng)
+    waypoints = _waypoints(scene, grid, walker, member, start, rng)
+    nodes = _tour(_walking_cost(walker), start, waypoints)
     path = grid.span_xyz(nodes)
     positions = resample_polyline(_smooth(path, SMOOTHING_NODES), step_m)
     positions[:, 2] += head_height_m
@@ -164,7 +171,7 @@ def _waypoints(scene: Scene, grid: WalkGrid, pg: ProfileGraph, member: np.ndarra
 
 
 def _walking_cost(pg: ProfileGraph) -> sp.csr_array:
-    """The person's graph with steps onto narrow spans made dearer, so the walk keeps off the walls."""
+    """The surveyor's graph with steps onto narrow spans made dearer, so the walk keeps off the walls."""
     graph = pg.graph.tocsr(copy=True)
     narrow = pg.clearance_m < COMFORT_CLEARANCE_M
     graph.data = graph.data * np.where(narrow[graph.indices], NARROW_COST_FACTOR, 1.0)
