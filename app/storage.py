@@ -2,7 +2,9 @@
 
 Layout under :func:`data_root`::
 
-    uploads/<sha256>.las | .laz    one file per distinct content, named only from its hash and header
+    uploads/<sha256>.las | .laz    one file per distinct content, named only from its hash and header,
+                                   shared by every job and building of that content (any organisation)
+    uploads/.upload-*.part         a file being received and checked, private to its request
     buildings/<id>/                labelled.laz, summary.json, graph.npz of building ``id``
 
 A user-supplied file name never becomes part of a path: it is kept as job metadata only.
@@ -10,8 +12,10 @@ A user-supplied file name never becomes part of a path: it is kept as job metada
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable
@@ -28,6 +32,8 @@ LAS_SIGNATURE = b"LASF"
 POINT_FORMAT_OFFSET = 104
 UPLOADS = "uploads"
 BUILDINGS = "buildings"
+#: name prefix of a received upload that is still private to its request
+RECEIVING_PREFIX = ".upload-"
 
 
 @dataclass(frozen=True)
@@ -92,11 +98,12 @@ def _extension(head: bytes) -> str:
     return ".las"
 
 
-def store_stream(chunks: Iterable[bytes], *, max_bytes: int) -> StoredFile:
-    """Stream ``chunks`` to ``<root>/uploads/<sha256>.las|.laz`` while hashing; never holds the whole file.
+def receive_stream(chunks: Iterable[bytes], *, max_bytes: int) -> StoredFile:
+    """Stream ``chunks`` to a private temporary file under ``<root>/uploads/`` while hashing.
 
-    The name comes from the content hash and the extension from the header's compressed bit. Storing the
-    same content twice yields the same path (the second copy is discarded).
+    The file belongs to this request alone until :func:`publish_upload` gives it its content-addressed
+    name, so a check that fails may delete it without touching a file another job refers to. The whole
+    file is never held in memory.
 
     Raises
     ------
@@ -109,7 +116,7 @@ def store_stream(chunks: Iterable[bytes], *, max_bytes: int) -> StoredFile:
     digest = hashlib.sha256()
     size = 0
     head = b""
-    handle, temp_name = tempfile.mkstemp(dir=target_dir, prefix=".upload-", suffix=".part")
+    handle, temp_name = tempfile.mkstemp(dir=target_dir, prefix=RECEIVING_PREFIX, suffix=".part")
     temp = Path(temp_name)
     try:
         with os.fdopen(handle, "wb") as out:
@@ -128,22 +135,67 @@ def store_stream(chunks: Iterable[bytes], *, max_bytes: int) -> StoredFile:
                 out.write(chunk)
         if not head.startswith(LAS_SIGNATURE):
             raise UnsupportedMediaType("not a LAS/LAZ file: the first bytes are not 'LASF'")
-        sha256 = digest.hexdigest()
-        final = target_dir / f"{sha256}{_extension(head)}"
-        # atomic on one file system; an identical earlier upload is simply replaced by the same bytes
-        os.replace(temp, final)
-        return StoredFile(sha256=sha256, path=final, size_bytes=size)
+        return StoredFile(sha256=digest.hexdigest(), path=temp, size_bytes=size)
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
 
 
+def stored_path(sha256: str, head: bytes) -> Path:
+    """``<root>/uploads/<sha256>.las|.laz``: the shared name of one content."""
+    return uploads_dir() / f"{sha256}{_extension(head)}"
+
+
+def is_received(path: Path) -> bool:
+    """Whether ``path`` is a received upload still private to its request (not yet published)."""
+    return path.name.startswith(RECEIVING_PREFIX)
+
+
+def publish_upload(stored: StoredFile) -> StoredFile:
+    """Give a received file its content-addressed name; a published one is returned as it is.
+
+    Identical content uploaded twice shares one file: the rename replaces it atomically with the same bytes
+    (a reader holding it open keeps its copy) and refreshes its modification time, which the orphan purge
+    reads. Callers serialise this with the removal of unreferenced files
+    (:func:`app.jobs.repository.lock_uploads`), so a file is never removed between publishing and the
+    job row that refers to it.
+    """
+    if not is_received(stored.path):
+        return stored
+    with open(stored.path, "rb") as received:
+        head = received.read(POINT_FORMAT_OFFSET + 1)
+    final = stored_path(stored.sha256, head)
+    os.replace(stored.path, final)
+    return dataclasses.replace(stored, path=final)
+
+
+def discard_received(stored: StoredFile | None) -> None:
+    """Delete a received file that was never published (a published one may be shared: it stays)."""
+    if stored is not None and is_received(stored.path):
+        stored.path.unlink(missing_ok=True)
+
+
+def store_stream(chunks: Iterable[bytes], *, max_bytes: int) -> StoredFile:
+    """:func:`receive_stream` then :func:`publish_upload`: ``<root>/uploads/<sha256>.las|.laz``."""
+    return publish_upload(receive_stream(chunks, max_bytes=max_bytes))
+
+
+def redact_paths(message: str, names: dict[str, str] | None = None) -> str:
+    """``message`` without server paths: each path of ``names`` becomes its name (``{path: "the upload"}``),
+    anything else under :func:`data_root` becomes ``"a stored file"``."""
+    for path, name in (names or {}).items():
+        message = message.replace(path, name)
+    root = re.escape(str(data_root()))
+    return re.sub(rf"{root}(/[^\s'\",:;)]*)?", "a stored file", message)
+
+
 def store_file(path: Path, *, max_bytes: int, chunk_bytes: int = 1 << 20) -> StoredFile:
-    """:func:`store_stream` over the content of a local file (``octonav process-dir``)."""
+    """:func:`receive_stream` over the content of a local file (``octonav process-dir``); the job
+    submission publishes it."""
 
     def chunks() -> Iterable[bytes]:
         with open(path, "rb") as source:
             while block := source.read(chunk_bytes):
                 yield block
 
-    return store_stream(chunks(), max_bytes=max_bytes)
+    return receive_stream(chunks(), max_bytes=max_bytes)

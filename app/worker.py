@@ -124,6 +124,10 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
         logger.warning("job %s no longer exists; nothing to do", job_id)
         return "gone"
     staging = storage.staging_dir(job_id)
+    # messages reach the job's owner: their files are named by role, the server's paths never appear
+    roles = {row["source_path"]: "the uploaded file"}
+    if row["trajectory_path"]:
+        roles[row["trajectory_path"]] = "the uploaded trajectory"
     try:
         config = PipelineConfig.from_dict(row["params"] or {})
         trajectory_path = row["trajectory_path"]
@@ -143,14 +147,15 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
         return "succeeded"
     except OctonavError as error:
         storage.discard_dir(staging)
+        message = storage.redact_paths(str(error), roles)
         if isinstance(error, DatabaseUnavailable) and not final_attempt:
-            jobs_repository.finish_failed(url, job_id, error.code, str(error), final=False)
+            jobs_repository.finish_failed(url, job_id, error.code, message, final=False)
             raise
-        jobs_repository.finish_failed(url, job_id, error.code, str(error))
+        jobs_repository.finish_failed(url, job_id, error.code, message)
         return "failed"
     except Exception as error:
         storage.discard_dir(staging)
-        message = f"{type(error).__name__}: {error}"
+        message = storage.redact_paths(f"{type(error).__name__}: {error}", roles)
         jobs_repository.finish_failed(url, job_id, INTERNAL_ERROR, message, final=final_attempt)
         if final_attempt:
             logger.exception("job %s failed", job_id)

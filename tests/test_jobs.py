@@ -162,7 +162,7 @@ def test_worker_runs_a_job_with_progress_into_the_row(
     building_id = job["building_id"]
     assert query(
         jobs_db, "SELECT source_path, source_sha256 FROM octonav.buildings WHERE id = %s", (building_id,)
-    )[0] == (str(stored.path), stored.sha256)
+    )[0] == (str(stored.path.parent / f"{stored.sha256}.laz"), stored.sha256)  # published with its job
     outputs = storage.building_dir(building_id)
     assert {"labelled.laz", "summary.json", pipeline.GRAPH_FILE} <= {p.name for p in outputs.iterdir()}
     assert [row[1] for row in queue_rows(jobs_db) if row[3] == queue.PROCESS_QUEUE] == ["succeeded"]

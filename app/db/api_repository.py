@@ -12,15 +12,17 @@ building's :class:`~app.pipeline.LocalFrame` (:func:`building_frame`).
 from __future__ import annotations
 
 from datetime import datetime
+from pathlib import Path
 from typing import Any
 
-from sqlalchemy import and_, delete, func, select
+from sqlalchemy import and_, delete, func, select, union
 
 from app.db import tables
 from app.db.connection import transaction
 from app.db.feature_repository import graph_edges, graph_nodes
 from app.db.key_repository import key_sha256
 from app.errors import Conflict, NotFound, Unauthorized
+from app.jobs.repository import remove_unreferenced
 from app.pipeline import LocalFrame
 
 ACTIVE_JOB_STATES = ("queued", "running")
@@ -138,7 +140,8 @@ def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, da
 
 
 def delete_building(url: str, organisation: str, building_id: int) -> None:
-    """Delete one of the organisation's buildings with all its rows (leaves, storeys, stairs, graph).
+    """Delete one of the organisation's buildings with all its rows (leaves, storeys, stairs, graph), and
+    its stored upload once nothing else refers to it.
 
     Raises
     ------
@@ -160,4 +163,14 @@ def delete_building(url: str, organisation: str, building_id: int) -> None:
             raise Conflict(
                 f"building {building_id} is being processed by job {job}; delete it when it is done"
             )
+        sources = connection.execute(
+            union(
+                select(tables.buildings.c.source_path).where(tables.buildings.c.id == building_id),
+                select(j.c.source_path).where(j.c.building_id == building_id),
+                select(j.c.trajectory_path).where(j.c.building_id == building_id),
+            )
+        ).scalars()
+        paths = [Path(path) for path in sources if path is not None]
         connection.execute(delete(tables.buildings).where(tables.buildings.c.id == building_id))
+        # the shared upload goes when no other building or job of any organisation refers to it
+        remove_unreferenced(connection, paths)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from app.config import IngestConfig
+from app.db.connection import transaction
 from app.errors import InvalidPointCloud, NotFound
 from app.io import header, trajectory
-from app.jobs.repository import referenced_uploads, submit_processing
+from app.jobs.repository import remove_unreferenced, submit_processing
 from app.storage import store_file, uploads_dir
 
 #: byte limit for files queued from a local folder (the API's upload limit does not apply)
@@ -81,14 +81,12 @@ def purge_orphan_uploads(url: str, older_than_s: float) -> list[Path]:
     """Delete stored uploads older than ``older_than_s`` seconds that no job or building refers to.
 
     Such files are left by an upload whose job could not be queued (the database went away between storing
-    and submitting) and by jobs purged after they failed. The age guard keeps an upload that is being
-    stored or submitted right now. Returns the files removed.
+    and submitting), by jobs purged after they failed and by a request that died while receiving. The age
+    guard keeps an upload that is being received right now. Returns the files removed.
     """
-    referenced = {str(Path(p).resolve()) for p in referenced_uploads(url)}
-    cutoff = time.time() - older_than_s
-    removed = []
-    for path in uploads_dir().iterdir():
-        if path.is_file() and str(path.resolve()) not in referenced and path.stat().st_mtime < cutoff:
-            path.unlink(missing_ok=True)
-            removed.append(path)
-    return removed
+    with transaction(url) as connection:
+        return remove_unreferenced(
+            connection,
+            [path for path in uploads_dir().iterdir() if path.is_file()],
+            older_than_s=older_than_s,
+        )

@@ -9,6 +9,7 @@ State machine of a job row::
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from app.db import tables
 from app.db.connection import transaction
 from app.errors import Conflict, NotFound
 from app.jobs import queue
-from app.storage import StoredFile
+from app.storage import StoredFile, is_received, publish_upload
 
 JOBS = tables.jobs
 ACTIVE_STATES = ("queued", "running")
@@ -64,6 +65,10 @@ def submit_processing(
 ) -> int:
     """Record a processing job for ``stored`` and queue it, in ONE transaction; returns the job id.
 
+    A received (still private) ``stored`` or ``trajectory`` file is published to its shared,
+    content-addressed name inside the transaction, under :func:`lock_uploads`, so a concurrent removal
+    of the same content can never strand the new job.
+
     ``filename`` is client metadata only (kept verbatim, never used as a path). ``params`` is a partial
     :class:`~app.config.PipelineConfig` dict, validated here so a bad one is refused before anything is
     written.
@@ -76,18 +81,21 @@ def submit_processing(
         The database cannot be reached (then neither the row nor the queue entry exists).
     """
     PipelineConfig.from_dict(params or {})
-    values = {
-        "organisation": organisation,
-        "name": name,
-        "filename": filename,
-        "source_sha256": stored.sha256,
-        "source_path": str(stored.path),
-        "source_bytes": stored.size_bytes,
-        "trajectory_path": str(trajectory.path) if trajectory else None,
-        "params": params or {},
-        "building_id": building_id,
-    }
     with transaction(url) as connection:
+        lock_uploads(connection, [f.sha256 for f in (stored, trajectory) if f is not None])
+        stored = publish_upload(stored)
+        trajectory = publish_upload(trajectory) if trajectory else None
+        values = {
+            "organisation": organisation,
+            "name": name,
+            "filename": filename,
+            "source_sha256": stored.sha256,
+            "source_path": str(stored.path),
+            "source_bytes": stored.size_bytes,
+            "trajectory_path": str(trajectory.path) if trajectory else None,
+            "params": params or {},
+            "building_id": building_id,
+        }
         return _insert_and_defer(connection, values)
 
 
@@ -250,16 +258,62 @@ def purge_finished(url: str, older_than_s: float) -> tuple[int, int]:
     return len(removed), len(queue_removed)
 
 
-def referenced_uploads(url: str) -> set[str]:
-    """Paths of stored uploads that a job row or a building still refers to (source and trajectory)."""
+def lock_uploads(connection: Connection, sha256s: list[str]) -> None:
+    """Hold, until the caller's transaction ends, the lock of each stored content (sorted: no deadlock).
+
+    Publishing a file and recording the job that refers to it happen under this lock, and so does
+    removing a file nothing refers to any more: the two can never interleave.
+    """
+    for sha256 in sorted(set(sha256s)):
+        connection.execute(
+            text("SELECT pg_advisory_xact_lock(hashtextextended(:key, 0))"),
+            {"key": f"octonav.upload:{sha256}"},
+        )
+
+
+def _referencing_paths() -> Any:
+    """The stored upload paths something still refers to: a building's source, or a job that may still
+    read its files (any job but one that succeeded for a building since deleted)."""
     b = tables.buildings
-    query = union(
-        select(JOBS.c.source_path.label("path")),
-        select(JOBS.c.trajectory_path).where(JOBS.c.trajectory_path.is_not(None)),
+    live_job = (JOBS.c.state != "succeeded") | JOBS.c.building_id.is_not(None)
+    return union(
+        select(JOBS.c.source_path.label("path")).where(live_job),
+        select(JOBS.c.trajectory_path).where(live_job, JOBS.c.trajectory_path.is_not(None)),
         select(b.c.source_path).where(b.c.source_path.is_not(None)),
     )
+
+
+def referenced_uploads(url: str) -> set[str]:
+    """Paths of stored uploads that a job row or a building still refers to (source and trajectory)."""
     with transaction(url) as connection:
-        return {str(path) for (path,) in connection.execute(query)}
+        return {str(path) for (path,) in connection.execute(_referencing_paths())}
+
+
+def remove_unreferenced(
+    connection: Connection, paths: list[Path], *, older_than_s: float = 0.0
+) -> list[Path]:
+    """Delete those stored uploads of ``paths`` that nothing refers to and that were last published more
+    than ``older_than_s`` seconds ago; returns them.
+
+    Runs under :func:`lock_uploads` of their contents, taken here in the caller's transaction: a job being
+    submitted for the same content either committed its row first (the file stays) or publishes its file
+    again after this transaction.
+    """
+    if not paths:
+        return []
+    lock_uploads(connection, [path.name.split(".")[0] for path in paths if not is_received(path)])
+    referenced = {str(Path(path).resolve()) for (path,) in connection.execute(_referencing_paths())}
+    cutoff = time.time() - older_than_s
+    removed = []
+    for path in paths:
+        try:
+            fresh = path.stat().st_mtime >= cutoff
+        except FileNotFoundError:
+            continue
+        if not fresh and str(path.resolve()) not in referenced:
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
 
 
 def submit_reprocessing(url: str) -> list[int]:

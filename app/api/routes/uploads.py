@@ -3,7 +3,8 @@
 The body is ``multipart/form-data``. Starlette spools each file part to a temporary file (at most 1 MB in
 memory), :class:`app.api.limits.BodyLimit` refuses the request once more bytes arrive than allowed
 (Content-Length checked first, then the bytes counted while they stream), and the file is streamed
-from the spool into content-addressed storage (:func:`app.storage.store_stream`). The form is parsed by
+from the spool into a file private to the request (:func:`app.storage.receive_stream`), checked, and
+published to content-addressed storage only with the job that refers to it. The form is parsed by
 hand, after the API key is checked, so an unauthenticated upload is refused before its body is read.
 
 The content decides, never the name or content type: no ``LASF`` signature -> 415; a header or decode
@@ -95,7 +96,7 @@ def pipeline_params(leaf_size_m: str | None, config_json: str | None) -> dict[st
 
 def _as_upload_message(error: InvalidPointCloud, stored: storage.StoredFile, what: str) -> InvalidPointCloud:
     """The same error without the server's storage path in its message."""
-    return type(error)(str(error).replace(str(stored.path), what))
+    return type(error)(storage.redact_paths(str(error), {str(stored.path): what}))
 
 
 def check_point_cloud(stored: storage.StoredFile, *, max_points: int, ingest: IngestConfig) -> None:
@@ -147,30 +148,33 @@ def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSett
     params = pipeline_params(leaf_size_m, config_json)
     assert cloud is not None
     ingest = PipelineConfig().ingest
-    stored = storage.store_stream(_chunks(cloud), max_bytes=settings.max_upload_bytes)
+    # received files stay private to this request until the job that refers to them is recorded: a
+    # failed check deletes only its own copy, never the shared file of another job with the same content
+    stored = storage.receive_stream(_chunks(cloud), max_bytes=settings.max_upload_bytes)
     stored_trajectory = None
     try:
         check_point_cloud(stored, max_points=settings.max_points, ingest=ingest)
         if trajectory is not None:
-            stored_trajectory = storage.store_stream(_chunks(trajectory), max_bytes=settings.max_upload_bytes)
+            stored_trajectory = storage.receive_stream(
+                _chunks(trajectory), max_bytes=settings.max_upload_bytes
+            )
             try:
                 read_trajectory(stored_trajectory.path, ingest)
             except InvalidPointCloud as error:
                 raise _as_upload_message(error, stored_trajectory, "uploaded trajectory") from None
-    except Exception:
-        for bad in (stored, stored_trajectory):
-            if bad is not None:
-                bad.path.unlink(missing_ok=True)
-        raise
-    return jobs.submit_processing(
-        url,
-        organisation=organisation,
-        name=name or cloud.filename or f"building {stored.sha256[:12]}",
-        stored=stored,
-        filename=cloud.filename,
-        trajectory=stored_trajectory,
-        params=params,
-    )
+        job_id = jobs.submit_processing(
+            url,
+            organisation=organisation,
+            name=name or cloud.filename or f"building {stored.sha256[:12]}",
+            stored=stored,
+            filename=cloud.filename,
+            trajectory=stored_trajectory,
+            params=params,
+        )
+    finally:
+        storage.discard_received(stored)
+        storage.discard_received(stored_trajectory)
+    return job_id
 
 
 async def upload_building(
