@@ -88,3 +88,9 @@ class Conflict(OctonavError, RuntimeError):
     """The request clashes with the current state (e.g. a building that is still being processed)."""
 
     code = "conflict"
+
+
+class RouteTooCostly(OctonavError, TimeoutError):
+    """A route query that ran past its time budget (the server is busy or the query is too complex)."""
+
+    code = "route_time_budget"

@@ -252,3 +252,74 @@ def test_delete_removes_the_building_but_keeps_its_job(
     assert http.get(f"/v1/buildings/{building_id}").status_code == 404
     assert not storage.building_dir(building_id).exists()
     assert http.get(f"/v1/jobs/{job['id']}").json()["building_id"] is None
+
+
+def test_a_closure_of_any_finite_size_closes_and_a_closed_end_is_no_route_with_the_reason(
+    uploaded: dict[str, Any], http: httpx.Client, route_ends
+) -> None:
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    path = f"/v1/buildings/{building_id}/route"
+    for huge in (1e308, 1e200, 1e6):
+        everything = {"box": [-huge, -huge, -huge, huge, huge, huge]}
+        closed = http.post(path, json={"from": start, "to": goal, "closures": [everything]})
+        assert closed.status_code == 404, (huge, closed.text)
+        assert closed.json()["error"] == {
+            "code": "no_route",
+            "message": "the start lies inside a closed area: no route leaves it",
+        }
+        query = {
+            "from": ",".join(map(str, start)),
+            "to": ",".join(map(str, goal)),
+            "avoid": ",".join(map(str, everything["box"])),
+        }
+        assert http.get(path, params=query).status_code == 404
+    square = [[-1e308, -1e308], [1e308, -1e308], [1e308, 1e308], [-1e308, 1e308]]
+    far = http.post(
+        path,
+        json={"from": start, "to": goal, "closures": [{"polygon": square, "z_min": -1e308, "z_max": 1e308}]},
+    )
+    assert far.status_code == 422 and "from the building" in far.json()["error"]["message"]
+    around_goal = {
+        "box": [goal[0] - 0.5, goal[1] - 0.5, goal[2] - 1, goal[0] + 0.5, goal[1] + 0.5, goal[2] + 1]
+    }
+    closed_goal = http.post(path, json={"from": start, "to": goal, "closures": [around_goal]})
+    assert closed_goal.status_code == 404
+    assert closed_goal.json()["error"]["message"] == "the target lies inside a closed area"
+    # of several targets, a closed one is never chosen
+    near = [start[0] + 1.0, start[1], start[2]]
+    around_near = {
+        "box": [near[0] - 0.4, near[1] - 0.4, near[2] - 1, near[0] + 0.4, near[1] + 0.4, near[2] + 1]
+    }
+    nearest_open = http.post(path, json={"from": start, "to": [near, goal], "closures": [around_near]})
+    assert nearest_open.status_code == 200 and nearest_open.json()["properties"]["target_index"] == 1
+
+
+def test_closure_cost_is_bounded(uploaded: dict[str, Any], http: httpx.Client, route_ends) -> None:
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    path = f"/v1/buildings/{building_id}/route"
+
+    def ring(centre: list[float], radius_m: float, vertices: int) -> list[list[float]]:
+        angles = np.linspace(0, 2 * np.pi, vertices, endpoint=False)
+        xy = np.column_stack([centre[0] + radius_m * np.cos(angles), centre[1] + radius_m * np.sin(angles)])
+        return np.round(xy, 2).tolist()
+
+    # what took a minute of CPU: 100 polygons of hundreds of vertices, under the 1 MiB body cap
+    heavy = [{"polygon": ring(goal, 3.0 + i * 0.01, 400), "z_min": -50, "z_max": -40} for i in range(100)]
+    began = time.monotonic()
+    refused = http.post(path, json={"from": start, "to": goal, "closures": heavy})
+    assert refused.status_code == 422 and time.monotonic() - began < 5
+    over_total = [{"polygon": ring(goal, 3.0, 256), "z_min": -50, "z_max": -40} for _ in range(9)]
+    refused = http.post(path, json={"from": start, "to": goal, "closures": over_total})
+    assert refused.status_code == 422 and "2048" in refused.json()["error"]["message"]
+    # the most vertices allowed, over the whole building: 422 where the polygons reach the graph's nodes,
+    # answered at once where the pre-filters skip them (above the building)
+    budget = [{"polygon": ring(start, 200.0 + i, 256), "z_min": 0, "z_max": 1001} for i in range(8)]
+    refused = http.post(path, json={"from": start, "to": goal, "closures": budget})
+    assert refused.status_code == 422 and "edge tests" in refused.json()["error"]["message"]
+    budget = [{**polygon, "z_min": 1000} for polygon in budget]
+    began = time.monotonic()
+    allowed = http.post(path, json={"from": start, "to": goal, "closures": budget})
+    assert allowed.status_code == 200, allowed.text
+    assert time.monotonic() - began < 5

@@ -35,6 +35,7 @@ STATUS_BY_ERROR: dict[type[errors.OctonavError], int] = {
     errors.UnknownProfile: 422,
     errors.OutsideBuilding: 422,
     errors.DatabaseUnavailable: 503,
+    errors.RouteTooCostly: 503,
     errors.OctonavError: 400,
 }
 

@@ -10,6 +10,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.routing.closures import CLOSURE_BUDGET
+
 Point3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Point2 = Annotated[list[float], Field(min_length=2, max_length=2)]
 
@@ -207,7 +209,7 @@ class BoxClosureIn(ApiModel):
 class PolygonClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
-    polygon: Annotated[list[Point2], Field(min_length=3, max_length=1000)]
+    polygon: Annotated[list[Point2], Field(min_length=3, max_length=CLOSURE_BUDGET.max_polygon_vertices)]
     z_min: float
     z_max: float
 
@@ -223,4 +225,8 @@ class RouteRequest(ApiModel):
     to: Point3 | Annotated[list[Point3], Field(min_length=1, max_length=100)]
     """One target (x, y, z) or a list of them."""
     profile: Literal["person", "firefighter", "wheelchair"] | CustomProfile = "person"
-    closures: Annotated[list[BoxClosureIn | PolygonClosureIn], Field(max_length=100)] = []
+    closures: Annotated[
+        list[BoxClosureIn | PolygonClosureIn], Field(max_length=CLOSURE_BUDGET.max_closures)
+    ] = []
+    """Closed boxes and polygon prisms; boxes are clipped to the building, polygon vertices must lie within
+    ``reach_m`` of it, and all polygons together may have at most ``max_total_vertices`` vertices."""

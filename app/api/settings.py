@@ -21,3 +21,5 @@ class ApiSettings(BaseSettings):
     """Largest point count an uploaded header may claim; more is 413. [Units: points]"""
     max_json_bytes: int = Field(1024**2, ge=1)
     """Largest request body of every other endpoint (route queries, georeference). [Units: bytes]"""
+    route_time_budget_s: float = Field(5.0, gt=0)
+    """Time one route query may take; beyond it the answer is 503 ``route_time_budget``. [Units: s]"""

@@ -29,6 +29,28 @@ class PolygonClosure:
 Closure = BoxClosure | PolygonClosure
 
 
+@dataclass(frozen=True)
+class ClosureBudget:
+    """What one route query may close, so that its cost stays bounded whatever a client sends."""
+
+    max_closures: int = 64
+    """[Units: closures] [Limit: >= 1] Boxes plus polygons of one query."""
+    max_polygon_vertices: int = 256
+    """[Units: vertices] [Limit: >= 3] Vertices of one polygon."""
+    max_total_vertices: int = 2048
+    """[Units: vertices] [Limit: >= 3] Vertices of all polygons of one query."""
+    reach_m: float = 1000.0
+    """[Units: m] [Limit: > 0] Polygon vertices farther than this from the building's box are refused;
+    boxes are clipped to the building's box grown by this."""
+    max_edge_tests: int = 20_000_000
+    """[Units: tests] [Limit: >= 1] Polygon edge tests of the graph's nodes (vertex count times the nodes
+    inside the polygon's box, summed; about 20 ms of compiled code per 10 M)."""
+
+
+#: the budget of every route query (the API's and the command line's)
+CLOSURE_BUDGET = ClosureBudget()
+
+
 def closed_mask(
     xyz: np.ndarray,
     half_size_m: np.ndarray,
@@ -72,13 +94,39 @@ def closure_arrays(closures: tuple[Closure, ...]) -> ClosureArrays:
     boxes = [np.concatenate([c.lo, c.hi]) for c in closures if isinstance(c, BoxClosure)]
     polygons = [c for c in closures if isinstance(c, PolygonClosure)]
     sizes = [len(p.xy) for p in polygons]
+    bounds = [np.concatenate([np.min(p.xy, axis=0), np.max(p.xy, axis=0)]) for p in polygons]
     return ClosureArrays(
         boxes=np.array(boxes, np.float64).reshape(-1, 6),
         polygon_xy=np.concatenate([np.asarray(p.xy, np.float64) for p in polygons] or [np.zeros((0, 2))]),
         polygon_start=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
         polygon_z=np.array([(p.z_min_m, p.z_max_m) for p in polygons], np.float64).reshape(-1, 2),
+        polygon_box=np.array(bounds, np.float64).reshape(-1, 4),
     )
 
 
+def closure_bounds(closure: Closure) -> np.ndarray:
+    """(4,) float64 x_min, y_min, x_max, y_max of a closure's footprint."""
+    if isinstance(closure, BoxClosure):
+        return np.array([closure.lo[0], closure.lo[1], closure.hi[0], closure.hi[1]], np.float64)
+    return np.concatenate([np.min(closure.xy, axis=0), np.max(closure.xy, axis=0)])
+
+
+def closure_work(xyz: np.ndarray, closures: tuple[Closure, ...], *, grow_m: float, height_m: float) -> int:
+    """Edge tests the closure checks of bodies standing at ``xyz`` (n, 3) cost: for each polygon, its vertex
+    count times the bodies within ``grow_m`` of its box and ``height_m`` of its z range (the others are
+    skipped by the pre-filters of :func:`app.routing.kernels.body_touches`)."""
+    work = 0
+    for closure in closures:
+        if isinstance(closure, PolygonClosure):
+            x0, y0, x1, y1 = closure_bounds(closure)
+            near = (xyz[:, 0] >= x0 - grow_m) & (xyz[:, 0] <= x1 + grow_m)
+            near &= (xyz[:, 1] >= y0 - grow_m) & (xyz[:, 1] <= y1 + grow_m)
+            near &= (xyz[:, 2] <= closure.z_max_m) & (xyz[:, 2] + height_m >= closure.z_min_m)
+            work += len(closure.xy) * int(np.count_nonzero(near))
+    return work
+
+
 #: no closures (the common case: built once)
-NO_CLOSURES = ClosureArrays(np.zeros((0, 6)), np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros((0, 2)))
+NO_CLOSURES = ClosureArrays(
+    np.zeros((0, 6)), np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros((0, 2)), np.zeros((0, 4))
+)

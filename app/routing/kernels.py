@@ -32,12 +32,13 @@ class ClosureArrays(NamedTuple):
     polygon_xy: np.ndarray  # (v, 2) float64 vertices of every polygon, end to end
     polygon_start: np.ndarray  # (p + 1,) int64 first vertex of each polygon, then v
     polygon_z: np.ndarray  # (p, 2) float64 z_min, z_max of each prism
+    polygon_box: np.ndarray  # (p, 4) float64 x_min, y_min, x_max, y_max of each polygon (the pre-filter)
 
 
 @compiled
 def body_touches(x, y, z, grow_m, height_m, closed):  # type: ignore[no-untyped-def]
     """Whether a body on the surface at (x, y, z), its footprint grown by ``grow_m``, touches a closure."""
-    boxes, polygon_xy, polygon_start, polygon_z = closed
+    boxes, polygon_xy, polygon_start, polygon_z, polygon_box = closed
     for b in range(boxes.shape[0]):
         if (
             x + grow_m >= boxes[b, 0]
@@ -50,6 +51,14 @@ def body_touches(x, y, z, grow_m, height_m, closed):  # type: ignore[no-untyped-
             return True
     for p in range(polygon_z.shape[0]):
         if z > polygon_z[p, 1] or z + height_m < polygon_z[p, 0]:
+            continue
+        # a body away from the polygon's box cannot touch it: most bodies skip the edge loop
+        if (
+            x + grow_m < polygon_box[p, 0]
+            or x - grow_m > polygon_box[p, 2]
+            or y + grow_m < polygon_box[p, 1]
+            or y - grow_m > polygon_box[p, 3]
+        ):
             continue
         inside, nearest = False, math.inf
         first, stop = polygon_start[p], polygon_start[p + 1]

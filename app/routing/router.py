@@ -12,16 +12,17 @@ where the body fits instead of zig-zagging through node centres. Local frame thr
 from __future__ import annotations
 
 import functools
+import time
 from pathlib import Path
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from app.errors import NoRoute, OutsideBuilding
+from app.errors import InvalidConfig, NoRoute, OutsideBuilding, RouteTooCostly
 from app.graph.types import NavGraph, load_npz
 from app.profiles import ActorProfile
-from app.routing.closures import Closure, closed_mask
+from app.routing.closures import CLOSURE_BUDGET, Closure, closed_mask, closure_work
 from app.routing.portals import PortalTables, build_portal_tables, table_path
 from app.routing.profile_graph import ProfileGraph, filter_for_profile, symmetric_csr, with_corner_edges
 from app.routing.route_shape import Route, RouteShaper
@@ -163,22 +164,52 @@ class Router:
         closures: tuple[Closure, ...] = (),
         *,
         smooth: bool = True,
+        deadline: float | None = None,
     ) -> Route:
         """Shortest route from ``start_xyz`` (3,) to the nearest of ``targets_xyz`` ((3,) or (t, 3)).
 
-        ``smooth=False`` keeps every node centre of the graph path (for comparisons).
+        ``smooth=False`` keeps every node centre of the graph path (for comparisons). ``deadline`` (a
+        ``time.monotonic()`` value) is checked between the stages of the query.
 
         Raises
         ------
         OutsideBuilding
             A query point is outside the building or inside a wall.
         NoRoute
-            No target can be reached by ``profile`` (the message says why).
+            No target can be reached by ``profile`` (the message says why), e.g. the start or every target
+            lies in a closed area.
+        InvalidConfig
+            The closures would cost more than :data:`~app.routing.closures.CLOSURE_BUDGET` allows.
+        RouteTooCostly
+            The query ran past ``deadline``.
         """
         g, pg = self.graph, self.profile_graph(profile)
         targets = np.atleast_2d(np.asarray(targets_xyz, np.float64))
-        closed = None
+        closed, target_closed = None, np.zeros(len(targets), bool)
         if closures:  # closed nodes are left out of the search (and so are their edges)
+            grow_m = float(g.node_size_m.max(initial=0.0)) / 2 + profile.radius_m
+            work = closure_work(g.node_xyz, closures, grow_m=grow_m, height_m=profile.height_m)
+            if work > CLOSURE_BUDGET.max_edge_tests:
+                raise InvalidConfig(
+                    f"the closed polygons would cost {work} edge tests on this building (limit "
+                    f"{CLOSURE_BUDGET.max_edge_tests}): send fewer vertices or smaller polygons"
+                )
+            ends = closed_mask(
+                np.vstack([np.asarray(start_xyz, np.float64)[None], targets]),
+                np.zeros(len(targets) + 1),
+                closures,
+                radius_m=0.0,
+                height_m=profile.height_m,
+            )
+            if ends[0]:
+                raise NoRoute("the start lies inside a closed area: no route leaves it")
+            target_closed = ends[1:]
+            if target_closed.all():
+                raise NoRoute(
+                    "the target lies inside a closed area"
+                    if len(targets) == 1
+                    else f"all {len(targets)} targets lie inside closed areas"
+                )
             closed = closed_mask(
                 g.node_xyz,
                 g.node_size_m.astype(np.float64) / 2,
@@ -186,8 +217,9 @@ class Router:
                 radius_m=profile.radius_m,
                 height_m=profile.height_m,
             )
+        _check_deadline(deadline)
         start, start_on = self.snap(start_xyz, profile, closed)
-        snapped = self._snap_targets(targets, profile, closed)
+        snapped = self._snap_targets(targets, profile, closed, target_closed)
         goals = np.array(
             sorted({n for n, _ in snapped if n >= 0 and pg.component[n] == pg.component[start]}), np.int64
         )
@@ -201,6 +233,7 @@ class Router:
             path = table_path(tables, pg.search, start, goals)
         if path is None:
             raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
+        _check_deadline(deadline)
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == int(path[-1]))
         end_on = snapped[target_index][1]
         return self._shaper.shape(
@@ -214,13 +247,17 @@ class Router:
         )
 
     def _snap_targets(
-        self, targets: np.ndarray, profile: ActorProfile, closed: np.ndarray | None
+        self, targets: np.ndarray, profile: ActorProfile, closed: np.ndarray | None, skip: np.ndarray
     ) -> list[tuple[int, bool]]:
-        """Snap every target; with several, one without space for the actor is skipped (node -1)."""
+        """Snap every target; with several, one without space for the actor or in a closed area (``skip``)
+        is left out (node -1)."""
         if len(targets) == 1:
             return [self.snap(targets[0], profile, closed)]
-        snapped = []
-        for target in targets:
+        snapped: list[tuple[int, bool]] = []
+        for target, closed_target in zip(targets, skip, strict=True):
+            if closed_target:
+                snapped.append((-1, False))
+                continue
             try:
                 snapped.append(self.snap(target, profile, closed))
             except NoRoute:
@@ -240,6 +277,11 @@ class Router:
             f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
             f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
         )
+
+
+def _check_deadline(deadline: float | None) -> None:
+    if deadline is not None and time.monotonic() > deadline:
+        raise RouteTooCostly("the route query ran out of its time budget; simplify the closures or retry")
 
 
 @functools.lru_cache(maxsize=8)

@@ -23,7 +23,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import ApiKey, DbUrl, ResourceId
+from app.api.deps import ApiKey, DbUrl, ResourceId, Settings
 from app.api.errors import error_responses
 from app.api.georeference import in_crs
 from app.api.routes.buildings import parse_numbers
@@ -93,6 +93,7 @@ class _Query:
     boxes: list[list[float]]
     polygons: list[dict[str, Any]]
     crs: str | None
+    time_budget_s: float | None = None
 
     @property
     def is_lookup(self) -> bool:
@@ -122,7 +123,9 @@ def _answer(
         warm = frame, router_for_version(url, building_id, updated_at)
     frame, router_ = warm
     q = query
-    feature = route_query(router_, frame, q.start, q.targets, q.profile, q.boxes, q.polygons)
+    feature = route_query(
+        router_, frame, q.start, q.targets, q.profile, q.boxes, q.polygons, time_budget_s=q.time_budget_s
+    )
     if not feature["properties"]["reachable"]:
         raise NoRoute(feature["properties"]["reason"])
     if q.crs is not None:
@@ -149,6 +152,7 @@ async def get_route(
     building_id: ResourceId,
     url: DbUrl,
     key: ApiKey,
+    settings: Settings,
     start: Annotated[str, Query(alias="from", max_length=100, description="x,y,z (input coordinates)")],
     to: Annotated[
         list[str], Query(max_length=100, description="x,y,z; repeat for several targets (the nearest wins)")
@@ -166,6 +170,7 @@ async def get_route(
         boxes=[parse_numbers(box, (6,), "avoid").tolist() for box in avoid],
         polygons=[],
         crs=crs,
+        time_budget_s=settings.route_time_budget_s,
     )
     return await _route(url, key, building_id, query)
 
@@ -177,7 +182,12 @@ async def get_route(
     summary="Route with a custom profile, closed boxes or polygons and several targets",
 )
 async def post_route(
-    building_id: ResourceId, query: RouteRequest, url: DbUrl, key: ApiKey, crs: OutputCrs = None
+    building_id: ResourceId,
+    query: RouteRequest,
+    url: DbUrl,
+    key: ApiKey,
+    settings: Settings,
+    crs: OutputCrs = None,
 ) -> JSONResponse:
     profile: str | ActorProfile
     if isinstance(query.profile, str):
@@ -190,5 +200,5 @@ async def post_route(
         for c in query.closures
         if not isinstance(c, BoxClosureIn)
     ]
-    parsed = _Query(query.start, query.to, profile, boxes, polygons, crs)
+    parsed = _Query(query.start, query.to, profile, boxes, polygons, crs, settings.route_time_budget_s)
     return await _route(url, key, building_id, parsed)
