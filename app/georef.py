@@ -16,7 +16,9 @@ point sets, SVD of their cross-covariance, reflection guard, scale from the sing
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -30,15 +32,32 @@ METHOD = "similarity-2d+dz"
 MIN_CONTROL_POINTS = 3
 #: control points whose spread across their best-fit line is below this are collinear [m]
 MIN_SPREAD_M = 0.01
+#: largest control point coordinate [m]: beyond every projected CRS, and far from float overflow
+MAX_COORDINATE_M = 1e9
 WGS84_EPSG = 4326
 
 
-def _projected_crs(epsg: int) -> CRS:
-    """The projected CRS of ``epsg`` with metre axes, or :class:`InvalidConfig`."""
+@functools.lru_cache(maxsize=64)
+def _crs(epsg: int) -> CRS:
+    """The CRS of an EPSG code, or :class:`InvalidConfig` (cached: parsing one costs milliseconds)."""
     try:
-        crs = CRS.from_epsg(int(epsg))
-    except (CRSError, ValueError, TypeError) as exc:
+        return CRS.from_epsg(int(epsg))
+    except (CRSError, ValueError, TypeError, OverflowError) as exc:
         raise InvalidConfig(f"unknown EPSG code {epsg!r}: {exc}") from exc
+
+
+def _east_north(crs: CRS) -> bool:
+    """Whether the first two axes of ``crs`` point east and north (in either order)."""
+    return {axis.direction.lower() for axis in crs.axis_info[:2]} == {"east", "north"}
+
+
+def _projected_crs(epsg: int) -> CRS:
+    """The projected CRS of ``epsg`` with metre axes pointing east and north, or :class:`InvalidConfig`.
+
+    World coordinates are always read and written easting first (pyproj's ``always_xy``), whatever order
+    the EPSG definition gives its axes.
+    """
+    crs = _crs(epsg)
     if not crs.is_projected:
         raise InvalidConfig(
             f"EPSG:{epsg} ({crs.name}) is not a projected CRS; control points need metric world "
@@ -47,7 +66,34 @@ def _projected_crs(epsg: int) -> CRS:
     units = {axis.unit_name for axis in crs.axis_info}
     if units - {"metre"}:
         raise InvalidConfig(f"EPSG:{epsg} ({crs.name}) has axis units {sorted(units)}, need metres")
+    if not _east_north(crs):
+        raise InvalidConfig(f"EPSG:{epsg} ({crs.name}) has no east and north axes; choose a grid CRS")
     return crs
+
+
+def output_crs(epsg: int) -> CRS:
+    """A CRS octonav can write: geographic (longitude, latitude in degrees, heights passed through) or
+    projected in metres with east and north axes; easting or longitude first either way.
+
+    Raises
+    ------
+    InvalidConfig
+        An unknown code, or a geocentric, vertical or other CRS whose coordinates are not a map's.
+    """
+    crs = _crs(epsg)
+    if crs.is_geocentric:
+        raise InvalidConfig(
+            f"EPSG:{epsg} ({crs.name}) is geocentric (x, y, z from the earth's centre); ask for a "
+            "geographic CRS such as EPSG:4326 or a projected one"
+        )
+    if crs.is_geographic and _east_north(crs):
+        return crs
+    if not crs.is_projected:
+        raise InvalidConfig(
+            f"EPSG:{epsg} ({crs.name}) is neither a geographic nor a projected CRS (e.g. a vertical one); "
+            "ask for EPSG:4326 or a projected CRS"
+        )
+    return _projected_crs(epsg)
 
 
 def _check_spread(xy: np.ndarray, which: str) -> None:
@@ -103,6 +149,8 @@ def fit_similarity(input_xyz: np.ndarray, world_xyz: np.ndarray) -> dict[str, An
         )
     if not (np.isfinite(src).all() and np.isfinite(dst).all()):
         raise InvalidConfig("control point coordinates must be finite numbers")
+    if max(np.abs(src).max(), np.abs(dst).max()) > MAX_COORDINATE_M:
+        raise InvalidConfig(f"control point coordinates must lie within {MAX_COORDINATE_M:g} m of the origin")
     _check_spread(src[:, :2], "input")
     _check_spread(dst[:, :2], "world")
     # centring the world points removes their large magnitudes (1e5 .. 1e6 m) before the SVD
@@ -178,6 +226,11 @@ def to_world(xyz_input: np.ndarray, georef: dict[str, Any]) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _transformer(source_epsg: int, target_epsg: int) -> Transformer:
+    return Transformer.from_crs(_crs(source_epsg), output_crs(target_epsg), always_xy=True)
+
+
 def to_crs(xyz_input: np.ndarray, georef: dict[str, Any], epsg: int) -> np.ndarray:
     """Input coordinates -> any CRS ``epsg`` via the world CRS of ``georef`` ((n, 3) float64).
 
@@ -187,16 +240,12 @@ def to_crs(xyz_input: np.ndarray, georef: dict[str, Any], epsg: int) -> np.ndarr
     Raises
     ------
     InvalidConfig
-        Unknown target EPSG code.
+        Unknown target EPSG code or one :func:`output_crs` refuses.
     """
     world = to_world(xyz_input, georef)
     if int(epsg) == int(georef["epsg"]):
         return world
-    try:
-        target = CRS.from_epsg(int(epsg))
-    except (CRSError, ValueError, TypeError) as exc:
-        raise InvalidConfig(f"unknown EPSG code {epsg!r}: {exc}") from exc
-    transformer = Transformer.from_crs(CRS.from_epsg(int(georef["epsg"])), target, always_xy=True)
+    transformer = _transformer(int(georef["epsg"]), int(epsg))
     x, y = transformer.transform(world[:, 0], world[:, 1])
     return np.column_stack([x, y, world[:, 2]])
 
@@ -209,10 +258,10 @@ def parse_crs(value: str) -> int:
     InvalidConfig
         Anything else.
     """
-    text = value.strip().upper().removeprefix("EPSG:")
-    if not text.isdigit():
-        raise InvalidConfig(f"crs must look like EPSG:4326, got {value!r}")
-    return int(text)
+    match = re.fullmatch(r"(?:EPSG:)?([0-9]{1,9})", value.strip().upper())
+    if match is None:  # ASCII digits only: str.isdigit() takes "²", which int() refuses
+        raise InvalidConfig(f"crs must look like EPSG:4326, got {value[:40]!r}")
+    return int(match.group(1))
 
 
 def transform_geojson(obj: Any, georef: dict[str, Any], epsg: int) -> Any:
@@ -242,7 +291,9 @@ def transform_geojson(obj: Any, georef: dict[str, Any], epsg: int) -> Any:
     for f in flat:
         xyz[row : row + len(f), : min(3, f.shape[1])] = f[:, :3]
         row += len(f)
-    mapped = np.round(to_crs(xyz, georef, epsg), 8 if int(epsg) == WGS84_EPSG else 4) if len(xyz) else xyz
+    # degrees keep 8 decimals (1 mm), metres 4
+    decimals = 8 if int(epsg) != int(georef["epsg"]) and output_crs(epsg).is_geographic else 4
+    mapped = np.round(to_crs(xyz, georef, epsg), decimals) if len(xyz) else xyz
     replaced = iter(range(len(arrays)))
     starts = np.cumsum([0] + [len(f) for f in flat])
 

@@ -76,6 +76,11 @@ def clean_db(database_url: str) -> str:
 
 @pytest.fixture
 def tiny_octree() -> Octree:
+    """:func:`make_tiny_octree`."""
+    return make_tiny_octree()
+
+
+def make_tiny_octree() -> Octree:
     """Depth-2 octree (4 x 4 x 4 cells of 0.5 m, root cube at (-1, 2, 0.5)) with 3 full leaves.
 
     Full leaves: codes 0 and 7 (octant 0 of level 1) and 9 (octant 1). Empty leaves: the other 6 octants at

@@ -113,3 +113,156 @@ def test_a_job_error_names_the_upload_not_the_server_path(
     job = http.get(f"/v1/jobs/{job_id}").json()
     assert job["state"] == "failed" and "uploaded file" in job["error_message"]
     assert str(data_dir) not in json.dumps(job)
+
+
+@pytest.fixture(scope="module")
+def georeferenced(base_url: str, database_url: str, tiny_building_org: tuple[str, int]) -> tuple[str, int]:
+    organisation, building_id = tiny_building_org
+    points = [
+        {"input": [10.0, 20.0, 0.0], "world": [155000.0, 463000.0, 1.0]},
+        {"input": [20.0, 20.0, 0.0], "world": [155010.0, 463000.0, 1.0]},
+        {"input": [10.0, 30.0, 0.0], "world": [155000.0, 463010.0, 1.0]},
+    ]
+    with client(base_url, database_url, organisation) as c:
+        answer = c.post(
+            f"/v1/buildings/{building_id}/georeference", json={"epsg": 28992, "control_points": points}
+        )
+        assert answer.status_code == 200, answer.text
+    return organisation, building_id
+
+
+@pytest.fixture(scope="module")
+def tiny_building_org(database_url: str) -> tuple[str, int]:
+    import numpy as np
+    from conftest import make_tiny_octree
+
+    from app.db.repository import save_building
+
+    octree = make_tiny_octree()
+    organisation = new_organisation("odd")
+    building_id = save_building(
+        database_url,
+        name="tiny",
+        organisation=organisation,
+        source_sha256="1" * 64,
+        point_count=9,
+        origin_xyz=(10.0, 20.0, 0.0),
+        rotation_deg=30.0,
+        octree=octree,
+        leaf_class=np.array([64, 66, 64]),
+        leaf_storey=np.array([0, 0, -1]),
+    )
+    return organisation, int(building_id)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        {"name": "hall\x00"},
+        {"name": "line\nbreak"},
+        {"leaf_size_m": "nan"},
+        {"leaf_size_m": "1e999"},
+        {"config": "[" * 100_000 + "]" * 100_000},
+        {"config": '{"octree": {"leaf_size_m": NaN}}'},
+        {"config": '{"octree": {"leaf_size_m": 1e999}}'},
+        {"config": '{"octree": {"leaf_size_m": ' + "9" * 5000 + "}}"},
+    ],
+    ids=["nul", "newline", "nan", "inf", "deep", "nan-json", "inf-json", "long-int"],
+)
+def test_odd_upload_fields_are_422_and_leave_nothing_on_disk(
+    http: httpx.Client, tmp_path: Path, data_dir: Path, data: dict[str, str]
+) -> None:
+    cloud = write_cloud(tmp_path / "odd.las", cloud_xyz(seed=31)).read_bytes()
+    before = stored_files(data_dir)
+    response = http.post("/v1/buildings", files={"file": ("o.las", cloud)}, data=data)
+    assert response.status_code == 422, response.text
+    assert response.json()["error"]["code"] == "invalid_config"
+    assert stored_files(data_dir) == before
+
+
+def test_a_file_name_with_control_characters_is_kept_readable(
+    http: httpx.Client, tmp_path: Path, database_url: str
+) -> None:
+    cloud = write_cloud(tmp_path / "nul.las", cloud_xyz(seed=32)).read_bytes()
+    # by hand: httpx would percent-encode the NUL of the file name
+    body = (
+        b'--b\r\nContent-Disposition: form-data; name="file"; filename="scan\x00.las"\r\n'
+        b"Content-Type: application/octet-stream\r\n\r\n" + cloud + b"\r\n--b--\r\n"
+    )
+    response = http.post(
+        "/v1/buildings", content=body, headers={"Content-Type": "multipart/form-data; boundary=b"}
+    )
+    assert response.status_code == 202, response.text
+    job = http.get(response.json()["status_url"]).json()
+    assert job["filename"] == "scan\ufffd.las"
+
+
+@pytest.mark.parametrize("value", ["²", "٦٧", "6\x007", "9" * 30])
+def test_odd_leaf_classes_are_422(
+    base_url: str, database_url: str, tiny_building_org: tuple[str, int], value: str
+) -> None:
+    organisation, building_id = tiny_building_org
+    with client(base_url, database_url, organisation) as c:
+        assert c.get(f"/v1/buildings/{building_id}/leaves", params={"class": "66"}).status_code == 200
+        response = c.get(f"/v1/buildings/{building_id}/leaves", params={"class": value})
+    assert response.status_code == 422, response.text
+
+
+@pytest.mark.parametrize(
+    ("crs", "fragment"),
+    [
+        ("EPSG:²", "EPSG:4326"),
+        ("EPSG:" + "9" * 20, "EPSG:4326"),
+        ("EPSG:99999999", "unknown"),
+        ("EPSG:4978", "geocentric"),
+        ("EPSG:3855", "neither"),
+        ("EPSG:4326\x00", "EPSG:4326"),
+    ],
+)
+def test_odd_output_crs_are_422_on_every_endpoint(
+    base_url: str, database_url: str, georeferenced: tuple[str, int], crs: str, fragment: str
+) -> None:
+    organisation, building_id = georeferenced
+    with client(base_url, database_url, organisation) as c:
+        for endpoint in ("leaves", "graph", "exits", "indoorgml"):
+            response = c.get(f"/v1/buildings/{building_id}/{endpoint}", params={"crs": crs})
+            assert response.status_code == 422, (endpoint, response.text)
+            assert fragment in response.json()["error"]["message"], (endpoint, response.text)
+
+
+def test_geographic_output_is_longitude_then_latitude(
+    base_url: str, database_url: str, georeferenced: tuple[str, int]
+) -> None:
+    organisation, building_id = georeferenced
+    with client(base_url, database_url, organisation) as c:
+        for crs in ("EPSG:4326", "EPSG:4258", "EPSG:4979"):
+            leaves = c.get(f"/v1/buildings/{building_id}/leaves", params={"crs": crs}).json()
+            lon, lat = leaves["features"][0]["geometry"]["coordinates"][0][0][:2]
+            assert 4.0 < lon < 7.0 and 51.0 < lat < 53.0, (crs, lon, lat)  # the Netherlands, x = longitude
+
+
+@pytest.mark.parametrize("value", [1e300, -1e300, 1e10])
+def test_control_points_out_of_range_are_422(
+    base_url: str, database_url: str, tiny_building_org: tuple[str, int], value: float
+) -> None:
+    organisation, building_id = tiny_building_org
+    points = [
+        {"input": [0.0, 0.0, 0.0], "world": [value, 0.0, 0.0]},
+        {"input": [10.0, 0.0, 0.0], "world": [0.0, value, 0.0]},
+        {"input": [0.0, 10.0, 0.0], "world": [-value, -value, 0.0]},
+    ]
+    with client(base_url, database_url, organisation) as c:
+        response = c.post(
+            f"/v1/buildings/{building_id}/georeference", json={"epsg": 28992, "control_points": points}
+        )
+        assert response.status_code == 422, response.text
+        nan = c.post(
+            f"/v1/buildings/{building_id}/georeference",
+            content='{"epsg": 28992, "control_points": [{"input": [NaN, 0, 0], "world": [0, 0, 0]}]}',
+            headers={"Content-Type": "application/json"},
+        )
+        assert nan.status_code == 422, nan.text
+        huge_epsg = c.post(
+            f"/v1/buildings/{building_id}/georeference", json={"epsg": 10**30, "control_points": points}
+        )
+        assert huge_epsg.status_code == 422, huge_epsg.text

@@ -58,7 +58,7 @@ def api_key(database_url: str, base_url: str, tiny_octree: Octree) -> str:
     return create_api_key(database_url, organisation)
 
 
-def schemathesis_run(base_url: str, api_key: str, *options: str) -> None:
+def schemathesis_run(base_url: str, api_key: str, *options: str, phases: str = "examples,fuzzing") -> None:
     completed = subprocess.run(
         [
             str(Path(sys.executable).with_name("schemathesis")),
@@ -69,7 +69,7 @@ def schemathesis_run(base_url: str, api_key: str, *options: str) -> None:
             "--max-examples",
             str(EXAMPLES_PER_OPERATION),
             "--phases",
-            "examples,fuzzing",
+            phases,
             "--seed",
             "1",
             "--workers",
@@ -90,6 +90,22 @@ def schemathesis_run(base_url: str, api_key: str, *options: str) -> None:
 
 def test_no_operation_answers_a_server_error(base_url: str, api_key: str) -> None:
     schemathesis_run(base_url, api_key, "--checks", "not_a_server_error")
+
+
+def test_boundary_and_hostile_values_never_answer_a_server_error(base_url: str, api_key: str) -> None:
+    """The coverage phase sends each parameter's boundaries and values just outside them (too long, too
+    large, wrong type), the fuzzing phase strings with NUL and any Unicode, for valid and invalid requests."""
+    schemathesis_run(
+        base_url,
+        api_key,
+        "--checks",
+        "not_a_server_error",
+        "--mode",
+        "all",
+        "--generation-allow-x00",
+        "true",
+        phases="coverage,fuzzing",
+    )
 
 
 def test_core_responses_match_the_documented_status_type_and_schema(base_url: str, api_key: str) -> None:

@@ -6,11 +6,12 @@ from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Query, Response
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from app import georef
 from app.api.deps import DbUrl, Organisation, ResourceId
 from app.api.errors import error_responses
+from app.api.validation import Coordinate
 from app.db import api_repository, georef_repository
 from app.db.graph_repository import load_graph
 from app.errors import InvalidConfig
@@ -28,17 +29,29 @@ EXIT_MARGIN_M = 3.0
 
 CrsQuery = Annotated[
     str | None,
-    Query(description="Output CRS, e.g. EPSG:4326; needs a georeference. Default: input coordinates."),
+    Query(
+        max_length=30,
+        description="Output CRS, e.g. EPSG:4326 (longitude, latitude) or a projected CRS in metres; needs a "
+        "georeference. Default: input coordinates.",
+    ),
 ]
 
 
 class ControlPoint(BaseModel):
-    input: list[float] = Field(min_length=3, max_length=3, description="x, y, z in the building's input CRS")
-    world: list[float] = Field(min_length=3, max_length=3, description="X, Y, Z in the world CRS (epsg)")
+    model_config = ConfigDict(extra="forbid")
+
+    input: list[Coordinate] = Field(
+        min_length=3, max_length=3, description="x, y, z in the building's input CRS"
+    )
+    world: list[Coordinate] = Field(min_length=3, max_length=3, description="X, Y, Z in the world CRS (epsg)")
 
 
 class GeoreferenceRequest(BaseModel):
-    epsg: int = Field(description="EPSG code of the projected world CRS (metres), e.g. 28992")
+    model_config = ConfigDict(extra="forbid")
+
+    epsg: int = Field(
+        ge=1, le=999_999_999, description="EPSG code of the projected world CRS (metres), e.g. 28992"
+    )
     control_points: list[ControlPoint] = Field(min_length=1, max_length=1000)
 
 
@@ -70,6 +83,7 @@ def _output(url: str, org: str, building_id: int, crs: str | None) -> tuple[Any,
         return frame.to_input, None
     record = _required_georeference(url, org, building_id)
     epsg = georef.parse_crs(crs)
+    georef.output_crs(epsg)  # refused before any work
     return (lambda xyz: georef.to_crs(frame.to_input(xyz), record, epsg)), epsg
 
 

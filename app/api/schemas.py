@@ -10,10 +10,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.api.validation import Coordinate, SafeText
 from app.routing.closures import CLOSURE_BUDGET
 
-Point3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Point2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+Point3 = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
+Point2 = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
 
 
 class ApiModel(BaseModel):
@@ -190,7 +191,7 @@ class CustomProfile(ApiModel):
 
     base: Literal["person", "firefighter", "wheelchair"] | None = None
     """Built-in profile supplying the fields not given."""
-    name: str = Field("custom", min_length=1, max_length=100)
+    name: SafeText = Field("custom", min_length=1, max_length=100)
     width_m: float | None = None
     height_m: float | None = None
     max_step_m: float | None = None
@@ -202,7 +203,7 @@ class CustomProfile(ApiModel):
 class BoxClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
-    box: Annotated[list[float], Field(min_length=6, max_length=6)]
+    box: Annotated[list[Coordinate], Field(min_length=6, max_length=6)]
     """x0, y0, z0, x1, y1, z1 in input coordinates."""
 
 
@@ -210,8 +211,8 @@ class PolygonClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
     polygon: Annotated[list[Point2], Field(min_length=3, max_length=CLOSURE_BUDGET.max_polygon_vertices)]
-    z_min: float
-    z_max: float
+    z_min: Coordinate
+    z_max: Coordinate
 
 
 class RouteRequest(ApiModel):

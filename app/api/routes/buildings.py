@@ -18,6 +18,7 @@ from app.api.errors import error_responses
 from app.api.geojson import leaf_features
 from app.api.georeference import CrsQuery, in_crs
 from app.api.schemas import Building, BuildingPage, GraphCollection, LeafCollection
+from app.api.validation import MAX_COORDINATE_M
 from app.constants import CLASS_NAMES
 from app.db import api_repository, feature_repository
 from app.errors import InvalidConfig, NotFound
@@ -52,7 +53,7 @@ def decode_cursor(cursor: str, count: int) -> tuple[int, ...]:
 
 
 def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
-    """Comma-separated finite numbers, as many as one of ``counts``.
+    """Comma-separated finite numbers within :data:`MAX_COORDINATE_M`, as many as one of ``counts``.
 
     Raises
     ------
@@ -63,7 +64,7 @@ def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
         values = np.array([float(part) for part in text.split(",")], np.float64)
     except ValueError:
         values = np.array([np.nan])
-    if len(values) not in counts or not np.all(np.isfinite(values)):
+    if len(values) not in counts or not np.all(np.abs(values) <= MAX_COORDINATE_M):  # NaN fails too
         raise InvalidConfig(
             f"{what} must be {' or '.join(map(str, counts))} comma-separated numbers, got {text!r}"
         )
@@ -75,7 +76,7 @@ def _leaf_class(value: str | None) -> int | None:
         return None
     if value in _CLASS_CODES:
         return _CLASS_CODES[value]
-    if value.isdigit() and int(value) in CLASS_NAMES:
+    if value.isascii() and value.isdigit() and int(value) in CLASS_NAMES:  # "²".isdigit() is True
         return int(value)
     raise InvalidConfig(f"class must be one of {sorted(_CLASS_CODES)} or their codes {sorted(CLASS_NAMES)}")
 

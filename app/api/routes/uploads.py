@@ -15,7 +15,6 @@ more points than allowed -> 413. ``UploadFile.filename`` is kept verbatim as job
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -29,6 +28,7 @@ from app.api.deps import DbUrl, Organisation, Settings
 from app.api.errors import error_responses
 from app.api.schemas import JobAccepted
 from app.api.settings import ApiSettings
+from app.api.validation import clean_text, finite_number, json_field, metadata_text
 from app.config import IngestConfig, PipelineConfig
 from app.errors import InvalidConfig, InvalidPointCloud, PayloadTooLarge
 from app.io.header import validate_header
@@ -74,19 +74,13 @@ def pipeline_params(leaf_size_m: str | None, config_json: str | None) -> dict[st
         Not a JSON object of parameter groups, an unknown or server-only group or parameter, or a value
         outside its limits.
     """
-    try:
-        params = json.loads(config_json) if config_json else {}
-    except json.JSONDecodeError as exc:
-        raise InvalidConfig(f"config is not valid JSON: {exc.msg}") from exc
+    params = json_field(config_json, field="config") if config_json else {}
     if not isinstance(params, dict) or not all(isinstance(group, dict) for group in params.values()):
         raise InvalidConfig('config must be a JSON object of parameter groups, e.g. {"octree": {...}}')
     if blocked := sorted(set(params) & set(SERVER_ONLY_GROUPS)):
         raise InvalidConfig(f"config group(s) {blocked} are set by the server, not per upload")
     if leaf_size_m is not None:
-        try:
-            params.setdefault("octree", {})["leaf_size_m"] = float(leaf_size_m)
-        except ValueError as exc:
-            raise InvalidConfig(f"leaf_size_m must be a number, got {leaf_size_m!r}") from exc
+        params.setdefault("octree", {})["leaf_size_m"] = finite_number(leaf_size_m, field="leaf_size_m")
     try:
         PipelineConfig.from_dict(params)
     except (TypeError, ValueError) as exc:  # InvalidConfig is a ValueError; wrong types raise TypeError
@@ -143,9 +137,11 @@ def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSett
     cloud = _form_file(form, "file", required=True)
     trajectory = _form_file(form, "trajectory", required=False)
     name, leaf_size_m, config_json = (_form_text(form, field) for field in _TEXT_FIELDS)
-    if name is not None and not 0 < len(name) <= MAX_NAME_CHARS:
-        raise InvalidConfig(f"name must have 1 to {MAX_NAME_CHARS} characters")
+    # every field is checked before a byte is stored, so a refused request leaves nothing on disk
+    if name is not None:
+        name = clean_text(name, field="name", max_chars=MAX_NAME_CHARS)
     params = pipeline_params(leaf_size_m, config_json)
+    filename = metadata_text(cloud.filename if cloud is not None else None)
     assert cloud is not None
     ingest = PipelineConfig().ingest
     # received files stay private to this request until the job that refers to them is recorded: a
@@ -165,9 +161,9 @@ def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSett
         job_id = jobs.submit_processing(
             url,
             organisation=organisation,
-            name=name or cloud.filename or f"building {stored.sha256[:12]}",
+            name=name or filename or f"building {stored.sha256[:12]}",
             stored=stored,
-            filename=cloud.filename,
+            filename=filename,
             trajectory=stored_trajectory,
             params=params,
         )
