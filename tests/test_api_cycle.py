@@ -142,12 +142,13 @@ def test_a_warm_route_is_answered_on_the_event_loop_like_a_cold_one_in_the_threa
     uploaded: dict[str, Any], http: httpx.Client, route_ends: Path, database_url: str
 ) -> None:
     from app.api.routes import route as route_endpoint
+    from app.db.key_repository import key_sha256
 
     building_id = uploaded["job"]["building_id"]
     start, goal = route_ends
     params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal)), "profile": "firefighter"}
     query = route_endpoint._Query(start, goal, "firefighter", [], [], None)
-    key = http.headers["X-API-Key"]
+    key = key_sha256(http.headers["X-API-Key"])  # the route's caches know keys by their hash
     route_endpoint._access.clear()  # the server runs in this process: make the next request ask the database
     assert route_endpoint._warm(database_url, key, building_id, query) is None
     cold = http.get(f"/v1/buildings/{building_id}/route", params=params)
@@ -242,18 +243,6 @@ def test_graph_leaves_and_labelled_cloud_are_in_input_coordinates(
     assert LeafClass.FLOOR in set(np.unique(np.asarray(cloud.classification)).tolist())
 
 
-def test_delete_removes_the_building_but_keeps_its_job(
-    uploaded: dict[str, Any], http: httpx.Client, base_url: str, database_url: str
-) -> None:
-    job, building_id = uploaded["job"], uploaded["job"]["building_id"]
-    with client(base_url, database_url, new_organisation("intruder")) as intruder:
-        assert intruder.delete(f"/v1/buildings/{building_id}").status_code == 404
-    assert http.delete(f"/v1/buildings/{building_id}").status_code == 204
-    assert http.get(f"/v1/buildings/{building_id}").status_code == 404
-    assert not storage.building_dir(building_id).exists()
-    assert http.get(f"/v1/jobs/{job['id']}").json()["building_id"] is None
-
-
 def test_a_closure_of_any_finite_size_closes_and_a_closed_end_is_no_route_with_the_reason(
     uploaded: dict[str, Any], http: httpx.Client, route_ends
 ) -> None:
@@ -274,12 +263,12 @@ def test_a_closure_of_any_finite_size_closes_and_a_closed_end_is_no_route_with_t
             "avoid": ",".join(map(str, everything["box"])),
         }
         assert http.get(path, params=query).status_code == 404
-    square = [[-1e308, -1e308], [1e308, -1e308], [1e308, 1e308], [-1e308, 1e308]]
-    far = http.post(
-        path,
-        json={"from": start, "to": goal, "closures": [{"polygon": square, "z_min": -1e308, "z_max": 1e308}]},
-    )
-    assert far.status_code == 422 and "from the building" in far.json()["error"]["message"]
+    for huge in (1e308, 1e7):  # a polygon is not clipped: one reaching far from the building is refused
+        square = [[-huge, -huge], [huge, -huge], [huge, huge], [-huge, huge]]
+        closure = {"polygon": square, "z_min": -1e3, "z_max": 1e3}
+        far = http.post(path, json={"from": start, "to": goal, "closures": [closure]})
+        assert far.status_code == 422, far.text
+    assert "from the building" in far.json()["error"]["message"]
     around_goal = {
         "box": [goal[0] - 0.5, goal[1] - 0.5, goal[2] - 1, goal[0] + 0.5, goal[1] + 0.5, goal[2] + 1]
     }
@@ -323,3 +312,67 @@ def test_closure_cost_is_bounded(uploaded: dict[str, Any], http: httpx.Client, r
     allowed = http.post(path, json={"from": start, "to": goal, "closures": budget})
     assert allowed.status_code == 200, allowed.text
     assert time.monotonic() - began < 5
+
+
+def test_a_revoked_key_stops_routing_within_a_second(
+    uploaded: dict[str, Any], base_url: str, database_url: str, http: httpx.Client, route_ends
+) -> None:
+    from app.db.key_repository import create_api_key, revoke_api_key
+
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    organisation = uploaded_organisation(database_url, building_id)
+    key = create_api_key(database_url, organisation, label="revoked soon")
+    params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal))}
+    with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as revoked:
+        for _ in range(3):  # warm: answered from the caches
+            assert revoked.get(f"/v1/buildings/{building_id}/route", params=params).status_code == 200
+        revoke_api_key(database_url, key[:12])
+        revoked_at = time.monotonic()
+        while revoked.get(f"/v1/buildings/{building_id}/route", params=params).status_code != 401:
+            assert time.monotonic() - revoked_at < 1.0
+            time.sleep(0.02)
+
+
+def uploaded_organisation(database_url: str, building_id: int) -> str:
+    import psycopg
+
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(
+            "SELECT organisation FROM octonav.buildings WHERE id = %s", (building_id,)
+        ).fetchone()
+    assert row is not None
+    return str(row[0])
+
+
+def test_delete_removes_the_building_and_its_upload_but_keeps_its_job_and_stops_routing_within_a_second(
+    uploaded: dict[str, Any], http: httpx.Client, base_url: str, database_url: str, route_ends
+) -> None:
+    job, building_id = uploaded["job"], uploaded["job"]["building_id"]
+    with client(base_url, database_url, new_organisation("intruder")) as intruder:
+        assert intruder.delete(f"/v1/buildings/{building_id}").status_code == 404
+    start, goal = route_ends
+    route = f"/v1/buildings/{building_id}/route"
+    params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal))}
+    assert http.get(route, params=params).status_code == 200  # warm
+    source = Path(uploaded_source(database_url, building_id))
+    assert http.delete(f"/v1/buildings/{building_id}").status_code == 204
+    deleted_at = time.monotonic()
+    while http.get(route, params=params).status_code != 404:
+        assert time.monotonic() - deleted_at < 1.0
+        time.sleep(0.02)
+    assert not source.exists()  # nothing else refers to the upload
+    assert http.get(f"/v1/buildings/{building_id}").status_code == 404
+    assert not storage.building_dir(building_id).exists()
+    assert http.get(f"/v1/jobs/{job['id']}").json()["building_id"] is None
+
+
+def uploaded_source(database_url: str, building_id: int) -> str:
+    import psycopg
+
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(
+            "SELECT source_path FROM octonav.buildings WHERE id = %s", (building_id,)
+        ).fetchone()
+    assert row is not None
+    return str(row[0])

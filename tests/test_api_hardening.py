@@ -266,3 +266,30 @@ def test_control_points_out_of_range_are_422(
             f"/v1/buildings/{building_id}/georeference", json={"epsg": 10**30, "control_points": points}
         )
         assert huge_epsg.status_code == 422, huge_epsg.text
+
+
+def test_keys_and_tokens_never_reach_the_access_log(base_url: str, database_url: str) -> None:
+    import logging
+
+    from app.db.key_repository import create_api_key
+
+    key = create_api_key(database_url, new_organisation("logged"))
+    lines: list[str] = []
+
+    class Capture(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            lines.append(record.getMessage())
+
+    access = logging.getLogger("uvicorn.access")
+    handler, level = Capture(), access.level
+    access.addHandler(handler)
+    access.setLevel(logging.INFO)
+    try:
+        assert httpx.get(f"{base_url}/v1/buildings", params={"api_key": key}).status_code == 200
+        httpx.get(f"{base_url}/v1/buildings/1/view", params={"token": "secret-token", "x": "1"})
+    finally:
+        access.removeHandler(handler)
+        access.setLevel(level)
+    assert len(lines) == 2, lines
+    assert all(key not in line and "secret-token" not in line for line in lines), lines
+    assert "api_key=[redacted]" in lines[0] and "token=[redacted]&x=1" in lines[1]

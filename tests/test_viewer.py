@@ -128,12 +128,19 @@ def test_served_page_is_per_organisation_and_routes_through_the_api(
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         payload = page_payload(page.text)
         assert payload["route_url"] == f"/v1/buildings/{result.building_id}/route"
-        assert payload["api_key"] == key
+        assert key not in page.text and payload["token"]  # the page carries a short-lived token, not the key
         assert '<script src="/v1/viewer/plotly.min.js">' in page.text
         start, goal = route_ends_input(processed_dir(tmp_path_factory))
         routed = http.get(payload["route_url"], params={"from": xyz_text(start), "to": xyz_text(goal),
-                                                        "profile": "person", "api_key": payload["api_key"]})
+                                                        "profile": "person", "token": payload["token"]})
         assert routed.status_code == 200 and routed.json()["properties"]["storeys"] == [0, 1]
+        elsewhere = f"/v1/buildings/{result.building_id + 1}/route"
+        assert http.get(elsewhere, params={"from": xyz_text(start), "to": xyz_text(goal),
+                                           "token": payload["token"]}).status_code == 401
+        assert http.get(payload["route_url"], params={"from": xyz_text(start), "to": xyz_text(goal),
+                                                      "token": payload["token"][:-2]}).status_code == 401
+        issued = http.post(f"/v1/buildings/{result.building_id}/view-token", headers={"X-API-Key": key})
+        assert issued.status_code == 200 and http.get(issued.json()["view_url"]).status_code == 200
         bundle = http.get("/v1/viewer/plotly.min.js")
         assert bundle.status_code == 200 and b"Plotly" in bundle.content[:5000]
         assert http.get(f"/v1/buildings/{result.building_id}/plots/..%2Fsummary.json",

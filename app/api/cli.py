@@ -16,8 +16,6 @@ keys_app = typer.Typer(
 )
 
 
-
-
 def serve(
     host: Annotated[str, typer.Option(help="interface to listen on")] = "127.0.0.1",
     port: Annotated[int, typer.Option(min=1, max=65535)] = 8000,

@@ -1,7 +1,9 @@
 """Request dependencies: the database URL, the API settings and the caller's organisation.
 
-A key is accepted from the ``X-API-Key`` header, an ``Authorization: Bearer <key>`` header or, for pages a
-browser opens directly, the ``api_key`` query parameter. Only its SHA-256 is looked up.
+A key is accepted from the ``X-API-Key`` header, an ``Authorization: Bearer <key>`` header or the
+``api_key`` query parameter (kept for old links; the access log never shows it). Pages a browser opens
+carry a short-lived signed view token (``?token=``, :mod:`app.api.tokens`) instead: it stands for the key
+that asked for it, on one building. Only the SHA-256 of a key is looked up.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from typing import Annotated
 from fastapi import Depends, Path, Request, Security
 from fastapi.security import APIKeyHeader, APIKeyQuery, HTTPAuthorizationCredentials, HTTPBearer
 
+from app.api import tokens
 from app.api.settings import ApiSettings
 from app.db import key_repository
 from app.errors import Unauthorized
@@ -18,6 +21,12 @@ from app.errors import Unauthorized
 _header_key = APIKeyHeader(name="X-API-Key", auto_error=False, scheme_name="ApiKeyHeader")
 _bearer_key = HTTPBearer(auto_error=False, scheme_name="BearerKey", description="an octonav API key")
 _query_key = APIKeyQuery(name="api_key", auto_error=False, scheme_name="ApiKeyQuery")
+_query_token = APIKeyQuery(
+    name="token",
+    auto_error=False,
+    scheme_name="ViewToken",
+    description="a short-lived view token of one building (POST /v1/buildings/{building_id}/view-token)",
+)
 
 
 # Dependencies that do no I/O are ``async def``: FastAPI runs a sync dependency in its thread pool, and the
@@ -38,29 +47,37 @@ DbUrl = Annotated[str, Depends(db_url)]
 Settings = Annotated[ApiSettings, Depends(settings)]
 
 
-async def api_key(
+async def api_key_sha256(
+    request: Request,
     header_key: Annotated[str | None, Security(_header_key)],
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer_key)],
     query_key: Annotated[str | None, Security(_query_key)],
+    query_token: Annotated[str | None, Security(_query_token)],
 ) -> str:
-    """The request's API key as sent (not yet checked).
+    """The SHA-256 of the request's API key as sent, or of the key a view token stands for (not yet
+    checked against the stored keys).
 
     Raises
     ------
     Unauthorized
-        No key.
+        No key and no token, or a token that is invalid, expired or for another building.
     """
     key = header_key or (bearer.credentials if bearer else None) or query_key
-    if not key:
-        raise Unauthorized("missing API key: send it as the X-API-Key header or Authorization: Bearer <key>")
-    return key
+    if key:
+        return key_repository.key_sha256(key)
+    if query_token:
+        grant = tokens.verify(request.app.state.token_secret, query_token)
+        if str(grant.building_id) != request.path_params.get("building_id"):
+            raise Unauthorized("the view token is for another building")
+        return grant.key_sha256
+    raise Unauthorized("missing API key: send it as the X-API-Key header or Authorization: Bearer <key>")
 
 
-ApiKey = Annotated[str, Depends(api_key)]
-"""The key unchecked, for endpoints that check it in the same query as the resource (the route)."""
+KeySha256 = Annotated[str, Depends(api_key_sha256)]
+"""The key's hash unchecked, for endpoints that check it in the same query as the resource (the route)."""
 
 
-def organisation(url: DbUrl, key: ApiKey) -> str:
+def organisation(url: DbUrl, key_hash: KeySha256) -> str:
     """The organisation of the request's API key.
 
     Raises
@@ -68,7 +85,7 @@ def organisation(url: DbUrl, key: ApiKey) -> str:
     Unauthorized
         No key, or a key that is unknown or revoked.
     """
-    found = key_repository.organisation_for_key(url, key)
+    found = key_repository.organisation_for_key_sha256(url, key_hash)
     if found is None:
         raise Unauthorized("invalid or revoked API key")
     return found

@@ -11,7 +11,8 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 import app as octonav
-from app.api import errors
+from app.api import errors, tokens
+from app.api.access_log import redact_credentials_in_access_log
 from app.api.limits import BodyLimit
 from app.api.routes import buildings, health, jobs, route, uploads
 from app.api.settings import ApiSettings
@@ -53,6 +54,7 @@ def create_app(
     async def lifespan(api: FastAPI) -> AsyncIterator[None]:
         # resolving may start the embedded cluster: off the event loop
         api.state.database_url = await run_in_threadpool(resolve_database_url, database_url)
+        api.state.token_secret = await run_in_threadpool(tokens.load_secret, settings.token_secret)
         yield
 
     api = FastAPI(
@@ -68,6 +70,7 @@ def create_app(
         upload_bytes=settings.max_upload_bytes,
     )
     api.state.settings = settings
+    redact_credentials_in_access_log()
     errors.install(api)
     api.include_router(health.router)
     api.include_router(uploads.router)

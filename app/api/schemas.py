@@ -203,8 +203,9 @@ class CustomProfile(ApiModel):
 class BoxClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
-    box: Annotated[list[Coordinate], Field(min_length=6, max_length=6)]
-    """x0, y0, z0, x1, y1, z1 in input coordinates."""
+    box: Annotated[list[float], Field(min_length=6, max_length=6)]
+    """x0, y0, z0, x1, y1, z1 in input coordinates; any finite numbers (the box is clipped to the
+    building)."""
 
 
 class PolygonClosureIn(ApiModel):

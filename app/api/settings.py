@@ -21,5 +21,10 @@ class ApiSettings(BaseSettings):
     """Largest point count an uploaded header may claim; more is 413. [Units: points]"""
     max_json_bytes: int = Field(1024**2, ge=1)
     """Largest request body of every other endpoint (route queries, georeference). [Units: bytes]"""
+    view_token_ttl_s: float = Field(900.0, gt=0, le=7 * 24 * 3600)
+    """Lifetime of a viewer page's signed token. [Units: s]"""
+    token_secret: str | None = Field(None, min_length=16, repr=False)
+    """Secret that signs view tokens, shared by every API process; default a ``token.secret`` file in the
+    data directory, made on first use."""
     route_time_budget_s: float = Field(5.0, gt=0)
     """Time one route query may take; beyond it the answer is 503 ``route_time_budget``. [Units: s]"""

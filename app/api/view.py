@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import re
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
 from urllib.parse import quote
@@ -11,9 +12,11 @@ from urllib.parse import quote
 from fastapi import APIRouter, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, HTMLResponse
+from pydantic import BaseModel
 
 from app import storage
-from app.api.deps import DbUrl, Organisation, ResourceId
+from app.api import tokens
+from app.api.deps import DbUrl, KeySha256, Organisation, ResourceId
 from app.api.errors import error_responses
 from app.db import api_repository
 from app.errors import NotFound
@@ -49,22 +52,53 @@ def _building_dir(url: str, organisation: str, building_id: int) -> Path:
     summary="3D viewer page: labelled cells, storeys, graph and routes (open it in a browser)",
 )
 def get_view(
-    building_id: ResourceId, url: DbUrl, organisation: Organisation, request: Request
+    building_id: ResourceId, url: DbUrl, organisation: Organisation, key_hash: KeySha256, request: Request
 ) -> HTMLResponse:
     out_dir = _building_dir(url, organisation, building_id)
     payload = dict(_cached_payload(str(out_dir), (out_dir / "summary.json").stat().st_mtime_ns))
-    # the page calls the route endpoint and links the plots with the key it was opened with
-    api_key = request.query_params.get("api_key")
-    suffix = f"?api_key={quote(api_key)}" if api_key else ""
+    # the page calls the route endpoint and links the plots with a short-lived token, never the key
+    settings = request.app.state.settings
+    token, _ = tokens.issue(request.app.state.token_secret, key_hash, building_id, settings.view_token_ttl_s)
+    suffix = f"?token={quote(token)}"
     payload["title"] = f"building {building_id}"
     payload["plots"] = [
         {"name": link["name"], "href": link["href"] + suffix}
         for link in plot_links(out_dir, None, href_prefix=f"/v1/buildings/{building_id}/plots/")
     ]
     service = RouteService(
-        route_url=f"/v1/buildings/{building_id}/route", api_key=api_key, plotly_url=PLOTLY_PATH
+        route_url=f"/v1/buildings/{building_id}/route", token=token, plotly_url=PLOTLY_PATH
     )
     return HTMLResponse(render_html(payload, service))
+
+
+class ViewToken(BaseModel):
+    token: str
+    """Signed token for ``?token=`` on this building's viewer, route and plots."""
+    expires_at: datetime
+    """When the token stops working."""
+    view_url: str
+    """The viewer page with the token, to open in a browser or share for its lifetime."""
+
+
+@router.post(
+    "/v1/buildings/{building_id}/view-token",
+    response_model=ViewToken,
+    responses=error_responses(401, 404),
+    summary="A short-lived token for the viewer page, so links never carry the API key",
+)
+def post_view_token(
+    building_id: ResourceId, url: DbUrl, organisation: Organisation, key_hash: KeySha256, request: Request
+) -> ViewToken:
+    api_repository.building_frame(url, organisation, building_id)  # 404 for another organisation
+    settings = request.app.state.settings
+    token, expires = tokens.issue(
+        request.app.state.token_secret, key_hash, building_id, settings.view_token_ttl_s
+    )
+    return ViewToken(
+        token=token,
+        expires_at=datetime.fromtimestamp(expires, tz=UTC),
+        view_url=f"/v1/buildings/{building_id}/view?token={quote(token)}",
+    )
 
 
 @router.get(

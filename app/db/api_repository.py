@@ -20,7 +20,6 @@ from sqlalchemy import and_, delete, func, select, union
 from app.db import tables
 from app.db.connection import transaction
 from app.db.feature_repository import graph_edges, graph_nodes
-from app.db.key_repository import key_sha256
 from app.errors import Conflict, NotFound, Unauthorized
 from app.jobs.repository import remove_unreferenced
 from app.pipeline import LocalFrame
@@ -109,8 +108,9 @@ def building_frame(url: str, organisation: str, building_id: int) -> LocalFrame:
     return LocalFrame.from_degrees(row[:3], row[3])
 
 
-def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
-    """The frame and ``updated_at`` of a building the unrevoked ``key`` may see, in one query.
+def route_building(url: str, key_hash: str, building_id: int) -> tuple[LocalFrame, datetime]:
+    """The frame and ``updated_at`` of a building the unrevoked key of SHA-256 ``key_hash`` may see, in one
+    query.
 
     A route request needs the caller's organisation, the building's ownership, its frame and the version of
     its stored graph (``updated_at``): one statement joins them, so a request costs one round trip.
@@ -127,7 +127,7 @@ def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, da
     query = (
         select(b.c.id, b.c.origin_x, b.c.origin_y, b.c.origin_z, b.c.rotation_deg, b.c.updated_at)
         .select_from(joined)
-        .where(keys.c.key_sha256 == key_sha256(key), keys.c.revoked_at.is_(None))
+        .where(keys.c.key_sha256 == key_hash, keys.c.revoked_at.is_(None))
     )
     with transaction(url) as connection:
         row = connection.execute(query).first()

@@ -48,10 +48,13 @@ def create_api_key(url: str, organisation: str, label: str | None = None) -> str
 
 def organisation_for_key(url: str, key: str) -> str | None:
     """The organisation of an unrevoked key, None for an unknown or revoked one."""
+    return organisation_for_key_sha256(url, key_sha256(key))
+
+
+def organisation_for_key_sha256(url: str, sha256: str) -> str | None:
+    """:func:`organisation_for_key` by the key's hash."""
     keys = tables.api_keys
-    query = select(keys.c.organisation).where(
-        keys.c.key_sha256 == key_sha256(key), keys.c.revoked_at.is_(None)
-    )
+    query = select(keys.c.organisation).where(keys.c.key_sha256 == sha256, keys.c.revoked_at.is_(None))
     with transaction(url) as connection:
         return connection.execute(query).scalar_one_or_none()
 

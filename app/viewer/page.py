@@ -46,8 +46,8 @@ class RouteService:
 
     route_url: str
     """e.g. ``/v1/buildings/7/route``."""
-    api_key: str | None
-    """Passed on as ``api_key=`` (the page's own query parameter), or None."""
+    token: str | None
+    """Short-lived view token passed on as ``token=`` (:mod:`app.api.tokens`), or None."""
     plotly_url: str
     """Where the plotly.js bundle is served."""
 
@@ -58,8 +58,9 @@ def plotly_bundle() -> str:
 
 
 def _b64(array: np.ndarray, dtype: type) -> str:
-    return base64.b64encode(np.ascontiguousarray(array, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
-                            ).decode("ascii")
+    return base64.b64encode(
+        np.ascontiguousarray(array, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
+    ).decode("ascii")
 
 
 def _planar_b64(xyz: np.ndarray) -> str:
@@ -123,20 +124,27 @@ def view_payload(out_dir: Path, *, max_cells_per_class: int = MAX_CELLS_PER_CLAS
     summary = json.loads((out_dir / "summary.json").read_text())
     recorded = summary["frame"]
     points = read_labelled(out_dir / "labelled.laz", frame)
-    cells = scene_cells(points, grid_origin_m=np.asarray(recorded.get("octree_origin_local", [0, 0, 0])),
-                        leaf_size_m=float(recorded["leaf_size_m"]), max_cells_per_class=max_cells_per_class)
+    cells = scene_cells(
+        points,
+        grid_origin_m=np.asarray(recorded.get("octree_origin_local", [0, 0, 0])),
+        leaf_size_m=float(recorded["leaf_size_m"]),
+        max_cells_per_class=max_cells_per_class,
+    )
     graph_path = out_dir / GRAPH_FILE
     z0 = float(frame.origin[2])
     return {
         "title": summary.get("name") or Path(summary["input"]["path"]).stem,
         "frame": {"origin": frame.origin.tolist(), "rotation_rad": frame.rotation_rad},
-        "storeys": [{"number": s["number"], "floor_z": s["floor_z"] - z0, "landing": s["landing"]}
-                    for s in summary["storeys"] if not s["landing"]],
+        "storeys": [
+            {"number": s["number"], "floor_z": s["floor_z"] - z0, "landing": s["landing"]}
+            for s in summary["storeys"]
+            if not s["landing"]
+        ],
         "classes": [class_payload(c) for c in cells if len(c.centres_m)],
         "graph": graph_payload(load_npz(graph_path)) if graph_path.is_file() else None,
         "profiles": {name: dataclasses.asdict(p) for name, p in BUILTIN_PROFILES.items()},
         "route_url": None,
-        "api_key": None,
+        "token": None,
         "plots": [],
     }
 
@@ -150,7 +158,7 @@ def render_html(payload: dict[str, Any], service: RouteService | None = None) ->
     """The page for ``payload`` (:func:`view_payload`): standalone, or wired to the service."""
     payload = dict(payload)
     if service is not None:
-        payload.update(route_url=service.route_url, api_key=service.api_key)
+        payload.update(route_url=service.route_url, token=service.token)
         plotly_tag = f'<script src="{service.plotly_url}"></script>'
     else:
         plotly_tag = f"<script>{plotly_bundle()}</script>"

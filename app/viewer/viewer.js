@@ -208,7 +208,7 @@ function routeOnEmbeddedGraph(fromLocal, toLocal, profileName) {
 function routeThroughService(fromLocal, toLocal, profileName) {
   const fmt = (p) => toInput(p).map((v) => v.toFixed(3)).join(",");
   const query = new URLSearchParams({from: fmt(fromLocal), to: fmt(toLocal), profile: profileName});
-  if (DATA.api_key) query.set("api_key", DATA.api_key);
+  if (DATA.token) query.set("token", DATA.token);
   return fetch(`${DATA.route_url}?${query}`).then((response) => response.json()).then((body) => {
     if (body.error) return {reason: body.error.message};
     if (!body.geometry) return {reason: body.properties.reason};

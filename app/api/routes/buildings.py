@@ -52,8 +52,10 @@ def decode_cursor(cursor: str, count: int) -> tuple[int, ...]:
     return values
 
 
-def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
-    """Comma-separated finite numbers within :data:`MAX_COORDINATE_M`, as many as one of ``counts``.
+def parse_numbers(
+    text: str, counts: tuple[int, ...], what: str, *, max_abs: float = MAX_COORDINATE_M
+) -> np.ndarray:
+    """Comma-separated finite numbers within ``max_abs`` of zero, as many as one of ``counts``.
 
     Raises
     ------
@@ -64,7 +66,7 @@ def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
         values = np.array([float(part) for part in text.split(",")], np.float64)
     except ValueError:
         values = np.array([np.nan])
-    if len(values) not in counts or not np.all(np.abs(values) <= MAX_COORDINATE_M):  # NaN fails too
+    if len(values) not in counts or not (np.all(np.isfinite(values)) and np.all(np.abs(values) <= max_abs)):
         raise InvalidConfig(
             f"{what} must be {' or '.join(map(str, counts))} comma-separated numbers, got {text!r}"
         )

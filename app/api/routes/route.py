@@ -9,11 +9,13 @@ building's router in memory, a built-in profile, no closures, no output CRS) is 
 in a millisecond or two, so concurrent requests are served one after another in arrival order instead of
 sharing the interpreter in the thread pool (where every request in flight takes as long as all of them
 together). Anything that waits for the database, loads a graph or searches (closures, custom profiles) runs
-in the thread pool.
+in the thread pool. ``key`` below is always the SHA-256 of the caller's API key
+(:data:`~app.api.deps.KeySha256`).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from datetime import datetime
@@ -23,7 +25,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import ApiKey, DbUrl, ResourceId, Settings
+from app.api.deps import DbUrl, KeySha256, ResourceId, Settings
 from app.api.errors import error_responses
 from app.api.georeference import in_crs
 from app.api.routes.buildings import parse_numbers
@@ -45,7 +47,7 @@ _ROUTE_RESPONSES[404]["description"] = "no such building, or no route for the pr
 
 #: seconds a key's access to a building (and its frame and graph version) is reused without asking the
 #: database: revoking the key, deleting or re-processing the building take effect within this time
-ACCESS_TTL_S = 10.0
+ACCESS_TTL_S = 0.5
 #: cached (key, building) pairs; beyond this the cache starts afresh (a bound, not an LRU)
 ACCESS_CACHE_SIZE = 4096
 
@@ -64,7 +66,7 @@ _access: dict[tuple[str, str, int], tuple[float, LocalFrame, datetime]] = {}
 def _cached_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime] | None:
     """The remembered answer of :func:`api_repository.route_building`, or None when it is older than
     ``ACCESS_TTL_S`` or was never asked (no I/O)."""
-    hit = _access.get((url, key_repository.key_sha256(key), building_id))
+    hit = _access.get((url, key, building_id))
     if hit is not None and time.monotonic() - hit[0] < ACCESS_TTL_S:
         return hit[1], hit[2]
     return None
@@ -79,7 +81,7 @@ def _building_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, 
     frame, updated_at = api_repository.route_building(url, key, building_id)
     if len(_access) >= ACCESS_CACHE_SIZE:
         _access.clear()
-    _access[(url, key_repository.key_sha256(key), building_id)] = (time.monotonic(), frame, updated_at)
+    _access[(url, key, building_id)] = (time.monotonic(), frame, updated_at)
     return frame, updated_at
 
 
@@ -129,7 +131,7 @@ def _answer(
     if not feature["properties"]["reachable"]:
         raise NoRoute(feature["properties"]["reason"])
     if q.crs is not None:
-        organisation = key_repository.organisation_for_key(url, key) or ""
+        organisation = key_repository.organisation_for_key_sha256(url, key) or ""
         feature = in_crs(feature, url, organisation, building_id, q.crs)
     return JSONResponse(feature)
 
@@ -151,7 +153,7 @@ async def _route(url: str, key: str, building_id: int, query: _Query) -> JSONRes
 async def get_route(
     building_id: ResourceId,
     url: DbUrl,
-    key: ApiKey,
+    key: KeySha256,
     settings: Settings,
     start: Annotated[str, Query(alias="from", max_length=100, description="x,y,z (input coordinates)")],
     to: Annotated[
@@ -167,7 +169,8 @@ async def get_route(
         start=parse_numbers(start, (3,), "from").tolist(),
         targets=[parse_numbers(t, (3,), "to").tolist() for t in to],
         profile=profile,
-        boxes=[parse_numbers(box, (6,), "avoid").tolist() for box in avoid],
+        # any finite box: it is clipped to the building
+        boxes=[parse_numbers(box, (6,), "avoid", max_abs=math.inf).tolist() for box in avoid],
         polygons=[],
         crs=crs,
         time_budget_s=settings.route_time_budget_s,
@@ -185,7 +188,7 @@ async def post_route(
     building_id: ResourceId,
     query: RouteRequest,
     url: DbUrl,
-    key: ApiKey,
+    key: KeySha256,
     settings: Settings,
     crs: OutputCrs = None,
 ) -> JSONResponse:
