@@ -22,6 +22,7 @@ from app.config import PipelineConfig
 from app.constants import NO_STOREY, LeafClass
 from app.enrich import normals as normals_stage
 from app.enrich import obstacles, stairs, storeys, walls
+from app.errors import InvalidPointCloud
 from app.graph import build_graph, save_npz
 from app.graph.types import NavGraph
 from app.io import las, trajectory
@@ -129,6 +130,12 @@ def enrich(
         storey_result = storeys.detect_storeys(
             full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
         )
+        if not any(not storey.landing for storey in storey_result.storeys):
+            # a building without a storey has no walkable space: say so instead of an empty "ready" result
+            raise InvalidPointCloud(
+                f"no storey found in {int(full.counts.sum())} points ({len(full.ijk)} occupied leaves): the "
+                "cloud is too small, too sparse or too flat to hold a floor with headroom above it"
+            )
     with ctx.stage("walls"):
         available = ~(storey_result.is_floor | storey_result.is_ceiling)
         wall_result = walls.detect_walls(

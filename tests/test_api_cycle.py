@@ -314,6 +314,19 @@ def test_closure_cost_is_bounded(uploaded: dict[str, Any], http: httpx.Client, r
     assert time.monotonic() - began < 5
 
 
+def test_the_graph_is_streamed_in_batches(uploaded: dict[str, Any], http: httpx.Client) -> None:
+    building_id = uploaded["job"]["building_id"]
+    with http.stream("GET", f"/v1/buildings/{building_id}/graph") as response:
+        assert response.status_code == 200 and "content-length" not in response.headers
+        chunks = [len(chunk) for chunk in response.iter_raw()]
+    assert len(chunks) > 3 and max(chunks) < 4e6, chunks[:5]  # whole document: tens of megabytes
+    document = http.get(f"/v1/buildings/{building_id}/graph", params={"storey": 0}).json()
+    assert document["type"] == "FeatureCollection" and document["features"]
+    assert {
+        f["properties"]["storey"] for f in document["features"] if f["properties"]["element"] == "node"
+    } == {0}
+
+
 def test_a_revoked_key_stops_routing_within_a_second(
     uploaded: dict[str, Any], base_url: str, database_url: str, http: httpx.Client, route_ends
 ) -> None:

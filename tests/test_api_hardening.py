@@ -293,3 +293,28 @@ def test_keys_and_tokens_never_reach_the_access_log(base_url: str, database_url:
     assert len(lines) == 2, lines
     assert all(key not in line and "secret-token" not in line for line in lines), lines
     assert "api_key=[redacted]" in lines[0] and "token=[redacted]&x=1" in lines[1]
+
+
+def test_a_header_claiming_fewer_points_than_the_file_holds_is_422(
+    http: httpx.Client, tmp_path: Path
+) -> None:
+    import struct
+
+    content = bytearray(write_cloud(tmp_path / "lying.las", cloud_xyz(3000, seed=41)).read_bytes())
+    struct.pack_into("<I", content, 107, 10)  # LAS 1.2: legacy point count
+    response = http.post("/v1/buildings", files={"file": ("lying.las", bytes(content))})
+    assert response.status_code == 422, response.text
+    assert "header claims 10 points but the file holds 3000" in response.json()["error"]["message"]
+
+
+def test_a_cloud_without_a_storey_fails_its_job_with_the_reason(
+    http: httpx.Client, database_url: str, tmp_path: Path
+) -> None:
+    from app.worker import run_job
+
+    cloud = write_cloud(tmp_path / "sparse.las", cloud_xyz(seed=42)).read_bytes()
+    job_id = http.post("/v1/buildings", files={"file": ("sparse.las", cloud)}).json()["job_id"]
+    assert run_job(database_url, job_id) == "failed"
+    job = http.get(f"/v1/jobs/{job_id}").json()
+    assert job["state"] == "failed" and job["error_code"] == "invalid_point_cloud", job
+    assert "no storey found" in job["error_message"] and job["building_id"] is None

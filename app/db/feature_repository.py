@@ -8,11 +8,11 @@ PostGIS, with the building's :class:`~app.pipeline.LocalFrame`.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 from sqlalchemy import JSON, Text, cast, column, func, literal, or_, select, table, tuple_, union_all
-from sqlalchemy.dialects.postgresql import aggregate_order_by
 
 from app.db import tables
 from app.db.connection import transaction
@@ -154,12 +154,16 @@ def _features(geometry: Any, element: str, properties: dict[str, Any]) -> Any:
     )
 
 
-def graph_geojson(url: str, building_id: int, frame: LocalFrame, *, storey: int | None = None) -> str:
-    """A building's graph as one GeoJSON FeatureCollection text, in input coordinates (via ``frame``).
+def graph_feature_batches(
+    url: str, building_id: int, frame: LocalFrame, *, storey: int | None = None, batch: int = 2000
+) -> Iterator[list[str]]:
+    """A building's graph as GeoJSON Feature texts in input coordinates (via ``frame``), ``batch`` at a
+    time: nodes first (by id), then edges (by src, dst).
 
     Nodes are Point features (``properties.element = "node"``), edges LineString features (``"edge"``);
-    with ``storey``, only the nodes of that storey and the edges touching them. The JSON is built by
-    PostgreSQL, so a graph of 100 000 edges never becomes Python objects.
+    with ``storey``, only the nodes of that storey and the edges touching them. PostgreSQL builds the JSON
+    and a server-side cursor hands it over in batches, so memory stays bounded whatever the graph's size
+    (the whole document of a large building is tens of megabytes).
     """
     node_props = {
         name: graph_nodes.c[name]
@@ -170,13 +174,13 @@ def graph_geojson(url: str, building_id: int, frame: LocalFrame, *, storey: int 
         for name in ("src", "dst", "kind", "length_m", "step_m", "clearance_m", "headroom_m")
     }
     nodes = select(
-        _features(_to_input(graph_nodes.c.geom, frame), "node", node_props).label("feature"),
+        _features(_to_input(graph_nodes.c.geom, frame), "node", node_props).cast(Text).label("feature"),
         literal(0).label("part"),
         graph_nodes.c.id.label("a"),
         literal(0).label("b"),
     ).where(graph_nodes.c.building_id == building_id)
     edges = select(
-        _features(_to_input(graph_edges.c.geom, frame), "edge", edge_props).label("feature"),
+        _features(_to_input(graph_edges.c.geom, frame), "edge", edge_props).cast(Text).label("feature"),
         literal(1).label("part"),
         graph_edges.c.src.label("a"),
         graph_edges.c.dst.label("b"),
@@ -188,19 +192,11 @@ def graph_geojson(url: str, building_id: int, frame: LocalFrame, *, storey: int 
         )
         edges = edges.where(or_(graph_edges.c.src.in_(on_storey), graph_edges.c.dst.in_(on_storey)))
     parts = union_all(nodes, edges).subquery()
-    collection = select(
-        func.json_build_object(
-            "type",
-            "FeatureCollection",
-            "features",
-            func.coalesce(
-                func.json_agg(aggregate_order_by(parts.c.feature, parts.c.part, parts.c.a, parts.c.b)),
-                cast(literal("[]"), JSON),
-            ),
-        ).cast(Text)
-    )
+    query = select(parts.c.feature).order_by(parts.c.part, parts.c.a, parts.c.b)
     with transaction(url) as connection:
-        return str(connection.execute(collection).scalar_one())
+        result = connection.execution_options(stream_results=True, yield_per=batch).execute(query)
+        for rows in result.partitions():
+            yield [str(feature) for (feature,) in rows]
 
 
 def _polygon_wkt(corners_xy: np.ndarray) -> str:

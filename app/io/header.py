@@ -255,6 +255,11 @@ def _validate(stream: BinaryIO, path: Path, file_size: int, cfg: IngestConfig, m
             raise _fail(path, f"first EVLR at byte {evlr_start} overlaps the point data "
                               f"(ends at {points_end})")
         crs = crs or _walk_evlrs(stream, path, evlr_start, n_evlrs, file_size)
+    elif not compressed and file_size - points_end >= record_length:
+        # whole records beyond the claimed ones and nothing else to hold them: the count is a lie
+        extra = (file_size - points_end) // record_length
+        raise _fail(path, f"header claims {point_count} points but the file holds {point_count + extra} "
+                          f"whole records of {record_length} bytes; the header's point count is wrong")
     _check_numbers(path, scales, offsets, mins, maxs, cfg, min_z)
 
     def frozen(values) -> np.ndarray:

@@ -6,11 +6,12 @@ import base64
 import binascii
 import json
 import shutil
+from collections.abc import Iterator
 from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Query, Response
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from app import storage
 from app.api.deps import DbUrl, Organisation, ResourceId
@@ -205,11 +206,33 @@ def graph(
     crs: CrsQuery = None,
 ) -> Response:
     frame = api_repository.building_frame(url, organisation, building_id)
-    document = feature_repository.graph_geojson(url, building_id, frame, storey=storey)
     if crs is not None:
-        collection = in_crs(json.loads(document), url, organisation, building_id, crs)
-        return JSONResponse(collection)
-    return Response(document, media_type="application/json")
+        in_crs(
+            {"type": "FeatureCollection", "features": []}, url, organisation, building_id, crs
+        )  # 422 first
+    batches = feature_repository.graph_feature_batches(url, building_id, frame, storey=storey)
+    return StreamingResponse(
+        _graph_document(batches, url, organisation, building_id, crs), media_type="application/json"
+    )
+
+
+def _graph_document(
+    batches: Iterator[list[str]], url: str, organisation: str, building_id: int, crs: str | None
+) -> Iterator[bytes]:
+    """The FeatureCollection text, one batch of features at a time (each mapped to ``crs`` on its own)."""
+    yield b'{"type": "FeatureCollection", "features": ['
+    first = True
+    for batch in batches:
+        if crs is not None:
+            collection = {"type": "FeatureCollection", "features": [json.loads(f) for f in batch]}
+            batch = [
+                json.dumps(f) for f in in_crs(collection, url, organisation, building_id, crs)["features"]
+            ]
+        text = ", ".join(batch)
+        if text:
+            yield (("" if first else ", ") + text).encode()
+            first = False
+    yield b"]}"
 
 
 @router.get(
