@@ -10,6 +10,7 @@ replaces a building's rows in one transaction, upserting it by (organisation, so
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import signal
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import procrastinate
+import psycopg
 from procrastinate import JobContext, PsycopgConnector, RetryStrategy
 
 from app import pipeline, storage
@@ -34,6 +36,14 @@ ENV_PREFIX = "OCTONAV_WORKER_"
 INTERNAL_ERROR = "internal_error"
 #: an upload file no job or building refers to is deleted by the purge task once it is this old [s]
 ORPHAN_UPLOAD_AGE_S = 3600.0
+#: first and longest wait before the worker opens its database connections again [s]
+RECONNECT_FIRST_S, RECONNECT_MAX_S = 1.0, 30.0
+#: what a lost database looks like from procrastinate and psycopg (a pool timeout is an OperationalError)
+CONNECTION_ERRORS = (
+    procrastinate.exceptions.ConnectorException,
+    psycopg.OperationalError,
+    DatabaseUnavailable,
+)
 
 
 @dataclass(frozen=True)
@@ -231,15 +241,46 @@ async def run_worker_async(
 
     The batch queue has its own procrastinate worker in this process so recovery, purge and re-process run
     on time even while every processing slot is busy for minutes. A stop signal lets running jobs finish.
+
+    Losing the database (a restart, a network cut) does not end the worker: it opens its connections
+    again with exponential backoff (``RECONNECT_FIRST_S`` doubling up to ``RECONNECT_MAX_S``). A job that
+    was running then is left in ``doing`` under this worker's old heartbeat; the recovery task queues it
+    again once that heartbeat is older than ``stalled_after_s``, and re-processing replaces the building's
+    rows, so it finishes exactly once.
     """
     settings = settings or WorkerSettings()
+    name = name or f"octonav-{socket.gethostname()}-{os.getpid()}"
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(signum, stop.set)
+    wait_s = RECONNECT_FIRST_S
+    while not stop.is_set():
+        started = loop.time()
+        try:
+            await _serve_until_stopped(url, concurrency, settings, name, stop)
+        except CONNECTION_ERRORS as error:
+            if stop.is_set():
+                break
+            if loop.time() - started > RECONNECT_MAX_S:
+                wait_s = RECONNECT_FIRST_S  # it ran for a while: a new outage starts the backoff afresh
+            logger.warning("database connection lost (%s); reconnecting in %.0f s", error, wait_s)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), timeout=wait_s)
+            wait_s = min(2 * wait_s, RECONNECT_MAX_S)
+
+
+async def _serve_until_stopped(
+    url: str, concurrency: int, settings: WorkerSettings, name: str, stop: asyncio.Event
+) -> None:
+    """One life of the two procrastinate workers on one connection pool; returns when ``stop`` is set,
+    raises when a worker fails (e.g. :data:`CONNECTION_ERRORS`)."""
     app = create_app(url, settings)
     common: dict[str, Any] = {
         "update_heartbeat_interval": settings.heartbeat_s,
         "stalled_worker_timeout": settings.stalled_after_s,
-        "install_signal_handlers": False,  # one handler below stops both workers
+        "install_signal_handlers": False,  # run_worker_async's handler stops both workers
     }
-    name = name or f"octonav-{socket.gethostname()}-{os.getpid()}"
     async with app.open_async():
         runs = [
             asyncio.create_task(
@@ -253,16 +294,14 @@ async def run_worker_async(
                 )
             ),
         ]
-        loop = asyncio.get_running_loop()
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            # cancelling run_worker_async is procrastinate's graceful stop (running jobs finish first)
-            loop.add_signal_handler(signum, lambda: [run.cancel() for run in runs])
-        done, _ = await asyncio.wait(runs, return_when=asyncio.FIRST_EXCEPTION)
-        for run in runs:
-            run.cancel()
+        stopping = asyncio.create_task(stop.wait())
+        done, _ = await asyncio.wait([*runs, stopping], return_when=asyncio.FIRST_COMPLETED)
+        # cancelling run_worker_async is procrastinate's graceful stop (running jobs finish first)
+        for task in (*runs, stopping):
+            task.cancel()
         await asyncio.gather(*runs, return_exceptions=True)
-        for run in done:
-            if not run.cancelled() and run.exception() is not None:
+        for run in runs:
+            if run in done and not run.cancelled() and run.exception() is not None:
                 raise run.exception()  # type: ignore[misc]
 
 

@@ -7,7 +7,7 @@ from contextlib import contextmanager
 from functools import lru_cache
 
 from sqlalchemy import Connection, Engine, create_engine
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import InterfaceError, OperationalError
 
 from app.db.settings import sqlalchemy_url
 from app.errors import DatabaseUnavailable
@@ -25,5 +25,5 @@ def transaction(url: str) -> Iterator[Connection]:
     try:
         with engine_for(url).begin() as connection:
             yield connection
-    except OperationalError as exc:
+    except (OperationalError, InterfaceError) as exc:  # unreachable, or the server went away mid-way
         raise DatabaseUnavailable(f"database unavailable: {exc.orig}") from exc

@@ -8,8 +8,9 @@ nothing but the Debian packages ``postgresql-15`` and ``postgresql-15-postgis-3`
       lock              flock() taken while a process starts or stops the cluster
       cluster/          the PostgreSQL data directory (initdb), incl. server.log and octonav.conf
 
-The server listens on 127.0.0.1 only, on a free port chosen at first start (and again whenever the recorded
-one is taken), with a random password, and without a Unix socket (socket paths are length-limited and
+The server listens on 127.0.0.1 only, on a free port chosen at first start and kept across restarts (it
+moves only when another program holds it; connections of the last run in TIME_WAIT do not count), with a
+random password, and without a Unix socket (socket paths are length-limited and
 another user's socket directory may not be writable).
 
 When invoked as root every server binary runs as the ``postgres`` user (``app.db.cluster_owner``), which
@@ -99,7 +100,14 @@ def _free_port() -> int:
 
 
 def _port_is_free(port: int) -> bool:
+    """Whether PostgreSQL can listen on ``port``: nothing else is bound to it.
+
+    The probe sets ``SO_REUSEADDR`` as the postmaster does, so the connections of the cluster's own last
+    run that linger in TIME_WAIT do not count: a restarted cluster keeps its port, and clients that
+    remember the URL reconnect to it.
+    """
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind(("127.0.0.1", port))
         except OSError:
