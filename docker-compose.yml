@@ -1,5 +1,5 @@
-# Production-like stack: PostGIS, the REST API, queue workers, and a one-shot demo.
-#   docker compose up --build -d db api worker        # API on http://localhost:8000/docs
+# Production-like stack: PostGIS, the REST API behind a Caddy reverse proxy, queue workers, a one-shot demo.
+#   docker compose up --build -d db api worker proxy  # API on http://localhost:8080/docs (through Caddy)
 #   docker compose run --rm api octonav keys create --org brigade-north
 #   docker compose up --scale worker=3 -d worker       # more workers (any machine that reaches db + data)
 # Uploads and outputs live in the `data` volume, which every api and worker container mounts: workers on
@@ -34,13 +34,26 @@ services:
   api:
     <<: *octonav
     command: ["sh", "-c", "python -m app.db.migrate && exec octonav serve --host 0.0.0.0 --port 8000"]
-    ports:
-      - "8000:8000"
+    # reached through `proxy` only; its own limits (OCTONAV_HEADER_TIMEOUT_S, OCTONAV_BODY_*) stay on too
+    expose:
+      - "8000"
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://localhost:8000/readyz')"]
       interval: 5s
       timeout: 3s
       retries: 20
+
+  # the only published port: header 10 s, body 10 min, idle 60 s, 2 GB bodies, credentials redacted in
+  # its access log (deploy/Caddyfile)
+  proxy:
+    image: caddy:2.8
+    ports:
+      - "8080:80"
+    volumes:
+      - ./deploy/Caddyfile:/etc/caddy/Caddyfile:ro
+    depends_on:
+      api:
+        condition: service_healthy
 
   # procrastinate workers: processing jobs plus the periodic batch tasks (stalled-job recovery, purge,
   # re-processing of flagged buildings)

@@ -19,6 +19,7 @@ import pytest
 import uvicorn
 
 from app.api.main import create_app
+from app.api.slow_clients import uvicorn_options
 from app.db.key_repository import create_api_key
 from app.synth import SUITE
 
@@ -42,6 +43,7 @@ def running_server(database_url: str, **create_kwargs: int) -> Iterator[str]:
         port=port,
         log_level="warning",
         lifespan="on",
+        **uvicorn_options(),  # the time limits of `octonav serve`
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, daemon=True)
@@ -87,4 +89,3 @@ def client(base_url: str, database_url: str, organisation: str) -> httpx.Client:
     """An httpx client carrying a new API key of ``organisation``."""
     key = create_api_key(database_url, organisation, label="tests")
     return httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60)
-

@@ -1,7 +1,8 @@
 """The embedded cluster restarted under a running API and ``octonav worker``: the cluster keeps its port, the
 API answers 503 during the outage and recovers without a restart, the worker reconnects and takes jobs.
 
-Marked slow; skipped when ``$DATABASE_URL`` names another database (only the embedded cluster is ours to stop).
+Marked slow; skipped when ``$DATABASE_URL`` names another database (only the embedded cluster is ours
+to stop).
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import pytest
 from api_support import Served, client, new_organisation, serving
 from hostile_files import cloud_xyz, write_cloud

@@ -41,7 +41,11 @@ def serve(
     os.environ["DATABASE_URL"] = url
     if max_upload_bytes is not None:
         os.environ["OCTONAV_MAX_UPLOAD_BYTES"] = str(max_upload_bytes)
-    uvicorn.run("app.api.main:create_app", factory=True, host=host, port=port, workers=workers)
+    from app.api.slow_clients import uvicorn_options
+
+    uvicorn.run(
+        "app.api.main:create_app", factory=True, host=host, port=port, workers=workers, **uvicorn_options()
+    )
 
 
 @keys_app.command("create")

@@ -68,6 +68,9 @@ def create_app(
         default_bytes=settings.max_json_bytes,
         upload_path=uploads.UPLOAD_PATH,
         upload_bytes=settings.max_upload_bytes,
+        idle_s=settings.body_idle_timeout_s,
+        min_rate=settings.body_min_rate_bytes_s,
+        grace_s=settings.body_grace_s,
     )
     api.state.settings = settings
     redact_credentials_in_access_log()

@@ -26,5 +26,17 @@ class ApiSettings(BaseSettings):
     token_secret: str | None = Field(None, min_length=16, repr=False)
     """Secret that signs view tokens, shared by every API process; default a ``token.secret`` file in the
     data directory, made on first use."""
+    header_timeout_s: float = Field(10.0, gt=0)
+    """Time a client has for a request's line and headers, from connecting or from the previous
+    response; then the connection is closed. [Units: s]"""
+    keep_alive_timeout_s: float = Field(5.0, gt=0)
+    """An idle keep-alive connection is closed after this. [Units: s]"""
+    body_idle_timeout_s: float = Field(15.0, gt=0)
+    """Longest wait for the next part of a request body; then 408. [Units: s]"""
+    body_min_rate_bytes_s: float = Field(16 * 1024, ge=0)
+    """Least average rate of a request body once ``body_grace_s`` have passed; slower is 408.
+    [Units: bytes/s]"""
+    body_grace_s: float = Field(10.0, ge=0)
+    """Time a body may take before ``body_min_rate_bytes_s`` applies. [Units: s]"""
     route_time_budget_s: float = Field(5.0, gt=0)
     """Time one route query may take; beyond it the answer is 503 ``route_time_budget``. [Units: s]"""
