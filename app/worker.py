@@ -21,6 +21,7 @@ from typing import Any
 
 import procrastinate
 import psycopg
+import sqlalchemy.exc
 from procrastinate import JobContext, PsycopgConnector, RetryStrategy
 
 from app import pipeline, storage
@@ -44,6 +45,8 @@ CONNECTION_ERRORS = (
     psycopg.OperationalError,
     DatabaseUnavailable,
 )
+#: ... and from a job's own database work (SQLAlchemy wraps psycopg's errors)
+CONNECTION_LOST = (DatabaseUnavailable, psycopg.OperationalError, sqlalchemy.exc.OperationalError)
 
 
 @dataclass(frozen=True)
@@ -127,7 +130,8 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
     """Process job ``job_id`` once; returns its new state (``succeeded``/``failed``/``queued``).
 
     Bad input (an :class:`OctonavError` other than :class:`DatabaseUnavailable`) fails the job for good.
-    Any other error is recorded and re-raised so procrastinate retries it, unless ``final_attempt``.
+    A lost database (:data:`CONNECTION_LOST`) never does: it is re-raised for a retry. Any other error is
+    recorded and re-raised so procrastinate retries it, unless ``final_attempt``.
     """
     row = jobs_repository.start_attempt(url, job_id)
     if row is None:
@@ -155,12 +159,18 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
         storage.publish_building_dir(staging, result.building_id)
         jobs_repository.finish_succeeded(url, job_id, result.building_id, row["source_path"])
         return "succeeded"
+    except CONNECTION_LOST as error:
+        # an outage is never the job's fault: recorded if possible, never final, retried (and, should the
+        # queue give up during the outage, queued again by the recovery task: requeue_orphans)
+        storage.discard_dir(staging)
+        with contextlib.suppress(DatabaseUnavailable):
+            jobs_repository.finish_failed(
+                url, job_id, DatabaseUnavailable.code, storage.redact_paths(str(error), roles), final=False
+            )
+        raise
     except OctonavError as error:
         storage.discard_dir(staging)
         message = storage.redact_paths(str(error), roles)
-        if isinstance(error, DatabaseUnavailable) and not final_attempt:
-            jobs_repository.finish_failed(url, job_id, error.code, message, final=False)
-            raise
         jobs_repository.finish_failed(url, job_id, error.code, message)
         return "failed"
     except Exception as error:
@@ -211,7 +221,7 @@ def create_app(url: str, settings: WorkerSettings | None = None) -> procrastinat
         stalled = await app.job_manager.get_stalled_jobs(
             task_name=queue.PROCESS_TASK, seconds_since_heartbeat=settings.stalled_after_s
         )
-        count = 0
+        count = len(await asyncio.to_thread(jobs_repository.requeue_orphans, url))
         for job in stalled:
             try:
                 await app.job_manager.retry_job(job)

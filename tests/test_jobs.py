@@ -257,3 +257,32 @@ def test_process_dir_on_a_missing_folder_exits_2(jobs_db: str, tmp_path: Path) -
     result = CliRunner().invoke(cli(), ["process-dir", str(tmp_path / "nope"), "--db", jobs_db])
     assert result.exit_code == 2
     assert "no such directory" in result.output
+
+
+def test_a_job_whose_queue_entry_ended_during_an_outage_is_queued_again(jobs_db: str) -> None:
+    job_id = submit_processing(
+        jobs_db, organisation=ORG, name="orphan", stored=garbage_upload(), filename=None
+    )
+    finished = submit_processing(
+        jobs_db,
+        organisation=ORG,
+        name="done",
+        stored=storage.store_stream([b"LASF" + bytes(403)], max_bytes=10_000),
+        filename=None,
+    )
+    (old_queue_id,) = query(jobs_db, "SELECT queue_job_id FROM octonav.jobs WHERE id = %s", (job_id,))[0]
+    # the database went away while the worker recorded the outcome: the queue gave up, the row did not move
+    query(
+        jobs_db, "UPDATE procrastinate_jobs SET status = 'failed' WHERE id = %s RETURNING id", (old_queue_id,)
+    )
+    query(jobs_db, "UPDATE octonav.jobs SET state = 'running' WHERE id = %s RETURNING id", (job_id,))
+    query(jobs_db, "UPDATE octonav.jobs SET state = 'failed' WHERE id = %s RETURNING id", (finished,))
+    assert repository.requeue_orphans(jobs_db) == [job_id]
+    state, new_queue_id = query(
+        jobs_db, "SELECT state, queue_job_id FROM octonav.jobs WHERE id = %s", (job_id,)
+    )[0]
+    assert state == "queued" and new_queue_id != old_queue_id
+    assert query(jobs_db, "SELECT status FROM procrastinate_jobs WHERE id = %s", (new_queue_id,))[0] == (
+        "todo",
+    )
+    assert repository.requeue_orphans(jobs_db) == []

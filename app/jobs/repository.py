@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Connection, delete, func, insert, select, text, union, update
+from sqlalchemy import BigInteger, Connection, column, delete, func, insert, select, text, union, update
 
 from app.config import PipelineConfig
 from app.db import tables
@@ -161,6 +161,37 @@ def retry_job(url: str, job_id: int, organisation: str) -> dict[str, Any]:
             .returning(*(JOBS.c[name] for name in PUBLIC_COLUMNS))
         ).one()
     return _public(updated)
+
+
+def requeue_orphans(url: str) -> list[int]:
+    """Queue again every job whose row is still queued or running while its queue entry has ended
+    (failed, cancelled, aborted, or succeeded without the row recording it); returns their ids.
+
+    This happens when the database went away while a worker recorded the outcome: procrastinate may use up
+    its attempts on the outage itself, or finish the entry while the row's update was lost. Without this,
+    such a job would never finish.
+    """
+    ended = text(
+        "SELECT id FROM public.procrastinate_jobs "
+        "WHERE status::text IN ('failed', 'cancelled', 'aborted', 'succeeded')"
+    ).columns(column("id", BigInteger))
+    requeued: list[int] = []
+    with transaction(url) as connection:
+        rows = connection.execute(
+            select(JOBS.c.id, JOBS.c.organisation, JOBS.c.source_sha256)
+            .where(JOBS.c.state.in_(ACTIVE_STATES), JOBS.c.queue_job_id.in_(ended))
+            .with_for_update(of=JOBS, skip_locked=True)
+        ).all()
+        for row in rows:
+            lock = queue.building_lock(row.organisation, row.source_sha256)
+            queue_job_id = queue.defer_processing(connection, row.id, lock=lock)
+            connection.execute(
+                update(JOBS)
+                .where(JOBS.c.id == row.id)
+                .values(state="queued", queue_job_id=queue_job_id, **_fresh_attempt())
+            )
+            requeued.append(int(row.id))
+    return requeued
 
 
 # --- worker side ------------------------------------------------------------------------------------------
