@@ -47,8 +47,7 @@ def create_app(
     max_points
         Largest point count of an uploaded cloud (default ``$OCTONAV_MAX_POINTS`` or the ingest limit).
     """
-    overrides = {"max_upload_bytes": max_upload_bytes, "max_points": max_points}
-    settings = ApiSettings(**{key: value for key, value in overrides.items() if value is not None})
+    settings = ApiSettings.from_environment(max_upload_bytes=max_upload_bytes, max_points=max_points)
 
     @asynccontextmanager
     async def lifespan(api: FastAPI) -> AsyncIterator[None]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -40,3 +42,8 @@ class ApiSettings(BaseSettings):
     """Time a body may take before ``body_min_rate_bytes_s`` applies. [Units: s]"""
     route_time_budget_s: float = Field(5.0, gt=0)
     """Time one route query may take; beyond it the answer is 503 ``route_time_budget``. [Units: s]"""
+
+    @classmethod
+    def from_environment(cls, **overrides: Any) -> ApiSettings:
+        """Defaults < ``$OCTONAV_*`` < ``overrides`` that are not None."""
+        return cls(**{name: value for name, value in overrides.items() if value is not None})

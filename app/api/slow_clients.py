@@ -30,7 +30,7 @@ class HeaderDeadlineProtocol(HttpToolsProtocol):
     """uvicorn's HTTP protocol with a deadline on each request's line and headers."""
 
     #: from the environment at import, so every ``--workers`` process (each imports this anew) has it
-    header_timeout_s = ApiSettings().header_timeout_s
+    header_timeout_s = ApiSettings.from_environment().header_timeout_s
     _header_timer: asyncio.TimerHandle | None = None
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
@@ -67,7 +67,7 @@ class HeaderDeadlineProtocol(HttpToolsProtocol):
 
 def uvicorn_options(settings: ApiSettings | None = None) -> dict[str, Any]:
     """The keyword arguments of ``uvicorn.run``/``uvicorn.Config`` that time slow clients out."""
-    settings = settings or ApiSettings()
+    settings = settings or ApiSettings.from_environment()
     HeaderDeadlineProtocol.header_timeout_s = settings.header_timeout_s  # a server in this process
     return {
         "http": HeaderDeadlineProtocol,
