@@ -10,6 +10,7 @@ replaces a building's rows in one transaction, upserting it by (organisation, so
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import signal
@@ -19,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import procrastinate
+import psycopg
+import sqlalchemy.exc
 from procrastinate import JobContext, PsycopgConnector, RetryStrategy
 
 from app import pipeline, storage
@@ -34,6 +37,16 @@ ENV_PREFIX = "OCTONAV_WORKER_"
 INTERNAL_ERROR = "internal_error"
 #: an upload file no job or building refers to is deleted by the purge task once it is this old [s]
 ORPHAN_UPLOAD_AGE_S = 3600.0
+#: first and longest wait before the worker opens its database connections again [s]
+RECONNECT_FIRST_S, RECONNECT_MAX_S = 1.0, 30.0
+#: what a lost database looks like from procrastinate and psycopg (a pool timeout is an OperationalError)
+CONNECTION_ERRORS = (
+    procrastinate.exceptions.ConnectorException,
+    psycopg.OperationalError,
+    DatabaseUnavailable,
+)
+#: ... and from a job's own database work (SQLAlchemy wraps psycopg's errors)
+CONNECTION_LOST = (DatabaseUnavailable, psycopg.OperationalError, sqlalchemy.exc.OperationalError)
 
 
 @dataclass(frozen=True)
@@ -117,13 +130,18 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
     """Process job ``job_id`` once; returns its new state (``succeeded``/``failed``/``queued``).
 
     Bad input (an :class:`OctonavError` other than :class:`DatabaseUnavailable`) fails the job for good.
-    Any other error is recorded and re-raised so procrastinate retries it, unless ``final_attempt``.
+    A lost database (:data:`CONNECTION_LOST`) never does: it is re-raised for a retry. Any other error is
+    recorded and re-raised so procrastinate retries it, unless ``final_attempt``.
     """
     row = jobs_repository.start_attempt(url, job_id)
     if row is None:
         logger.warning("job %s no longer exists; nothing to do", job_id)
         return "gone"
     staging = storage.staging_dir(job_id)
+    # messages reach the job's owner: their files are named by role, the server's paths never appear
+    roles = {row["source_path"]: "the uploaded file"}
+    if row["trajectory_path"]:
+        roles[row["trajectory_path"]] = "the uploaded trajectory"
     try:
         config = PipelineConfig.from_dict(row["params"] or {})
         trajectory_path = row["trajectory_path"]
@@ -141,16 +159,23 @@ def run_job(url: str, job_id: int, *, final_attempt: bool = True) -> str:
         storage.publish_building_dir(staging, result.building_id)
         jobs_repository.finish_succeeded(url, job_id, result.building_id, row["source_path"])
         return "succeeded"
+    except CONNECTION_LOST as error:
+        # an outage is never the job's fault: recorded if possible, never final, retried (and, should the
+        # queue give up during the outage, queued again by the recovery task: requeue_orphans)
+        storage.discard_dir(staging)
+        with contextlib.suppress(DatabaseUnavailable):
+            jobs_repository.finish_failed(
+                url, job_id, DatabaseUnavailable.code, storage.redact_paths(str(error), roles), final=False
+            )
+        raise
     except OctonavError as error:
         storage.discard_dir(staging)
-        if isinstance(error, DatabaseUnavailable) and not final_attempt:
-            jobs_repository.finish_failed(url, job_id, error.code, str(error), final=False)
-            raise
-        jobs_repository.finish_failed(url, job_id, error.code, str(error))
+        message = storage.redact_paths(str(error), roles)
+        jobs_repository.finish_failed(url, job_id, error.code, message)
         return "failed"
     except Exception as error:
         storage.discard_dir(staging)
-        message = f"{type(error).__name__}: {error}"
+        message = storage.redact_paths(f"{type(error).__name__}: {error}", roles)
         jobs_repository.finish_failed(url, job_id, INTERNAL_ERROR, message, final=final_attempt)
         if final_attempt:
             logger.exception("job %s failed", job_id)
@@ -196,7 +221,7 @@ def create_app(url: str, settings: WorkerSettings | None = None) -> procrastinat
         stalled = await app.job_manager.get_stalled_jobs(
             task_name=queue.PROCESS_TASK, seconds_since_heartbeat=settings.stalled_after_s
         )
-        count = 0
+        count = len(await asyncio.to_thread(jobs_repository.requeue_orphans, url))
         for job in stalled:
             try:
                 await app.job_manager.retry_job(job)
@@ -226,15 +251,46 @@ async def run_worker_async(
 
     The batch queue has its own procrastinate worker in this process so recovery, purge and re-process run
     on time even while every processing slot is busy for minutes. A stop signal lets running jobs finish.
+
+    Losing the database (a restart, a network cut) does not end the worker: it opens its connections
+    again with exponential backoff (``RECONNECT_FIRST_S`` doubling up to ``RECONNECT_MAX_S``). A job that
+    was running then is left in ``doing`` under this worker's old heartbeat; the recovery task queues it
+    again once that heartbeat is older than ``stalled_after_s``, and re-processing replaces the building's
+    rows, so it finishes exactly once.
     """
     settings = settings or WorkerSettings()
+    name = name or f"octonav-{socket.gethostname()}-{os.getpid()}"
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(signum, stop.set)
+    wait_s = RECONNECT_FIRST_S
+    while not stop.is_set():
+        started = loop.time()
+        try:
+            await _serve_until_stopped(url, concurrency, settings, name, stop)
+        except CONNECTION_ERRORS as error:
+            if stop.is_set():
+                break
+            if loop.time() - started > RECONNECT_MAX_S:
+                wait_s = RECONNECT_FIRST_S  # it ran for a while: a new outage starts the backoff afresh
+            logger.warning("database connection lost (%s); reconnecting in %.0f s", error, wait_s)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), timeout=wait_s)
+            wait_s = min(2 * wait_s, RECONNECT_MAX_S)
+
+
+async def _serve_until_stopped(
+    url: str, concurrency: int, settings: WorkerSettings, name: str, stop: asyncio.Event
+) -> None:
+    """One life of the two procrastinate workers on one connection pool; returns when ``stop`` is set,
+    raises when a worker fails (e.g. :data:`CONNECTION_ERRORS`)."""
     app = create_app(url, settings)
     common: dict[str, Any] = {
         "update_heartbeat_interval": settings.heartbeat_s,
         "stalled_worker_timeout": settings.stalled_after_s,
-        "install_signal_handlers": False,  # one handler below stops both workers
+        "install_signal_handlers": False,  # run_worker_async's handler stops both workers
     }
-    name = name or f"octonav-{socket.gethostname()}-{os.getpid()}"
     async with app.open_async():
         runs = [
             asyncio.create_task(
@@ -248,16 +304,14 @@ async def run_worker_async(
                 )
             ),
         ]
-        loop = asyncio.get_running_loop()
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            # cancelling run_worker_async is procrastinate's graceful stop (running jobs finish first)
-            loop.add_signal_handler(signum, lambda: [run.cancel() for run in runs])
-        done, _ = await asyncio.wait(runs, return_when=asyncio.FIRST_EXCEPTION)
-        for run in runs:
-            run.cancel()
+        stopping = asyncio.create_task(stop.wait())
+        done, _ = await asyncio.wait([*runs, stopping], return_when=asyncio.FIRST_COMPLETED)
+        # cancelling run_worker_async is procrastinate's graceful stop (running jobs finish first)
+        for task in (*runs, stopping):
+            task.cancel()
         await asyncio.gather(*runs, return_exceptions=True)
-        for run in done:
-            if not run.cancelled() and run.exception() is not None:
+        for run in runs:
+            if run in done and not run.cancelled() and run.exception() is not None:
                 raise run.exception()  # type: ignore[misc]
 
 

@@ -142,12 +142,13 @@ def test_a_warm_route_is_answered_on_the_event_loop_like_a_cold_one_in_the_threa
     uploaded: dict[str, Any], http: httpx.Client, route_ends: Path, database_url: str
 ) -> None:
     from app.api.routes import route as route_endpoint
+    from app.db.key_repository import key_sha256
 
     building_id = uploaded["job"]["building_id"]
     start, goal = route_ends
     params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal)), "profile": "firefighter"}
     query = route_endpoint._Query(start, goal, "firefighter", [], [], None)
-    key = http.headers["X-API-Key"]
+    key = key_sha256(http.headers["X-API-Key"])  # the route's caches know keys by their hash
     route_endpoint._access.clear()  # the server runs in this process: make the next request ask the database
     assert route_endpoint._warm(database_url, key, building_id, query) is None
     cold = http.get(f"/v1/buildings/{building_id}/route", params=params)
@@ -242,13 +243,149 @@ def test_graph_leaves_and_labelled_cloud_are_in_input_coordinates(
     assert LeafClass.FLOOR in set(np.unique(np.asarray(cloud.classification)).tolist())
 
 
-def test_delete_removes_the_building_but_keeps_its_job(
-    uploaded: dict[str, Any], http: httpx.Client, base_url: str, database_url: str
+def test_a_closure_of_any_finite_size_closes_and_a_closed_end_is_no_route_with_the_reason(
+    uploaded: dict[str, Any], http: httpx.Client, route_ends
+) -> None:
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    path = f"/v1/buildings/{building_id}/route"
+    for huge in (1e308, 1e200, 1e6):
+        everything = {"box": [-huge, -huge, -huge, huge, huge, huge]}
+        closed = http.post(path, json={"from": start, "to": goal, "closures": [everything]})
+        assert closed.status_code == 404, (huge, closed.text)
+        assert closed.json()["error"] == {
+            "code": "no_route",
+            "message": "the start lies inside a closed area: no route leaves it",
+        }
+        query = {
+            "from": ",".join(map(str, start)),
+            "to": ",".join(map(str, goal)),
+            "avoid": ",".join(map(str, everything["box"])),
+        }
+        assert http.get(path, params=query).status_code == 404
+    for huge in (1e308, 1e7):  # a polygon is not clipped: one reaching far from the building is refused
+        square = [[-huge, -huge], [huge, -huge], [huge, huge], [-huge, huge]]
+        closure = {"polygon": square, "z_min": -1e3, "z_max": 1e3}
+        far = http.post(path, json={"from": start, "to": goal, "closures": [closure]})
+        assert far.status_code == 422, far.text
+    assert "from the building" in far.json()["error"]["message"]
+    around_goal = {
+        "box": [goal[0] - 0.5, goal[1] - 0.5, goal[2] - 1, goal[0] + 0.5, goal[1] + 0.5, goal[2] + 1]
+    }
+    closed_goal = http.post(path, json={"from": start, "to": goal, "closures": [around_goal]})
+    assert closed_goal.status_code == 404
+    assert closed_goal.json()["error"]["message"] == "the target lies inside a closed area"
+    # of several targets, a closed one is never chosen
+    near = [start[0] + 1.0, start[1], start[2]]
+    around_near = {
+        "box": [near[0] - 0.4, near[1] - 0.4, near[2] - 1, near[0] + 0.4, near[1] + 0.4, near[2] + 1]
+    }
+    nearest_open = http.post(path, json={"from": start, "to": [near, goal], "closures": [around_near]})
+    assert nearest_open.status_code == 200 and nearest_open.json()["properties"]["target_index"] == 1
+
+
+def test_closure_cost_is_bounded(uploaded: dict[str, Any], http: httpx.Client, route_ends) -> None:
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    path = f"/v1/buildings/{building_id}/route"
+
+    def ring(centre: list[float], radius_m: float, vertices: int) -> list[list[float]]:
+        angles = np.linspace(0, 2 * np.pi, vertices, endpoint=False)
+        xy = np.column_stack([centre[0] + radius_m * np.cos(angles), centre[1] + radius_m * np.sin(angles)])
+        return np.round(xy, 2).tolist()
+
+    # what took a minute of CPU: 100 polygons of hundreds of vertices, under the 1 MiB body cap
+    heavy = [{"polygon": ring(goal, 3.0 + i * 0.01, 400), "z_min": -50, "z_max": -40} for i in range(100)]
+    began = time.monotonic()
+    refused = http.post(path, json={"from": start, "to": goal, "closures": heavy})
+    assert refused.status_code == 422 and time.monotonic() - began < 5
+    over_total = [{"polygon": ring(goal, 3.0, 256), "z_min": -50, "z_max": -40} for _ in range(9)]
+    refused = http.post(path, json={"from": start, "to": goal, "closures": over_total})
+    assert refused.status_code == 422 and "2048" in refused.json()["error"]["message"]
+    # the most vertices allowed, over the whole building: 422 where the polygons reach the graph's nodes,
+    # answered at once where the pre-filters skip them (above the building)
+    budget = [{"polygon": ring(start, 200.0 + i, 256), "z_min": 0, "z_max": 1001} for i in range(8)]
+    refused = http.post(path, json={"from": start, "to": goal, "closures": budget})
+    assert refused.status_code == 422 and "edge tests" in refused.json()["error"]["message"]
+    budget = [{**polygon, "z_min": 1000} for polygon in budget]
+    began = time.monotonic()
+    allowed = http.post(path, json={"from": start, "to": goal, "closures": budget})
+    assert allowed.status_code == 200, allowed.text
+    assert time.monotonic() - began < 5
+
+
+def test_the_graph_is_streamed_in_batches(uploaded: dict[str, Any], http: httpx.Client) -> None:
+    building_id = uploaded["job"]["building_id"]
+    with http.stream("GET", f"/v1/buildings/{building_id}/graph") as response:
+        assert response.status_code == 200 and "content-length" not in response.headers
+        chunks = [len(chunk) for chunk in response.iter_raw()]
+    assert len(chunks) > 3 and max(chunks) < 4e6, chunks[:5]  # whole document: tens of megabytes
+    document = http.get(f"/v1/buildings/{building_id}/graph", params={"storey": 0}).json()
+    assert document["type"] == "FeatureCollection" and document["features"]
+    assert {
+        f["properties"]["storey"] for f in document["features"] if f["properties"]["element"] == "node"
+    } == {0}
+
+
+def test_a_revoked_key_stops_routing_within_a_second(
+    uploaded: dict[str, Any], base_url: str, database_url: str, http: httpx.Client, route_ends
+) -> None:
+    from app.db.key_repository import create_api_key, revoke_api_key
+
+    building_id = uploaded["job"]["building_id"]
+    start, goal = route_ends
+    organisation = uploaded_organisation(database_url, building_id)
+    key = create_api_key(database_url, organisation, label="revoked soon")
+    params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal))}
+    with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60) as revoked:
+        for _ in range(3):  # warm: answered from the caches
+            assert revoked.get(f"/v1/buildings/{building_id}/route", params=params).status_code == 200
+        revoke_api_key(database_url, key[:12])
+        revoked_at = time.monotonic()
+        while revoked.get(f"/v1/buildings/{building_id}/route", params=params).status_code != 401:
+            assert time.monotonic() - revoked_at < 1.0
+            time.sleep(0.02)
+
+
+def uploaded_organisation(database_url: str, building_id: int) -> str:
+    import psycopg
+
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(
+            "SELECT organisation FROM octonav.buildings WHERE id = %s", (building_id,)
+        ).fetchone()
+    assert row is not None
+    return str(row[0])
+
+
+def test_delete_removes_the_building_and_its_upload_but_keeps_its_job_and_stops_routing_within_a_second(
+    uploaded: dict[str, Any], http: httpx.Client, base_url: str, database_url: str, route_ends
 ) -> None:
     job, building_id = uploaded["job"], uploaded["job"]["building_id"]
     with client(base_url, database_url, new_organisation("intruder")) as intruder:
         assert intruder.delete(f"/v1/buildings/{building_id}").status_code == 404
+    start, goal = route_ends
+    route = f"/v1/buildings/{building_id}/route"
+    params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal))}
+    assert http.get(route, params=params).status_code == 200  # warm
+    source = Path(uploaded_source(database_url, building_id))
     assert http.delete(f"/v1/buildings/{building_id}").status_code == 204
+    deleted_at = time.monotonic()
+    while http.get(route, params=params).status_code != 404:
+        assert time.monotonic() - deleted_at < 1.0
+        time.sleep(0.02)
+    assert not source.exists()  # nothing else refers to the upload
     assert http.get(f"/v1/buildings/{building_id}").status_code == 404
     assert not storage.building_dir(building_id).exists()
     assert http.get(f"/v1/jobs/{job['id']}").json()["building_id"] is None
+
+
+def uploaded_source(database_url: str, building_id: int) -> str:
+    import psycopg
+
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(
+            "SELECT source_path FROM octonav.buildings WHERE id = %s", (building_id,)
+        ).fetchone()
+    assert row is not None
+    return str(row[0])

@@ -11,7 +11,8 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 import app as octonav
-from app.api import errors
+from app.api import errors, tokens
+from app.api.access_log import redact_credentials_in_access_log
 from app.api.limits import BodyLimit
 from app.api.routes import buildings, health, jobs, route, uploads
 from app.api.settings import ApiSettings
@@ -46,13 +47,13 @@ def create_app(
     max_points
         Largest point count of an uploaded cloud (default ``$OCTONAV_MAX_POINTS`` or the ingest limit).
     """
-    overrides = {"max_upload_bytes": max_upload_bytes, "max_points": max_points}
-    settings = ApiSettings(**{key: value for key, value in overrides.items() if value is not None})
+    settings = ApiSettings.from_environment(max_upload_bytes=max_upload_bytes, max_points=max_points)
 
     @asynccontextmanager
     async def lifespan(api: FastAPI) -> AsyncIterator[None]:
         # resolving may start the embedded cluster: off the event loop
         api.state.database_url = await run_in_threadpool(resolve_database_url, database_url)
+        api.state.token_secret = await run_in_threadpool(tokens.load_secret, settings.token_secret)
         yield
 
     api = FastAPI(
@@ -66,8 +67,12 @@ def create_app(
         default_bytes=settings.max_json_bytes,
         upload_path=uploads.UPLOAD_PATH,
         upload_bytes=settings.max_upload_bytes,
+        idle_s=settings.body_idle_timeout_s,
+        min_rate=settings.body_min_rate_bytes_s,
+        grace_s=settings.body_grace_s,
     )
     api.state.settings = settings
+    redact_credentials_in_access_log()
     errors.install(api)
     api.include_router(health.router)
     api.include_router(uploads.router)

@@ -10,8 +10,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Point3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Point2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+from app.api.validation import Coordinate, SafeText
+from app.routing.closures import CLOSURE_BUDGET
+
+Point3 = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
+Point2 = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
 
 
 class ApiModel(BaseModel):
@@ -188,7 +191,7 @@ class CustomProfile(ApiModel):
 
     base: Literal["person", "firefighter", "wheelchair"] | None = None
     """Built-in profile supplying the fields not given."""
-    name: str = Field("custom", min_length=1, max_length=100)
+    name: SafeText = Field("custom", min_length=1, max_length=100)
     width_m: float | None = None
     height_m: float | None = None
     max_step_m: float | None = None
@@ -201,15 +204,16 @@ class BoxClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
     box: Annotated[list[float], Field(min_length=6, max_length=6)]
-    """x0, y0, z0, x1, y1, z1 in input coordinates."""
+    """x0, y0, z0, x1, y1, z1 in input coordinates; any finite numbers (the box is clipped to the
+    building)."""
 
 
 class PolygonClosureIn(ApiModel):
     model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, allow_inf_nan=False)
 
-    polygon: Annotated[list[Point2], Field(min_length=3, max_length=1000)]
-    z_min: float
-    z_max: float
+    polygon: Annotated[list[Point2], Field(min_length=3, max_length=CLOSURE_BUDGET.max_polygon_vertices)]
+    z_min: Coordinate
+    z_max: Coordinate
 
 
 class RouteRequest(ApiModel):
@@ -223,4 +227,8 @@ class RouteRequest(ApiModel):
     to: Point3 | Annotated[list[Point3], Field(min_length=1, max_length=100)]
     """One target (x, y, z) or a list of them."""
     profile: Literal["person", "firefighter", "wheelchair"] | CustomProfile = "person"
-    closures: Annotated[list[BoxClosureIn | PolygonClosureIn], Field(max_length=100)] = []
+    closures: Annotated[
+        list[BoxClosureIn | PolygonClosureIn], Field(max_length=CLOSURE_BUDGET.max_closures)
+    ] = []
+    """Closed boxes and polygon prisms; boxes are clipped to the building, polygon vertices must lie within
+    ``reach_m`` of it, and all polygons together may have at most ``max_total_vertices`` vertices."""

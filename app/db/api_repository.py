@@ -12,15 +12,16 @@ building's :class:`~app.pipeline.LocalFrame` (:func:`building_frame`).
 from __future__ import annotations
 
 from datetime import datetime
+from pathlib import Path
 from typing import Any
 
-from sqlalchemy import and_, delete, func, select
+from sqlalchemy import and_, delete, func, select, union
 
 from app.db import tables
 from app.db.connection import transaction
 from app.db.feature_repository import graph_edges, graph_nodes
-from app.db.key_repository import key_sha256
 from app.errors import Conflict, NotFound, Unauthorized
+from app.jobs.repository import remove_unreferenced
 from app.pipeline import LocalFrame
 
 ACTIVE_JOB_STATES = ("queued", "running")
@@ -107,8 +108,9 @@ def building_frame(url: str, organisation: str, building_id: int) -> LocalFrame:
     return LocalFrame.from_degrees(row[:3], row[3])
 
 
-def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
-    """The frame and ``updated_at`` of a building the unrevoked ``key`` may see, in one query.
+def route_building(url: str, key_hash: str, building_id: int) -> tuple[LocalFrame, datetime]:
+    """The frame and ``updated_at`` of a building the unrevoked key of SHA-256 ``key_hash`` may see, in one
+    query.
 
     A route request needs the caller's organisation, the building's ownership, its frame and the version of
     its stored graph (``updated_at``): one statement joins them, so a request costs one round trip.
@@ -125,7 +127,7 @@ def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, da
     query = (
         select(b.c.id, b.c.origin_x, b.c.origin_y, b.c.origin_z, b.c.rotation_deg, b.c.updated_at)
         .select_from(joined)
-        .where(keys.c.key_sha256 == key_sha256(key), keys.c.revoked_at.is_(None))
+        .where(keys.c.key_sha256 == key_hash, keys.c.revoked_at.is_(None))
     )
     with transaction(url) as connection:
         row = connection.execute(query).first()
@@ -138,7 +140,8 @@ def route_building(url: str, key: str, building_id: int) -> tuple[LocalFrame, da
 
 
 def delete_building(url: str, organisation: str, building_id: int) -> None:
-    """Delete one of the organisation's buildings with all its rows (leaves, storeys, stairs, graph).
+    """Delete one of the organisation's buildings with all its rows (leaves, storeys, stairs, graph), and
+    its stored upload once nothing else refers to it.
 
     Raises
     ------
@@ -160,4 +163,14 @@ def delete_building(url: str, organisation: str, building_id: int) -> None:
             raise Conflict(
                 f"building {building_id} is being processed by job {job}; delete it when it is done"
             )
+        sources = connection.execute(
+            union(
+                select(tables.buildings.c.source_path).where(tables.buildings.c.id == building_id),
+                select(j.c.source_path).where(j.c.building_id == building_id),
+                select(j.c.trajectory_path).where(j.c.building_id == building_id),
+            )
+        ).scalars()
+        paths = [Path(path) for path in sources if path is not None]
         connection.execute(delete(tables.buildings).where(tables.buildings.c.id == building_id))
+        # the shared upload goes when no other building or job of any organisation refers to it
+        remove_unreferenced(connection, paths)

@@ -6,11 +6,12 @@ import base64
 import binascii
 import json
 import shutil
+from collections.abc import Iterator
 from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Query, Response
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from app import storage
 from app.api.deps import DbUrl, Organisation, ResourceId
@@ -18,6 +19,7 @@ from app.api.errors import error_responses
 from app.api.geojson import leaf_features
 from app.api.georeference import CrsQuery, in_crs
 from app.api.schemas import Building, BuildingPage, GraphCollection, LeafCollection
+from app.api.validation import MAX_COORDINATE_M
 from app.constants import CLASS_NAMES
 from app.db import api_repository, feature_repository
 from app.errors import InvalidConfig, NotFound
@@ -51,8 +53,10 @@ def decode_cursor(cursor: str, count: int) -> tuple[int, ...]:
     return values
 
 
-def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
-    """Comma-separated finite numbers, as many as one of ``counts``.
+def parse_numbers(
+    text: str, counts: tuple[int, ...], what: str, *, max_abs: float = MAX_COORDINATE_M
+) -> np.ndarray:
+    """Comma-separated finite numbers within ``max_abs`` of zero, as many as one of ``counts``.
 
     Raises
     ------
@@ -63,7 +67,7 @@ def parse_numbers(text: str, counts: tuple[int, ...], what: str) -> np.ndarray:
         values = np.array([float(part) for part in text.split(",")], np.float64)
     except ValueError:
         values = np.array([np.nan])
-    if len(values) not in counts or not np.all(np.isfinite(values)):
+    if len(values) not in counts or not (np.all(np.isfinite(values)) and np.all(np.abs(values) <= max_abs)):
         raise InvalidConfig(
             f"{what} must be {' or '.join(map(str, counts))} comma-separated numbers, got {text!r}"
         )
@@ -75,7 +79,7 @@ def _leaf_class(value: str | None) -> int | None:
         return None
     if value in _CLASS_CODES:
         return _CLASS_CODES[value]
-    if value.isdigit() and int(value) in CLASS_NAMES:
+    if value.isascii() and value.isdigit() and int(value) in CLASS_NAMES:  # "²".isdigit() is True
         return int(value)
     raise InvalidConfig(f"class must be one of {sorted(_CLASS_CODES)} or their codes {sorted(CLASS_NAMES)}")
 
@@ -202,11 +206,33 @@ def graph(
     crs: CrsQuery = None,
 ) -> Response:
     frame = api_repository.building_frame(url, organisation, building_id)
-    document = feature_repository.graph_geojson(url, building_id, frame, storey=storey)
     if crs is not None:
-        collection = in_crs(json.loads(document), url, organisation, building_id, crs)
-        return JSONResponse(collection)
-    return Response(document, media_type="application/json")
+        in_crs(
+            {"type": "FeatureCollection", "features": []}, url, organisation, building_id, crs
+        )  # 422 first
+    batches = feature_repository.graph_feature_batches(url, building_id, frame, storey=storey)
+    return StreamingResponse(
+        _graph_document(batches, url, organisation, building_id, crs), media_type="application/json"
+    )
+
+
+def _graph_document(
+    batches: Iterator[list[str]], url: str, organisation: str, building_id: int, crs: str | None
+) -> Iterator[bytes]:
+    """The FeatureCollection text, one batch of features at a time (each mapped to ``crs`` on its own)."""
+    yield b'{"type": "FeatureCollection", "features": ['
+    first = True
+    for batch in batches:
+        if crs is not None:
+            collection = {"type": "FeatureCollection", "features": [json.loads(f) for f in batch]}
+            batch = [
+                json.dumps(f) for f in in_crs(collection, url, organisation, building_id, crs)["features"]
+            ]
+        text = ", ".join(batch)
+        if text:
+            yield (("" if first else ", ") + text).encode()
+            first = False
+    yield b"]}"
 
 
 @router.get(
