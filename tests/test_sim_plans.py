@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pytest
@@ -14,10 +14,13 @@ pytest.importorskip("embreex")
 pytest.importorskip("shapely")
 
 
+import scipy.sparse as sp  # noqa: E402
+from scipy.sparse import csgraph  # noqa: E402
 from shapely.geometry import MultiPoint, Point, Polygon  # noqa: E402
 
 from app.errors import InvalidConfig  # noqa: E402
 from app.sim.plans import PlanSpec, build_scene, draw_plan, random_scene  # noqa: E402
+from app.sim.plans.parts import LEAF_M, LEAF_OPEN_DEG, Door, leaf_corners  # noqa: E402
 from app.sim.raycast import RayCaster  # noqa: E402
 from app.sim.scene import (  # noqa: E402
     CEILING,
@@ -29,6 +32,7 @@ from app.sim.scene import (  # noqa: E402
     WALL,
     rotate_z,
 )
+from app.sim.walkgrid import SNAP_HORIZONTAL_M, SNAP_VERTICAL_M, WalkGrid  # noqa: E402
 
 
 def _seed(family: str, k: int = 0) -> int:
@@ -262,3 +266,108 @@ def test_random_scene_is_fast():
             random_scene(_seed(family, 5))
             seconds.append(time.perf_counter() - t0)
         assert min(seconds) < 2.0
+
+
+# -- walkable as designed: the reference planner on the true mesh ----------------------------------------
+
+#: the body the buildings are checked for, and the walk grid's cell (coarse enough to stay quick)
+WALKER = "person"
+WALK_CELL_M = 0.1
+#: a doorway is crossed from this far in front of it to this far behind it, in less than DOOR_ROUTE_M
+DOOR_APPROACH_M = 0.6
+DOOR_ROUTE_M = 2.0
+#: share of the walkable area that must be one connected piece (doors that are shut taken as open)
+CONNECTED_SHARE = 0.95
+
+
+@dataclass(frozen=True)
+class Walkability:
+    """How a person gets about a random building, measured by the reference planner.
+
+    ``n_doors`` counts the doorways whose leaf is not shut, ``blocked_doors`` are indices into
+    ``scene.doors`` of those a person cannot cross within :data:`DOOR_ROUTE_M`; ``broken_flights``
+    indices of flights whose two standing points are not joined; ``connected_share`` the share of the area
+    where the person fits that lies in the largest connected piece, each shut doorway counted as passable.
+    """
+
+    seed: int
+    family: str
+    n_doors: int
+    blocked_doors: tuple[int, ...]
+    broken_flights: tuple[int, ...]
+    connected_share: float
+
+
+def walkability(seed: int, *, cell_m: float = WALK_CELL_M) -> Walkability:
+    """Build ``random_scene(seed)`` and its :class:`WalkGrid`; check doorways, flights and connectivity."""
+    scene = random_scene(seed)
+    grid = WalkGrid.build(scene, cell_m=cell_m)
+    pg = grid.profile_graph(WALKER)
+    normal = np.array([np.r_[d.normal_xy, 0.0] for d in scene.doors]).reshape(-1, 3)
+    centre = np.array([d.centre_xyz for d in scene.doors]).reshape(-1, 3)
+    ends = np.stack([centre + DOOR_APPROACH_M * normal, centre - DOOR_APPROACH_M * normal], axis=1)
+    snapped = grid.spans_near(ends.reshape(-1, 3), horizontal_m=SNAP_HORIZONTAL_M, vertical_m=SNAP_VERTICAL_M,
+                              mask=pg.fits).reshape(-1, 2)
+    shut = np.array([d.leaf == "shut" for d in scene.doors], bool)
+    # a shut doorway joins the floor either side of it, as if it stood open
+    pairs = snapped[shut & (snapped >= 0).all(axis=1)]
+    bridge = sp.csr_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=pg.graph.shape)
+    _, piece = csgraph.connected_components(pg.graph + bridge + bridge.T, directed=False)
+    fits = np.flatnonzero(pg.fits)
+    share = float(np.bincount(piece[fits]).max() / len(fits)) if len(fits) else 0.0
+
+    # the grid path bounds the taut route from above: only doorways it does not clear need a real route
+    open_doors = np.flatnonzero(~shut)
+    known = open_doors[(snapped[open_doors] >= 0).all(axis=1)]
+    cleared = set()
+    for lo in range(0, len(known), 8):  # a few sources at a time: each returns a row over every span
+        chunk = known[lo:lo + 8]
+        dist = csgraph.dijkstra(pg.graph, indices=snapped[chunk, 0], limit=DOOR_ROUTE_M)
+        cleared |= set(chunk[dist[np.arange(len(chunk)), snapped[chunk, 1]] < DOOR_ROUTE_M].tolist())
+    blocked = []
+    for i in open_doors:
+        if i in cleared:
+            continue
+        route = grid.route(ends[i, 0], ends[i, 1], WALKER)
+        if not (route.reachable and route.length_m < DOOR_ROUTE_M):
+            blocked.append(int(i))
+    _, walked = csgraph.connected_components(pg.graph, directed=False)
+    broken = []
+    for f in scene.flights:
+        bottom, top = grid.spans_near(np.stack([f.bottom_xyz, f.top_xyz]), horizontal_m=SNAP_HORIZONTAL_M,
+                                      vertical_m=SNAP_VERTICAL_M, mask=pg.fits)
+        if bottom < 0 or top < 0 or walked[bottom] != walked[top]:
+            broken.append(f.index)
+    return Walkability(seed, scene.family, int((~shut).sum()), tuple(blocked), tuple(broken), share)
+
+
+#: one building of every family (seeds 0-7), then every family again with the next main stair type
+WALK_SEEDS = (*range(8), 9, 11, 12, 14)
+
+
+def test_random_buildings_are_walkable_as_designed():
+    """Every doorway not shut lets a person through, every flight joins its levels, the floor is one piece."""
+    results = [walkability(seed) for seed in WALK_SEEDS]
+    for r in results:
+        assert r.n_doors == 0 or not r.blocked_doors, r
+        assert not r.broken_flights, r
+        assert r.connected_share >= CONNECTED_SHARE, r
+    assert {r.family for r in results} == set(FAMILIES)
+
+
+@pytest.mark.parametrize("hinge_at_start", [True, False])
+@pytest.mark.parametrize("swing_left", [True, False])
+def test_an_open_leaf_stands_beside_the_opening_at_any_angle(hinge_at_start, swing_left):
+    """Square to the wall or flat against it, the leaf keeps off the clear width and out of the wall."""
+    thickness, width, offset = 0.15, 0.7, 2.0
+    for open_deg in np.linspace(*LEAF_OPEN_DEG, 19):
+        door = Door(offset, width, 2.1, "open", open_deg=float(open_deg), hinge_at_start=hinge_at_start,
+                    swing_left=swing_left)
+        u, v = leaf_corners(thickness, door).T
+        clear = (u > offset - width / 2 + 1e-9) & (u < offset + width / 2 - 1e-9)
+        assert not clear.any(), open_deg
+        side = 1.0 if swing_left else -1.0
+        assert np.all(side * v >= thickness / 2), open_deg
+        corners = np.c_[u, v]
+        sides = np.linalg.norm(np.diff(np.r_[corners, corners[:1]], axis=0), axis=1)
+        assert np.allclose(sides, [width, LEAF_M, width, LEAF_M])  # the leaf keeps its size at every angle

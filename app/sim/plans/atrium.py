@@ -8,7 +8,7 @@ from shapely.geometry import box
 
 from app.sim.plans.core import Layout, partition, place, probe_wells, room_kinds, stack_levels
 from app.sim.plans.furniture import Room
-from app.sim.plans.parts import Wall, add_railing
+from app.sim.plans.parts import Wall
 from app.sim.plans.spec import uniform
 
 
@@ -51,7 +51,7 @@ def layout(lay: Layout) -> None:
         lv = lay.levels[key]
         z0, z1 = lv.floor_z_m, lv.ceiling_z_m
         if k > 0:
-            add_railing(lay.batch, hole.exterior, z0, key, solid=bool(rng.random() < 0.4))
+            lay.railing(hole.exterior, z0, key, solid=bool(rng.random() < 0.4))
         else:
             lay.keepout[key].append(hole.centroid.buffer(1.5))
             lay.add_room(Room(hole.centroid.coords[0], (atrium_w, atrium_d), 0.0, key, z0,

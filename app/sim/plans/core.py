@@ -12,10 +12,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from shapely.geometry import Polygon, box
+from shapely.geometry.base import BaseGeometry
 
 from app.errors import InvalidConfig
 from app.sim.plans.furniture import Room
-from app.sim.plans.parts import BoxBatch, Door, Wall, draw_door
+from app.sim.plans.parts import RAIL_M, BoxBatch, Door, Wall, add_railing, draw_door
 from app.sim.plans.spec import PlanSpec
 from app.sim.stairs import StairLayout, StairSpec
 from app.sim.stairs import layout_stair as _layout_stair
@@ -79,6 +80,8 @@ class Layout:
         self.shells: list[tuple[Polygon, list[tuple[float, float, str]], Polygon | None]] = []
         self.sloped: list[tuple[tuple[float, float, float, float], float, float, str]] = []
         self.keepout: dict[str, list] = defaultdict(list)
+        #: what doorways and their leaves keep clear of besides walls, stairs and the shell (railings)
+        self.barriers: dict[str, list] = defaultdict(list)
         self.batch = BoxBatch()
         self.params: dict = {}
 
@@ -89,6 +92,12 @@ class Layout:
 
     def add_room(self, room: Room, *, dropped_ceiling: bool = True) -> None:
         self.rooms.append(RoomPlace(room, dropped_ceiling))
+
+    def railing(self, line: BaseGeometry, floor_z_m: float, level: str, **kw: object) -> None:
+        """A balustrade (:func:`~app.sim.plans.parts.add_railing`); doorways on ``level`` keep clear of it."""
+        add_railing(self.batch, line, floor_z_m, level, **kw)  # type: ignore[arg-type]
+        if not line.is_empty:
+            self.barriers[level].append(line.buffer(RAIL_M / 2))
 
     def door(self, offset_m: float, room_m: float, level: str, *, may_shut: bool = True) -> Door:
         """A drawn door for a wall on ``level`` (its clear height limits the lintel)."""

@@ -18,7 +18,6 @@ from app.sim.plans.core import (
     stair_box_polygon,
 )
 from app.sim.plans.furniture import Room
-from app.sim.plans.parts import add_railing
 from app.sim.plans.rooms import add_dais, grid_rooms, ramp_run_m
 from app.sim.plans.spec import uniform
 from app.sim.scene import WALL
@@ -59,8 +58,7 @@ def layout(lay: Layout) -> None:
                       enclosed=p.stair_enclosed and i > 0, door_dir=(0.0, 1.0))
 
     edge = LineString([(0.0, mezz_d - 0.1), (length, mezz_d - 0.1)])
-    add_railing(lay.batch, edge, mezz_z, "M", partial=True,
-                solid=bool(rng.random() < 0.5))
+    lay.railing(edge, mezz_z, "M", partial=True, solid=bool(rng.random() < 0.5))
     n_cols = max(2, int(length // rng.uniform(4.0, 6.0)))
     col = 0.15
     for x in np.linspace(0, length, n_cols + 1)[1:-1]:

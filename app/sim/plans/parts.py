@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiPolygon, Point, Polygon
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
 
 from app.sim.scene import CEILING, FLOOR, OBSTACLE, WALL, DoorTruth, SceneBuilder, box_triangles
 
@@ -22,6 +22,15 @@ from app.sim.scene import CEILING, FLOOR, OBSTACLE, WALL, DoorTruth, SceneBuilde
 FRAME_M = 0.05
 FRAME_PROUD_M = 0.02
 LEAF_M = 0.04
+#: how far an open leaf stands turned from its shut position: from square to the wall (90) to flat against
+#: the wall beside the opening (180); a leaf turned less would stand across the clear width
+LEAF_OPEN_DEG = (90.0, 180.0)
+#: gap between an open leaf and the face of the door frame it swings past (no coincident faces)
+LEAF_GAP_M = 0.005
+#: a body stands this far in front of and behind every doorway, so that much floor must stay clear of walls
+DOOR_APPROACH_M = 0.7
+#: room kept free beside an open leaf for a body to walk past it
+LEAF_PASSING_M = 0.6
 RAIL_HEIGHT_M = 1.05
 RAIL_M = 0.05
 
@@ -93,8 +102,10 @@ class BoxBatch:
 class Door:
     """A doorway in a :class:`Wall`: clear ``width_m`` × ``height_m``, its centre ``offset_m`` along the wall.
 
-    ``leaf`` is "none", "open" (turned ``open_deg`` about its hinge) or "shut"; ``may_shut`` False keeps a
-    doorway that the building needs open (stairwells) from being shut later.
+    ``leaf`` is "none", "open" (turned ``open_deg`` from shut about its hinge, which stands at the jamb at
+    the wall's start or end, on the wall face ``swing_left`` of the wall's direction: see
+    :func:`leaf_corners`) or "shut"; ``may_shut`` False keeps a doorway that the building needs open
+    (stairwells) from being shut later.
     """
 
     offset_m: float
@@ -142,7 +153,7 @@ def draw_door(rng: np.random.Generator, offset_m: float, room_m: float, clear_he
     height = float(min(rng.uniform(2.0, 2.4), clear_height_m - 0.1))
     u = rng.random()
     leaf = "shut" if (may_shut and u < shut_p) else ("none" if u > 0.85 else "open")
-    return Door(offset_m, width, height, leaf, open_deg=float(rng.uniform(5, 175)),
+    return Door(offset_m, width, height, leaf, open_deg=float(rng.uniform(*LEAF_OPEN_DEG)),
                 hinge_at_start=bool(rng.random() < 0.5), swing_left=bool(rng.random() < 0.5),
                 threshold_m=float(rng.choice([0.0, rng.uniform(0.005, 0.02)])), may_shut=may_shut)
 
@@ -192,25 +203,88 @@ def _add_doorway(batch: BoxBatch, w: Wall, d: Door, origin: tuple[float, float],
         batch.add_local(origin, angle, (lo, hi), (-LEAF_M / 2, LEAF_M / 2), leaf_z, top=OBSTACLE,
                         storey=w.storey)
     elif d.leaf == "open":
-        # the leaf turns about its hinge on the face of the wall it swings towards
-        side = 1.0 if d.swing_left else -1.0
-        hinge_u = lo if d.hinge_at_start else hi
-        along = 1.0 if d.hinge_at_start else -1.0
-        turn = np.radians(d.open_deg) * side * along
-        c, s = np.cos(turn), np.sin(turn)
-        mid_u, mid_v = along * half_w, side * LEAF_M / 2  # leaf centre from the hinge, shut
-        cu, cv = hinge_u + c * mid_u - s * mid_v, side * t / 2 + s * mid_u + c * mid_v
+        uv = leaf_corners(t, d)
+        centre_uv = uv.mean(axis=0)
         ca, sa = np.cos(np.radians(angle)), np.sin(np.radians(angle))
-        centre = (origin[0] + ca * cu - sa * cv, origin[1] + sa * cu + ca * cv, (leaf_z[0] + leaf_z[1]) / 2)
-        batch.add(centre, (half_w, LEAF_M / 2, (leaf_z[1] - leaf_z[0]) / 2), angle + np.degrees(turn),
-                  top=OBSTACLE, storey=w.storey)
+        centre = (origin[0] + ca * centre_uv[0] - sa * centre_uv[1],
+                  origin[1] + sa * centre_uv[0] + ca * centre_uv[1], (leaf_z[0] + leaf_z[1]) / 2)
+        along = uv[1] - uv[0]
+        yaw = angle + float(np.degrees(np.arctan2(along[1], along[0])))
+        batch.add(centre, (d.width_m / 2, LEAF_M / 2, (leaf_z[1] - leaf_z[0]) / 2), yaw, top=OBSTACLE,
+                  storey=w.storey)
+
+
+def leaf_corners(thickness_m: float, door: Door, grow_m: float = 0.0) -> np.ndarray:
+    """(4, 2) float64 plan corners of an open leaf in its wall's frame (u along the wall, v to its left).
+
+    The hinge stands just outside the clear opening, on the face of the frame the leaf swings towards, so
+    a leaf turned 90–180 degrees from shut stays beside the opening: never across its clear width, never
+    inside the wall. Corners run hinge, free edge, then back across the leaf's thickness; ``grow_m``
+    widens the rectangle by that much on every side.
+    """
+    side = 1.0 if door.swing_left else -1.0
+    along = 1.0 if door.hinge_at_start else -1.0
+    jamb = door.offset_m - along * door.width_m / 2
+    pivot = np.array([jamb - along * LEAF_M, side * (thickness_m / 2 + FRAME_PROUD_M + LEAF_GAP_M)])
+    phi = np.radians(door.open_deg)
+    # shut, the leaf would run from the hinge across the opening (+along); it turns towards the swing side
+    direction = np.array([along * np.cos(phi), side * np.sin(phi)])
+    # the leaf's thickness lies towards the opening when square to the wall, away from it when flat on it
+    across = np.array([along * np.sin(phi), -side * np.cos(phi)])
+    s = np.array([-grow_m, door.width_m + grow_m, door.width_m + grow_m, -grow_m])
+    r = np.array([-grow_m, -grow_m, LEAF_M + grow_m, LEAF_M + grow_m])
+    return pivot + s[:, None] * direction + r[:, None] * across
+
+
+def door_zones(wall: Wall, door: Door, offsets_m: np.ndarray | None = None, *,
+               leaf_grow_m: float = LEAF_PASSING_M) -> tuple[np.ndarray, np.ndarray]:
+    """Floor a doorway needs clear of other walls, with its centre at each of ``offsets_m`` along the wall.
+
+    The passage spans the opening with its frame and :data:`DOOR_APPROACH_M` in front of and behind the
+    wall; the leaf zone (None unless the leaf is open) is the leaf's footprint grown by ``leaf_grow_m``
+    (room to walk past it), on the side it swings to.
+
+    Returns
+    -------
+    passage, leaf : (n,) object arrays of world xy polygons
+        n = ``len(offsets_m)`` (1 for the door's own offset when None); ``leaf`` holds None for a leaf
+        that is not open.
+    """
+    offsets = np.atleast_1d(door.offset_m if offsets_m is None else np.asarray(offsets_m, float))
+    half = door.width_m / 2 + FRAME_M + 0.05
+    reach = wall.thickness_m / 2 + DOOR_APPROACH_M
+    c, s = np.cos(np.radians(wall.angle_deg)), np.sin(np.radians(wall.angle_deg))
+
+    def world(uv: np.ndarray) -> np.ndarray:
+        return shapely.polygons(np.asarray(wall.start_xy) + uv[..., :1] * [c, s] + uv[..., 1:] * [-s, c])
+
+    rect = np.array([[-half, -reach], [half, -reach], [half, reach], [-half, reach]])
+    shift = np.c_[offsets, np.zeros(len(offsets))][:, None, :]
+    passage = world(rect[None] + shift)
+    if door.leaf != "open":
+        return passage, np.full(len(offsets), None, dtype=object)
+    # the zone has the same shape wherever the door stands: cut it to the swing side once, then move it
+    leaf_uv = Polygon(leaf_corners(wall.thickness_m, door, leaf_grow_m) - [door.offset_m, 0.0])
+    far = door.width_m + leaf_grow_m + 1.0
+    swing_side = box(-far, 0.0, far, far) if door.swing_left else box(-far, -far, far, 0.0)
+    ring = np.asarray(leaf_uv.intersection(swing_side).exterior.coords)[:-1]
+    return passage, world(ring[None] + shift)
+
+
+def wall_footprint(wall: Wall) -> Polygon:
+    """The plan of a wall, its ends carried on by half the thickness as they are built."""
+    return LineString([wall.start_xy, wall.end_xy]).buffer(wall.thickness_m / 2, cap_style="square")
 
 
 def door_keepout(wall: Wall) -> list[Polygon]:
-    """Discs a door leaf sweeps (both sides) plus a step's room in front of the opening."""
+    """Discs a door leaf sweeps (both sides), the passage through every doorway and the open leaves."""
     c, s = np.cos(np.radians(wall.angle_deg)), np.sin(np.radians(wall.angle_deg))
     x, y = wall.start_xy
-    return [Point(x + c * d.offset_m, y + s * d.offset_m).buffer(d.width_m + 0.4) for d in wall.doors]
+    out = [Point(x + c * d.offset_m, y + s * d.offset_m).buffer(d.width_m + 0.4) for d in wall.doors]
+    for d in wall.doors:
+        passage, leaf = door_zones(wall, d)
+        out += [g for g in (passage[0], leaf[0]) if g is not None]
+    return out
 
 
 # -- slabs, shells, railings -------------------------------------------------------------------------------
@@ -269,14 +343,19 @@ def add_shell(builder: SceneBuilder, footprint: Polygon, thickness_m: float,
 
     ``clip`` keeps only the part of the ring inside it (a building whose parts have levels of their own).
     """
-    ring = footprint.buffer(thickness_m / 2, join_style="mitre").difference(
-        footprint.buffer(-thickness_m / 2, join_style="mitre"))
-    if clip is not None:
-        ring = ring.intersection(clip)
+    ring = shell_ring(footprint, thickness_m, clip=clip)
     for z0, z1, storey, partial in bands:
         builder.add_triangles(polygon_triangles(ring, z1, up=True), WALL, storey=storey, partial=partial)
         builder.add_triangles(polygon_triangles(ring, z0, up=False), WALL, storey=storey, partial=partial)
         builder.add_triangles(ring_side_triangles(ring, z0, z1), WALL, storey=storey, partial=partial)
+
+
+def shell_ring(footprint: Polygon, thickness_m: float, *,
+               clip: Polygon | None = None) -> Polygon | MultiPolygon:
+    """The plan of the exterior walls: the outline thickened both ways (mitred), cut to ``clip``."""
+    ring = footprint.buffer(thickness_m / 2, join_style="mitre").difference(
+        footprint.buffer(-thickness_m / 2, join_style="mitre"))
+    return ring if clip is None else ring.intersection(clip)
 
 
 def add_railing(batch: BoxBatch, line: LineString, floor_z_m: float, storey: str, *,
@@ -315,4 +394,11 @@ def add_sloped_ceiling(builder: SceneBuilder, rect: tuple[float, float, float, f
             a, b = (x0, ya, za + dz), (x1, ya, za + dz)
             c, d = (x1, ym, ridge_z_m + dz), (x0, ym, ridge_z_m + dz)
             tris += [[a, b, c], [a, c, d]]
-    builder.add_triangles(np.array(tris, float), CEILING, storey=storey)
+    tris = np.array(tris, float)
+    # the underside faces down and the top face up (a body below sees a ceiling, not the top of a solid)
+    normal_z = ((tris[:, 1, 0] - tris[:, 0, 0]) * (tris[:, 2, 1] - tris[:, 0, 1])
+                - (tris[:, 1, 1] - tris[:, 0, 1]) * (tris[:, 2, 0] - tris[:, 0, 0]))
+    underside = np.tile(np.repeat([True, False], 2), 2)
+    flip = (normal_z > 0) == underside
+    tris[flip] = tris[flip][:, ::-1]
+    builder.add_triangles(tris, CEILING, storey=storey)

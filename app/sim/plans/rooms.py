@@ -18,8 +18,8 @@ def grid_rooms(lay: Layout, key: str, region: Polygon | MultiPolygon, origin_xy:
                angle_deg: float, u_cuts: np.ndarray, v_cuts: np.ndarray, *, avoid: BaseGeometry | None = None,
                furnish: bool = True) -> None:
     """Walls on the lines ``u = u_cuts[1:-1]`` and ``v = v_cuts[1:-1]`` of a turned frame, clipped to
-    ``region`` minus ``avoid``, one or two doorways in every piece (so every room opens to its neighbours);
-    the whole cells become furnished rooms."""
+    ``region`` minus ``avoid`` and cut at their crossings, one or two doorways in every piece (so every room
+    opens to its neighbours); the whole cells become furnished rooms."""
     lv, t = lay.levels[key], lay.plan.interior_wall_m
     areas = [g for g in shapely.get_parts(region) if g.geom_type in ("Polygon", "MultiPolygon")]
     region = shapely.union_all(areas or [Polygon()])
@@ -36,8 +36,13 @@ def grid_rooms(lay: Layout, key: str, region: Polygon | MultiPolygon, origin_xy:
     vert_u, vert_v = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
     u_lines = [u for u in u_cuts[1:-1] if np.abs(vert_u - u).min() > 0.8]
     v_lines = [v for v in v_cuts[1:-1] if np.abs(vert_v - v).min() > 0.8]
-    lines = [LineString([world(u, v_cuts[0]), world(u, v_cuts[-1])]) for u in u_lines]
-    lines += [LineString([world(u_cuts[0], v), world(u_cuts[-1], v)]) for v in v_lines]
+    # each line is cut where the lines across it meet it, so every wall piece between two crossings is a
+    # wall of its own with its own doorways: a room then opens through each of its sides
+    u_stops, v_stops = np.r_[u_cuts[0], u_lines, u_cuts[-1]], np.r_[v_cuts[0], v_lines, v_cuts[-1]]
+    lines = [LineString([world(u, v0), world(u, v1)]) for u in u_lines
+             for v0, v1 in zip(v_stops[:-1], v_stops[1:], strict=True)]
+    lines += [LineString([world(u0, v), world(u1, v)]) for v in v_lines
+              for u0, u1 in zip(u_stops[:-1], u_stops[1:], strict=True)]
     keep = region if avoid is None else region.difference(avoid)
     # a grid line running along the outline (or a sliver away from it) would double the exterior wall
     near_outline = region.boundary.buffer(0.8)

@@ -10,12 +10,13 @@ import shapely
 from shapely.geometry import LineString, Point, box
 
 from app.sim.plans.core import Layout, Slab, layout_stair, partition
-from app.sim.plans.parts import add_railing
 from app.sim.plans.rooms import grid_rooms
 from app.sim.plans.spec import uniform
 
 #: two stair lanes side by side across the zone, this far apart
 LANE_GAP_M = 0.6
+#: risers near the 0.21 m limit keep a half storey within 9 of them
+SPLIT_RISER_M = 0.2
 
 
 def draw(rng: np.random.Generator, common: dict) -> dict:
@@ -37,7 +38,10 @@ def layout(lay: Layout) -> None:
     depth = max(prm["depth_m"], 2 * p.stair_width_m + LANE_GAP_M + 4.0)
     for z, key in levels:
         lay.add_level(key, z, 0.0, name=key)
-    spec0 = lay.stair_spec(levels[0][1], levels[1][1]) if len(levels) > 1 else None
+    # the zone is as long as the flights' run, so each last tread meets the upper part's slab edge; the
+    # flights below are drawn with the same riser target, hence the same riser count
+    spec0 = (lay.stair_spec(levels[0][1], levels[1][1], target_riser_m=SPLIT_RISER_M)
+             if len(levels) > 1 else None)
     run = 0.0 if spec0 is None else float(np.ptp(np.asarray(layout_stair(spec0).footprint_xy)[:, 0]))
     zone_x0, zone_x1 = part_a, part_a + run
     length = zone_x1 + part_b
@@ -78,8 +82,7 @@ def layout(lay: Layout) -> None:
     ends: dict[str, list[Point]] = {k: [] for _, k in levels}
     for (_, a), (_, b) in zip(levels[:-1], levels[1:], strict=True):
         up_to_b = b[0] == "B"
-        # risers near the 0.21 m limit keep a half storey within 9 of them
-        spec = lay.stair_spec(a, b, heading_deg=0.0 if up_to_b else 180.0, target_riser_m=0.2)
+        spec = lay.stair_spec(a, b, heading_deg=0.0 if up_to_b else 180.0, target_riser_m=SPLIT_RISER_M)
         foot = np.asarray(layout_stair(spec).footprint_xy)[:, :2]
         shift = np.array([zone_x0 - foot[:, 0].min(), lanes[0 if up_to_b else 1] - foot[:, 1].mean()])
         spec = replace(spec, origin_xy=(float(spec.origin_xy[0] + shift[0]),
@@ -95,7 +98,7 @@ def layout(lay: Layout) -> None:
         if key != "A0":  # every other level looks down into the zone
             gaps = shapely.union_all([pt.buffer(0.7 * p.stair_width_m + 0.3) for pt in ends[key]]
                                      or [Point()])
-            add_railing(lay.batch, LineString([(edge_x, 0), (edge_x, depth)]).difference(gaps), z, key)
+            lay.railing(LineString([(edge_x, 0), (edge_x, depth)]).difference(gaps), z, key)
         # a landing strip along the zone, then the part's rooms
         if key[0] == "A":
             x0, x1 = 0.0, zone_x0
