@@ -34,15 +34,16 @@ class RayCaster:
         self.mesh = trimesh.Trimesh(scene.vertices, scene.faces, process=False, validate=False)
         self._intersector = RayMeshIntersector(self.mesh, scale_to_box=False)
 
-    def first_hits(self, origins: np.ndarray, directions: np.ndarray, max_range_m: float = np.inf) -> Hits:
+    def first_hits(self, origins: np.ndarray, directions: np.ndarray,
+                   max_range_m: float | np.ndarray = np.inf) -> Hits:
         """First triangle each ray meets.
 
         Parameters
         ----------
         origins, directions : (n, 3) float64
             Ray starts and unit directions.
-        max_range_m : float
-            Hits farther than this count as misses.
+        max_range_m : float or (n,) float64
+            Hits farther than this (per ray, or one for all) count as misses.
 
         Returns
         -------
@@ -58,7 +59,7 @@ class RayCaster:
         tri, ray, loc = self._intersector.intersects_id(origins, directions, multiple_hits=False,
                                                         return_locations=True)
         d = np.einsum("ij,ij->i", loc - origins[ray], directions[ray])
-        keep = d <= max_range_m
+        keep = d <= np.broadcast_to(np.asarray(max_range_m, np.float64), (n,))[ray]
         distance[ray[keep]] = d[keep]
         face[ray[keep]] = tri[keep]
         return Hits(distance, face)

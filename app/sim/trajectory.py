@@ -105,7 +105,7 @@ def walking_trajectory(scene: Scene, *, rng: np.random.Generator, grid: WalkGrid
     if not walker.fits.any():
         raise InvalidConfig(f"scene {scene.name or '(unnamed)'!r} has no walkable surface a surveyor fits on "
                             f"(no floor, ramp or stair marked walkable): there is nowhere to walk")
-    member = _largest_component(walker)
+    member = _largest_component(grid, walker)
     start = _start_span(grid, walker, member, rng)
     waypoints = _waypoints(scene, grid, walker, member, start, rng)
     nodes = _tour(_walking_cost(walker), start, waypoints)
@@ -116,10 +116,15 @@ def walking_trajectory(scene: Scene, *, rng: np.random.Generator, grid: WalkGrid
     return Trajectory(positions, arc / speed_mps)
 
 
-def _largest_component(pg: ProfileGraph) -> np.ndarray:
-    """(S,) bool: fitting spans of the largest connected part of the graph."""
+def _largest_component(grid: WalkGrid, pg: ProfileGraph) -> np.ndarray:
+    """(S,) bool: fitting spans of the connected part of the graph with the most indoor area.
+
+    Indoor spans have something above them (finite headroom): a surveyor scans the inside of a building,
+    not the top of an unroofed slab, however large.
+    """
     _, label = csgraph.connected_components(pg.graph, directed=False)
-    size = np.bincount(label[pg.fits])
+    indoor = pg.fits & np.isfinite(grid.span_top_m)
+    size = np.bincount(label[indoor if indoor.any() else pg.fits], minlength=int(label.max()) + 1)
     return pg.fits & (label == np.argmax(size))
 
 
