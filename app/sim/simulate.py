@@ -13,6 +13,7 @@ from app.errors import InvalidConfig
 from app.sim.scanner import DEFAULT_SCANNER, ScannerConfig, scan_scene
 from app.sim.scene import Scene
 from app.sim.truth_io import write_simulated
+from app.synth.writer import scan_paths
 
 if TYPE_CHECKING:
     from app.sim.walkgrid import WalkGrid
@@ -34,8 +35,7 @@ def check_request(out_path: Path, points: int | None, density_per_m2: float | No
     ``out_path`` must name a ``.laz`` or ``.las`` file, the budget be at most one positive number and the
     seed not negative.
     """
-    if Path(out_path).suffix.lower() not in (".laz", ".las"):
-        raise InvalidConfig(f"simulated output {out_path} must end in .laz or .las")
+    scan_paths(out_path, "simulated")
     if points is not None and density_per_m2 is not None:
         raise InvalidConfig("give either a point count or a density, not both")
     if points is not None and points <= 0:

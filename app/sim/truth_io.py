@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from app.errors import InvalidConfig, InvalidPointCloud, NotFound
+from app.errors import InvalidPointCloud, NotFound
 from app.sim.scene import DoorTruth, FlightTruth, Scene, StoreyTruth, scene_arrays, scene_from_arrays
 
 # one LAS writer for every synthetic source: 1 mm scale, offsets at the floored minimum, format 6
-from app.synth.writer import _write_las, sibling_paths
+from app.synth.writer import _write_las, scan_paths
 
 if TYPE_CHECKING:
     from app.sim.scanner import SimulatedScan
@@ -118,9 +118,7 @@ def write_simulated(scan: SimulatedScan, scene: Scene, trajectory: Trajectory, o
         If ``out_path`` does not end in ``.laz`` or ``.las``.
     """
     out_path = Path(out_path)
-    if out_path.suffix.lower() not in (".laz", ".las"):
-        raise InvalidConfig(f"simulated output {out_path} must end in .laz or .las")
-    truth_path, traj_path = sibling_paths(out_path)
+    truth_path, traj_path = scan_paths(out_path, "simulated")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     _write_las(scan.xyz, out_path, scan.gps_time)
     _write_las(np.asarray(trajectory.positions, np.float64), traj_path,

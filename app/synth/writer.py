@@ -20,6 +20,19 @@ LAS_SCALE_M = 0.001
 WALKING_SPEED_M_S = 1.2
 
 
+def scan_paths(out_path: Path, what: str) -> tuple[Path, Path]:
+    """``OUT.truth.npz`` and ``OUT.traj.las`` beside a scan ``out_path`` that must end in ``.laz``/``.las``.
+
+    Raises
+    ------
+    InvalidConfig
+        If ``out_path`` does not end in ``.laz`` or ``.las`` (``what`` names the scan in the message).
+    """
+    if Path(out_path).suffix.lower() not in (".laz", ".las"):
+        raise InvalidConfig(f"{what} output {out_path} must end in .laz or .las")
+    return sibling_paths(Path(out_path))
+
+
 def sibling_paths(out_path: Path) -> tuple[Path, Path]:
     """``OUT.truth.npz`` and ``OUT.traj.las`` beside ``OUT.laz`` / ``OUT.las``."""
     stem = out_path.with_suffix("")
@@ -89,9 +102,7 @@ def write_scan(scan: SyntheticScan, out_path: Path) -> list[Path]:
         If ``out_path`` does not end in ``.laz`` or ``.las``.
     """
     out_path = Path(out_path)
-    if out_path.suffix.lower() not in (".laz", ".las"):
-        raise InvalidConfig(f"synthetic output {out_path} must end in .laz or .las")
-    truth_path, traj_path = sibling_paths(out_path)
+    truth_path, traj_path = scan_paths(out_path, "synthetic")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     _write_las(scan.points, out_path)
     np.savez_compressed(truth_path, allow_pickle=False, **truth_arrays(scan))
