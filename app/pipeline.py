@@ -130,8 +130,14 @@ def enrich(
         storey_result = storeys.detect_storeys(
             full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
         )
-        if not any(not storey.landing for storey in storey_result.storeys):
-            # a building without a storey has no walkable space: say so instead of an empty "ready" result
+        horizontal = np.count_nonzero(orientation == normals_stage.ORIENT_HORIZONTAL)
+        horizontal_m2 = horizontal * frame.leaf_size_m**2
+        if not any(not storey.landing for storey in storey_result.storeys) and (
+            horizontal_m2 < config.storeys.min_floor_area_m2
+        ):
+            # not even a floor's worth of horizontal surface: no building part, not an empty "ready" result;
+            # a capture with a ceiling but no floor goes on (its ceiling and walls are labelled, a warning
+            # says that no walkable floor was found)
             raise InvalidPointCloud(
                 f"no storey found in {int(full.counts.sum())} points ({len(full.ijk)} occupied leaves): the "
                 "cloud is too small, too sparse or too flat to hold a floor with headroom above it"

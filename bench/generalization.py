@@ -53,7 +53,7 @@ DENSITY_RANGE = (80.0, 3000.0)
 #: densities the IFC models are scanned at [pts/m²]
 IFC_DENSITIES = (150.0, 500.0, 1500.0)
 #: the point budget of one scan: a dense scan of a large plan is capped (its measured density is reported)
-MAX_POINTS = 800_000
+MAX_POINTS = 600_000
 SMOKE_MAX_POINTS = 250_000
 #: reference route pairs drawn per building (each routed for every profile)
 PAIRS_PER_BUILDING = 4

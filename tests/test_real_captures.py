@@ -75,11 +75,12 @@ def test_ceiling_only_capture_labels_its_ceiling(processed, name: str) -> None:
     assert score.ceiling_fraction is not None and score.ceiling_fraction >= MIN_CLASS_FRACTION
 
 
-def test_route_on_a_ceiling_only_capture_says_why(processed, tmp_path: Path) -> None:
+def test_route_on_a_ceiling_only_capture_says_why_also_with_a_closure(processed, tmp_path: Path) -> None:
     out = tmp_path / "ipad"
     _process("ipad_room_430", out)
     run = subprocess.run(
-        [sys.executable, "-m", "app.cli", "route", str(out), "--from", "1,1,2", "--to", "3,3,2"],
+        [sys.executable, "-m", "app.cli", "route", str(out), "--from", "1,1,2", "--to", "3,3,2",
+         "--avoid", "5,5,2,6,6,3"],
         capture_output=True, text=True, timeout=120,
     )
     assert run.returncode == 3, run.stderr

@@ -78,8 +78,10 @@ class InputBox:
 
     @classmethod
     def of_router(cls, router: Router, frame: LocalFrame) -> InputBox:
-        """The input-coordinate box around every node of ``router``'s graph."""
+        """The input-coordinate box round every node of the graph (the frame origin when it has none)."""
         xyz = router.graph.node_xyz
+        if len(xyz) == 0:
+            return cls(frame.origin.copy(), frame.origin.copy())
         lo, hi = xyz.min(axis=0), xyz.max(axis=0)
         corners = np.array(
             [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
@@ -185,6 +187,8 @@ def query_closures(
         More closures or vertices than the budget allows, or a malformed or far-away closure.
     """
     budget = CLOSURE_BUDGET
+    if not avoid_boxes and not avoid_polygons:
+        return ()
     if len(avoid_boxes) + len(avoid_polygons) > budget.max_closures:
         raise InvalidConfig(f"at most {budget.max_closures} closures per query")
     within = InputBox.of_router(router, frame).grown(budget.reach_m)
