@@ -30,6 +30,8 @@ from sqlalchemy import (
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.types import UserDefinedType
 
+from app.public_ids import BUILDING_PREFIX, JOB_PREFIX, column_default_sql
+
 SCHEMA = "octonav"
 metadata = MetaData(schema=SCHEMA)
 
@@ -57,6 +59,9 @@ buildings = Table(
     "buildings",
     metadata,
     Column("id", BigInteger, Identity(always=False), primary_key=True),
+    Column(
+        "public_id", Text, nullable=False, unique=True, server_default=column_default_sql(BUILDING_PREFIX)
+    ),
     Column("organisation", Text, nullable=False, server_default=text("'default'")),
     Column("name", Text, nullable=False),
     Column("status", Text, nullable=False, server_default=text("'ready'")),
@@ -156,6 +161,7 @@ jobs = Table(
     "jobs",
     metadata,
     Column("id", BigInteger, Identity(always=False), primary_key=True),
+    Column("public_id", Text, nullable=False, unique=True, server_default=column_default_sql(JOB_PREFIX)),
     Column("organisation", Text, nullable=False),
     Column("building_id", BigInteger, ForeignKey(f"{SCHEMA}.buildings.id", ondelete="SET NULL")),
     Column("state", Text, nullable=False, server_default=text("'queued'")),
