@@ -79,7 +79,7 @@ def upload_and_process(http: httpx.Client, scan_path: Path) -> tuple[dict[str, A
     return job, upload_s, time.perf_counter() - start
 
 
-def route_pairs(http: httpx.Client, building_id: int, count: int, seed: int) -> list[tuple[str, str]]:
+def route_pairs(http: httpx.Client, building_id: str, count: int, seed: int) -> list[tuple[str, str]]:
     """Random start/goal pairs of floor graph nodes (input coordinates), anywhere in the building."""
     features = http.get(f"/v1/buildings/{building_id}/graph", timeout=600).json()["features"]
     xyz = np.array(
@@ -99,7 +99,7 @@ def route_pairs(http: httpx.Client, building_id: int, count: int, seed: int) -> 
 def load(
     base_url: str,
     key: str,
-    building_id: int,
+    building_id: str,
     pairs: list[tuple[str, str]],
     clients: int,
     think_s: float = 0.0,
@@ -158,7 +158,7 @@ def load(
 def wrk_load(
     base_url: str,
     key: str,
-    building_id: int,
+    building_id: str,
     pairs: list[tuple[str, str]],
     clients: int,
     seconds: float,

@@ -56,7 +56,7 @@ class Log:
     requests: list[tuple[float, float, int, str]] = field(default_factory=list)  # start, ms, status, kind
     outages: list[list[float]] = field(default_factory=list)  # [stop, ready again]
     kills: list[float] = field(default_factory=list)
-    jobs: list[int] = field(default_factory=list)
+    jobs: list[str] = field(default_factory=list)
 
 
 def free_port() -> int:
@@ -109,7 +109,7 @@ def start_worker(url: str, env: dict[str, str], log_path: Path) -> subprocess.Po
 
 
 def route_load(
-    base_url: str, key: str, building: int, pairs: list[tuple[str, str]], log: Log, stop: threading.Event
+    base_url: str, key: str, building: str, pairs: list[tuple[str, str]], log: Log, stop: threading.Event
 ) -> None:
     with httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=30) as http:
         rng = random.Random(threading.get_ident())
@@ -142,7 +142,7 @@ def submit(http: httpx.Client, content: bytes, log: Log) -> None:
             status = 0
         log.requests.append((began, 1000 * (time.monotonic() - began), status, "upload"))
         if status == 202:
-            log.jobs.append(int(answer.json()["job_id"]))
+            log.jobs.append(answer.json()["job_id"])
             return
         time.sleep(1.0)
     raise RuntimeError("an upload was refused for 30 s")
@@ -196,7 +196,7 @@ def main() -> int:
         while (state := http.get(job["status_url"]).json())["state"] not in ("succeeded", "failed"):
             time.sleep(0.5)
         assert state["state"] == "succeeded", state
-        building = int(state["building_id"])
+        building = str(state["building_id"])
         features = http.get(f"/v1/buildings/{building}/graph").json()["features"]
         floor = [
             f["geometry"]["coordinates"]

@@ -15,12 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
+import psycopg
 import pytest
 import uvicorn
 
 from app.api.main import create_app
 from app.api.slow_clients import uvicorn_options
 from app.db.key_repository import create_api_key
+from app.public_ids import BUILDING_PREFIX
 from app.synth import SUITE
 
 #: two storeys and a flight, rotated and far from the origin: input coordinates differ from the local frame
@@ -89,3 +91,23 @@ def client(base_url: str, database_url: str, organisation: str) -> httpx.Client:
     """An httpx client carrying a new API key of ``organisation``."""
     key = create_api_key(database_url, organisation, label="tests")
     return httpx.Client(base_url=base_url, headers={"X-API-Key": key}, timeout=60)
+
+
+def public_id(database_url: str, building_id: int) -> str:
+    """The public id (what the API shows) of the building of row id ``building_id``."""
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(
+            "SELECT public_id FROM octonav.buildings WHERE id = %s", (building_id,)
+        ).fetchone()
+    assert row is not None
+    return str(row[0])
+
+
+def row_id(database_url: str, public: str) -> int:
+    """The row id (internal: database rows, the data directory, the worker) of the building or job of a
+    public id."""
+    table = "buildings" if public.startswith(BUILDING_PREFIX) else "jobs"
+    with psycopg.connect(database_url) as connection:
+        row = connection.execute(f"SELECT id FROM octonav.{table} WHERE public_id = %s", (public,)).fetchone()
+    assert row is not None
+    return int(row[0])

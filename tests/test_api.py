@@ -7,6 +7,7 @@ hand-built octree of ``conftest.py`` (3 full leaves), so every expected value ca
 from __future__ import annotations
 
 import hashlib
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import httpx
 import numpy as np
 import psycopg
 import pytest
-from api_support import Served, client, new_organisation, serving
+from api_support import Served, client, new_organisation, public_id, row_id, serving
 
 from app.constants import LeafClass
 from app.db.key_repository import create_api_key, revoke_api_key
@@ -55,9 +56,10 @@ def sha256_of(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def tiny_building(database_url: str, organisation: str, octree: Octree) -> int:
-    """The tiny octree as a building rotated by 90 degrees at ORIGIN; leaves floor, wall, floor."""
-    return save_building(
+def tiny_building(database_url: str, organisation: str, octree: Octree) -> str:
+    """The tiny octree as a building rotated by 90 degrees at ORIGIN; leaves floor, wall, floor. Returns
+    its public id."""
+    building_id = save_building(
         database_url,
         name="tiny",
         organisation=organisation,
@@ -75,6 +77,7 @@ def tiny_building(database_url: str, organisation: str, octree: Octree) -> int:
             "octree": {"full_leaves": 3, "empty_leaves": 19},
         },
     )
+    return public_id(database_url, building_id)
 
 
 def test_health_and_readiness(base_url: str) -> None:
@@ -88,8 +91,8 @@ def test_health_and_readiness(base_url: str) -> None:
     [
         "/v1/buildings",
         "/v1/buildings/1",
-        "/v1/buildings/1/leaves",
-        "/v1/jobs/1",
+        f"/v1/buildings/bld_{'0' * 32}/leaves",
+        f"/v1/jobs/job_{'0' * 32}",
         "/v1/buildings/1/route?from=0,0,0&to=1,1,1",
     ],
 )
@@ -132,7 +135,7 @@ def test_another_organisation_sees_404_for_every_building_endpoint(
         response = b.get(path)
         assert response.status_code == 404, path
         assert response.json()["error"]["code"] == "not_found"
-        assert str(building) in response.json()["error"]["message"]
+        assert building not in response.text  # the same answer as for an id that names nothing
     assert b.delete(prefix).status_code == 404
     assert b.get("/v1/buildings").json()["buildings"] == []
     assert a.get(prefix).status_code == 200  # B's delete did not touch it
@@ -185,7 +188,7 @@ def test_building_list_pages_with_a_cursor(
         seen += [item["id"] for item in page["buildings"]]
         if (cursor := page["next_cursor"]) is None:
             break
-    assert seen == sorted(ids)
+    assert seen == [public_id(database_url, building_id) for building_id in sorted(ids)]
 
 
 def expected_footprint(lo_local: tuple[float, float], size_m: float) -> np.ndarray:
@@ -261,17 +264,18 @@ def test_delete_removes_rows_and_files_and_unknown_ids_are_404(
 ) -> None:
     a, _ = tenants
     building = tiny_building(database_url, organisation_of(a, database_url), tiny_octree)
-    outputs = data_dir / "buildings" / str(building)
+    outputs = data_dir / "buildings" / str(row_id(database_url, building))
     outputs.mkdir(parents=True)
     (outputs / "labelled.laz").write_bytes(b"LASF")
     assert a.get(f"/v1/buildings/{building}/labelled.laz").content == b"LASF"
+    internal_id = row_id(database_url, building)
     assert a.delete(f"/v1/buildings/{building}").status_code == 204
     assert not outputs.exists()
     assert a.get(f"/v1/buildings/{building}").status_code == 404
     assert a.delete(f"/v1/buildings/{building}").status_code == 404
     with psycopg.connect(database_url) as connection:
         leaves = connection.execute(
-            "SELECT count(*) FROM octonav.leaves WHERE building_id = %s", (building,)
+            "SELECT count(*) FROM octonav.leaves WHERE building_id = %s", (internal_id,)
         ).fetchone()
     assert leaves == (0,)
 
@@ -281,8 +285,9 @@ def test_errors_have_one_shape(tenants: tuple[httpx.Client, httpx.Client]) -> No
     for response, status, code in (
         (a.get("/v1/buildings/999999999"), 404, "not_found"),
         (a.get("/v1/jobs/999999999"), 404, "not_found"),
-        (a.get("/v1/buildings/0"), 422, "validation_error"),
-        (a.get("/v1/buildings/99999999999999999999"), 422, "validation_error"),
+        (a.get("/v1/buildings/0"), 404, "not_found"),
+        (a.get("/v1/buildings/99999999999999999999"), 404, "not_found"),
+        (a.get("/v1/buildings/bld_%00"), 404, "not_found"),
         (a.get("/v1/nowhere"), 404, "not_found"),
         (a.put("/v1/buildings"), 405, "method_not_allowed"),
         (a.post("/v1/buildings/1/route", content=b"{"), 422, "validation_error"),
@@ -301,3 +306,44 @@ def test_route_on_a_building_without_a_graph_is_404(
         f"/v1/buildings/{building}/route", params={"from": "997.8,1999.2,10.5", "to": "997.8,2000.7,10.5"}
     )
     assert response.status_code == 404 and response.json()["error"]["code"] == "not_found"
+
+
+def test_public_ids_are_random_and_an_unknown_id_of_any_form_is_the_same_404(
+    tenants: tuple[httpx.Client, httpx.Client], database_url: str, tiny_octree: Octree
+) -> None:
+    a, b = tenants
+    organisation = organisation_of(a, database_url)
+    first = tiny_building(database_url, organisation, tiny_octree)
+    second_row = save_building(
+        database_url,
+        name="second",
+        organisation=organisation,
+        source_sha256=sha256_of(organisation + "-second"),
+        point_count=9,
+        origin_xyz=ORIGIN,
+        rotation_deg=0.0,
+        octree=tiny_octree,
+    )
+    second = public_id(database_url, second_row)
+    assert row_id(database_url, first) + 1 == second_row  # consecutive rows ...
+    listed = [item["id"] for item in a.get("/v1/buildings").json()["buildings"]]
+    assert listed == [first, second]
+    for shown in listed:  # ... whose public ids are prefixed, of one length, random
+        assert re.fullmatch(r"bld_[0-9a-f]{32}", shown), shown
+    first_random, second_random = int(first[4:], 16), int(second[4:], 16)
+    assert abs(first_random - second_random) > 2**64  # not one after the other
+    assert bin(first_random ^ second_random).count("1") > 20  # most bits differ, not a counter's few
+
+    def error_of(path: str) -> tuple[int, dict[str, object]]:
+        response = b.get(path)
+        return response.status_code, response.json()
+
+    another_organisations = error_of(f"/v1/buildings/{first}")
+    assert another_organisations[0] == 404
+    for malformed in (str(second_row), "0", "-1", "9" * 30, "bld_xyz", first.upper(), first + "0", "job_1"):
+        assert error_of(f"/v1/buildings/{malformed}") == another_organisations, malformed
+        assert error_of(f"/v1/buildings/{malformed}/leaves") == another_organisations, malformed
+    # the owner's own row id is no way in either
+    assert a.get(f"/v1/buildings/{second_row}").json() == another_organisations[1]
+    route = f"/v1/buildings/{second_row}/route?from=1000,2000,10.5&to=999,2001,10.5"
+    assert a.get(route).status_code == 404

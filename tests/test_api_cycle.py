@@ -20,7 +20,7 @@ import httpx
 import laspy
 import numpy as np
 import pytest
-from api_support import BUILDING_SPEC, Served, client, new_organisation, serving
+from api_support import BUILDING_SPEC, Served, client, new_organisation, row_id, serving
 
 from app import storage
 from app.constants import LeafClass
@@ -85,7 +85,7 @@ def uploaded(
     return {"job": job, "stages": stages, "points": laspy.read(scan_path).header.point_count}
 
 
-def graph_nodes(http: httpx.Client, building_id: int) -> list[dict[str, Any]]:
+def graph_nodes(http: httpx.Client, building_id: str) -> list[dict[str, Any]]:
     features = http.get(f"/v1/buildings/{building_id}/graph").json()["features"]
     return [f for f in features if f["properties"]["element"] == "node"]
 
@@ -119,7 +119,7 @@ def test_the_job_reports_progress_and_its_building(uploaded: dict[str, Any], htt
 
 
 def test_route_crosses_storeys_and_matches_the_file_based_query(
-    uploaded: dict[str, Any], http: httpx.Client, route_ends: Path
+    uploaded: dict[str, Any], http: httpx.Client, route_ends: Path, database_url: str
 ) -> None:
     building_id = uploaded["job"]["building_id"]
     start, goal = route_ends
@@ -130,7 +130,8 @@ def test_route_crosses_storeys_and_matches_the_file_based_query(
     assert feature["geometry"]["type"] == "LineString" and feature["properties"]["uses_stairs"]
     assert feature["properties"]["storeys"] == [0, 1]
     # the same query on the worker's output files (graph.npz, summary.json) gives the same route
-    reference = route_from_dir(storage.building_dir(building_id), start, goal, "person")
+    outputs = storage.building_dir(row_id(database_url, building_id))
+    reference = route_from_dir(outputs, start, goal, "person")
     # (the database keeps graph attributes as float32, graph.npz as float64)
     assert feature["properties"]["length_m"] == pytest.approx(reference["properties"]["length_m"], abs=0.01)
     np.testing.assert_allclose(
@@ -347,12 +348,12 @@ def test_a_revoked_key_stops_routing_within_a_second(
             time.sleep(0.02)
 
 
-def uploaded_organisation(database_url: str, building_id: int) -> str:
+def uploaded_organisation(database_url: str, building_id: str) -> str:
     import psycopg
 
     with psycopg.connect(database_url) as connection:
         row = connection.execute(
-            "SELECT organisation FROM octonav.buildings WHERE id = %s", (building_id,)
+            "SELECT organisation FROM octonav.buildings WHERE public_id = %s", (building_id,)
         ).fetchone()
     assert row is not None
     return str(row[0])
@@ -369,6 +370,7 @@ def test_delete_removes_the_building_and_its_upload_but_keeps_its_job_and_stops_
     params = {"from": ",".join(map(str, start)), "to": ",".join(map(str, goal))}
     assert http.get(route, params=params).status_code == 200  # warm
     source = Path(uploaded_source(database_url, building_id))
+    internal_id = row_id(database_url, building_id)
     assert http.delete(f"/v1/buildings/{building_id}").status_code == 204
     deleted_at = time.monotonic()
     while http.get(route, params=params).status_code != 404:
@@ -376,16 +378,16 @@ def test_delete_removes_the_building_and_its_upload_but_keeps_its_job_and_stops_
         time.sleep(0.02)
     assert not source.exists()  # nothing else refers to the upload
     assert http.get(f"/v1/buildings/{building_id}").status_code == 404
-    assert not storage.building_dir(building_id).exists()
+    assert not storage.building_dir(internal_id).exists()
     assert http.get(f"/v1/jobs/{job['id']}").json()["building_id"] is None
 
 
-def uploaded_source(database_url: str, building_id: int) -> str:
+def uploaded_source(database_url: str, building_id: str) -> str:
     import psycopg
 
     with psycopg.connect(database_url) as connection:
         row = connection.execute(
-            "SELECT source_path FROM octonav.buildings WHERE id = %s", (building_id,)
+            "SELECT source_path FROM octonav.buildings WHERE public_id = %s", (building_id,)
         ).fetchone()
     assert row is not None
     return str(row[0])

@@ -10,7 +10,7 @@ from pathlib import Path
 import httpx
 import psycopg
 import pytest
-from api_support import Served, client, new_organisation, serving
+from api_support import Served, client, new_organisation, public_id, row_id, serving
 from hostile_files import cloud_xyz, write_cloud
 
 pytestmark = pytest.mark.db
@@ -28,9 +28,11 @@ def http(base_url: str, database_url: str) -> Iterator[httpx.Client]:
         yield c
 
 
-def job_source(database_url: str, job_id: int) -> Path:
+def job_source(database_url: str, job_id: str) -> Path:
     with psycopg.connect(database_url) as connection:
-        row = connection.execute("SELECT source_path FROM octonav.jobs WHERE id = %s", (job_id,)).fetchone()
+        row = connection.execute(
+            "SELECT source_path FROM octonav.jobs WHERE public_id = %s", (job_id,)
+        ).fetchone()
     assert row is not None
     return Path(row[0])
 
@@ -80,12 +82,13 @@ def test_deleting_a_building_removes_its_upload_only_when_nothing_else_refers_to
                     "INSERT INTO octonav.buildings (organisation, name, source_sha256, source_path, status, "
                     "point_count, origin_x, origin_y, origin_z, rotation_deg, leaf_size_m, depth) "
                     "SELECT organisation, name, source_sha256, source_path, 'ready', 1, 0, 0, 0, 0, 0.05, 9 "
-                    "FROM octonav.jobs WHERE id = %s RETURNING id",
+                    "FROM octonav.jobs WHERE public_id = %s RETURNING public_id",
                     (job_id,),
                 ).fetchone()[0]
             )
             connection.execute(
-                "UPDATE octonav.jobs SET state = 'succeeded', building_id = %s WHERE id = %s",
+                "UPDATE octonav.jobs SET state = 'succeeded', building_id = "
+                "(SELECT id FROM octonav.buildings WHERE public_id = %s) WHERE public_id = %s",
                 (ids[-1], job_id),
             )
     assert http.delete(f"/v1/buildings/{ids[0]}").status_code == 204
@@ -94,7 +97,7 @@ def test_deleting_a_building_removes_its_upload_only_when_nothing_else_refers_to
         assert stranger.delete(f"/v1/buildings/{ids[1]}").status_code == 404
     with psycopg.connect(database_url) as connection:
         owner = connection.execute(
-            "SELECT organisation FROM octonav.buildings WHERE id = %s", (ids[1],)
+            "SELECT organisation FROM octonav.buildings WHERE public_id = %s", (ids[1],)
         ).fetchone()[0]
     with client(base_url, database_url, owner) as sharer:
         assert sharer.delete(f"/v1/buildings/{ids[1]}").status_code == 204
@@ -109,14 +112,14 @@ def test_a_job_error_names_the_upload_not_the_server_path(
     cloud = write_cloud(tmp_path / "gone.las", cloud_xyz(seed=23)).read_bytes()
     job_id = http.post("/v1/buildings", files={"file": ("g.las", cloud)}).json()["job_id"]
     job_source(database_url, job_id).unlink()
-    assert run_job(database_url, job_id) == "failed"
+    assert run_job(database_url, row_id(database_url, job_id)) == "failed"
     job = http.get(f"/v1/jobs/{job_id}").json()
     assert job["state"] == "failed" and "uploaded file" in job["error_message"]
     assert str(data_dir) not in json.dumps(job)
 
 
 @pytest.fixture(scope="module")
-def georeferenced(base_url: str, database_url: str, tiny_building_org: tuple[str, int]) -> tuple[str, int]:
+def georeferenced(base_url: str, database_url: str, tiny_building_org: tuple[str, str]) -> tuple[str, str]:
     organisation, building_id = tiny_building_org
     points = [
         {"input": [10.0, 20.0, 0.0], "world": [155000.0, 463000.0, 1.0]},
@@ -132,7 +135,7 @@ def georeferenced(base_url: str, database_url: str, tiny_building_org: tuple[str
 
 
 @pytest.fixture(scope="module")
-def tiny_building_org(database_url: str) -> tuple[str, int]:
+def tiny_building_org(database_url: str) -> tuple[str, str]:
     import numpy as np
     from conftest import make_tiny_octree
 
@@ -152,7 +155,7 @@ def tiny_building_org(database_url: str) -> tuple[str, int]:
         leaf_class=np.array([64, 66, 64]),
         leaf_storey=np.array([0, 0, -1]),
     )
-    return organisation, int(building_id)
+    return organisation, public_id(database_url, building_id)
 
 
 @pytest.mark.parametrize(
@@ -199,7 +202,7 @@ def test_a_file_name_with_control_characters_is_kept_readable(
 
 @pytest.mark.parametrize("value", ["²", "٦٧", "6\x007", "9" * 30])
 def test_odd_leaf_classes_are_422(
-    base_url: str, database_url: str, tiny_building_org: tuple[str, int], value: str
+    base_url: str, database_url: str, tiny_building_org: tuple[str, str], value: str
 ) -> None:
     organisation, building_id = tiny_building_org
     with client(base_url, database_url, organisation) as c:
@@ -220,7 +223,7 @@ def test_odd_leaf_classes_are_422(
     ],
 )
 def test_odd_output_crs_are_422_on_every_endpoint(
-    base_url: str, database_url: str, georeferenced: tuple[str, int], crs: str, fragment: str
+    base_url: str, database_url: str, georeferenced: tuple[str, str], crs: str, fragment: str
 ) -> None:
     organisation, building_id = georeferenced
     with client(base_url, database_url, organisation) as c:
@@ -231,7 +234,7 @@ def test_odd_output_crs_are_422_on_every_endpoint(
 
 
 def test_geographic_output_is_longitude_then_latitude(
-    base_url: str, database_url: str, georeferenced: tuple[str, int]
+    base_url: str, database_url: str, georeferenced: tuple[str, str]
 ) -> None:
     organisation, building_id = georeferenced
     with client(base_url, database_url, organisation) as c:
@@ -243,7 +246,7 @@ def test_geographic_output_is_longitude_then_latitude(
 
 @pytest.mark.parametrize("value", [1e300, -1e300, 1e10])
 def test_control_points_out_of_range_are_422(
-    base_url: str, database_url: str, tiny_building_org: tuple[str, int], value: float
+    base_url: str, database_url: str, tiny_building_org: tuple[str, str], value: float
 ) -> None:
     organisation, building_id = tiny_building_org
     points = [
@@ -314,7 +317,7 @@ def test_a_cloud_without_a_storey_fails_its_job_with_the_reason(
 
     cloud = write_cloud(tmp_path / "sparse.las", cloud_xyz(seed=42)).read_bytes()
     job_id = http.post("/v1/buildings", files={"file": ("sparse.las", cloud)}).json()["job_id"]
-    assert run_job(database_url, job_id) == "failed"
+    assert run_job(database_url, row_id(database_url, job_id)) == "failed"
     job = http.get(f"/v1/jobs/{job_id}").json()
     assert job["state"] == "failed" and job["error_code"] == "invalid_point_cloud", job
     assert "no storey found" in job["error_message"] and job["building_id"] is None

@@ -42,7 +42,7 @@ def base_url(database_url: str, tmp_path_factory: pytest.TempPathFactory) -> Ite
 @pytest.fixture
 def api_key(database_url: str, base_url: str, tiny_octree: Octree) -> str:
     organisation = new_organisation("schema")
-    # a building of the key's organisation, so some generated ids (1, 2, ...) reach real rows
+    # a building of the key's organisation; generated ids have the documented form and reach no row (404)
     save_building(
         database_url,
         name="tiny",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import socket
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,7 +14,7 @@ from urllib.parse import urlsplit
 import httpx
 import psycopg
 import pytest
-from api_support import Served, client, new_organisation, serving
+from api_support import Served, client, new_organisation, row_id, serving
 from hostile_files import GENERATORS, cloud_xyz, huge_point_count, write_cloud
 
 pytestmark = pytest.mark.db
@@ -41,9 +42,9 @@ def uploads(data_dir: Path) -> set[str]:
     return {p.name for p in folder.iterdir()} if folder.is_dir() else set()
 
 
-def job_row(database_url: str, job_id: int) -> dict:
+def job_row(database_url: str, job_id: str) -> dict:
     with psycopg.connect(database_url) as connection:
-        cursor = connection.execute("SELECT * FROM octonav.jobs WHERE id = %s", (job_id,))
+        cursor = connection.execute("SELECT * FROM octonav.jobs WHERE public_id = %s", (job_id,))
         names = [d.name for d in cursor.description or ()]
         row = cursor.fetchone()
     assert row is not None
@@ -66,6 +67,7 @@ def test_a_valid_upload_is_stored_by_hash_and_queued(
     assert response.status_code == 202, response.text
     job_id = response.json()["job_id"]
     assert response.headers["location"] == response.json()["status_url"] == f"/v1/jobs/{job_id}"
+    assert re.fullmatch(r"job_[0-9a-f]{32}", job_id)
     sha256 = hashlib.sha256(cloud.read_bytes()).hexdigest()
     assert f"{sha256}.las" in uploads(data_dir)
     row = job_row(database_url, job_id)
@@ -185,7 +187,7 @@ def test_only_failed_jobs_can_be_retried(
     with psycopg.connect(database_url) as connection:
         connection.execute(
             "UPDATE octonav.jobs SET state = 'failed', error_code = 'internal_error', "
-            "error_message = 'boom' WHERE id = %s",
+            "error_message = 'boom' WHERE public_id = %s",
             (job_id,),
         )
     failed = http.get(f"/v1/jobs/{job_id}").json()
@@ -194,5 +196,10 @@ def test_only_failed_jobs_can_be_retried(
     assert retried.status_code == 202 and retried.json()["state"] == "queued"
     assert retried.json()["error_message"] is None
     with client(base_url, database_url, new_organisation("other")) as other:
-        assert other.get(f"/v1/jobs/{job_id}").status_code == 404
-        assert other.post(f"/v1/jobs/{job_id}/retry").status_code == 404
+        foreign = other.get(f"/v1/jobs/{job_id}")
+        assert foreign.status_code == 404
+        assert other.post(f"/v1/jobs/{job_id}/retry").json() == foreign.json()
+        # a malformed id and the row id get the same answer as another organisation's job
+        for wrong in (str(row_id(database_url, job_id)), "job_1", job_id.upper(), "job_%00"):
+            assert other.get(f"/v1/jobs/{wrong}").json() == foreign.json(), wrong
+            assert http.get(f"/v1/jobs/{wrong}").json() == foreign.json(), wrong

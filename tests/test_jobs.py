@@ -46,18 +46,18 @@ def queue_rows(url: str) -> list[tuple]:
 
 def test_submit_records_the_job_and_queues_it(jobs_db: str) -> None:
     stored = garbage_upload()
-    job_id = submit_processing(
+    submitted = submit_processing(
         jobs_db, organisation=ORG, name="b", stored=stored, filename="../../etc/passwd"
     )
-    job = get_job(jobs_db, job_id, ORG)
-    assert set(job) == set(repository.PUBLIC_COLUMNS)
+    job = get_job(jobs_db, submitted.public_id, ORG)
+    assert set(job) == set(repository.PUBLIC_COLUMNS) and job["id"] == submitted.public_id
     assert job["state"] == "queued" and job["attempts"] == 0 and job["filename"] == "../../etc/passwd"
     [(queue_id, status, task, queue_name, args, lock)] = queue_rows(jobs_db)
     assert (status, task, queue_name, args) == (
         "todo",
         queue.PROCESS_TASK,
         queue.PROCESS_QUEUE,
-        {"job_id": job_id},
+        {"job_id": submitted.id},  # the queue carries the row id
     )
     assert lock == queue.building_lock(ORG, stored.sha256)
     assert query(jobs_db, "SELECT queue_job_id, source_path FROM octonav.jobs")[0] == (
@@ -94,7 +94,9 @@ def test_invalid_params_are_refused_before_anything_is_written(jobs_db: str) -> 
 
 
 def test_another_organisations_job_is_not_found(jobs_db: str) -> None:
-    job_id = submit_processing(jobs_db, organisation=ORG, name="b", stored=garbage_upload(), filename=None)
+    job_id = submit_processing(
+        jobs_db, organisation=ORG, name="b", stored=garbage_upload(), filename=None
+    ).public_id
     with pytest.raises(NotFound):
         get_job(jobs_db, job_id, "other")
     with pytest.raises(NotFound):
@@ -102,10 +104,11 @@ def test_another_organisations_job_is_not_found(jobs_db: str) -> None:
 
 
 def test_bad_input_fails_with_its_code_and_can_be_retried(jobs_db: str) -> None:
-    job_id = submit_processing(jobs_db, organisation=ORG, name="b", stored=garbage_upload(), filename=None)
+    submitted = submit_processing(jobs_db, organisation=ORG, name="b", stored=garbage_upload(), filename=None)
+    job_id = submitted.public_id
     with pytest.raises(Conflict):
         retry_job(jobs_db, job_id, ORG)  # still queued
-    assert worker.run_job(jobs_db, job_id) == "failed"
+    assert worker.run_job(jobs_db, submitted.id) == "failed"
     job = get_job(jobs_db, job_id, ORG)
     assert job["state"] == "failed" and job["error_code"] == "invalid_point_cloud"
     assert job["error_message"] and job["finished_at"] is not None and job["attempts"] == 1
@@ -114,7 +117,7 @@ def test_bad_input_fails_with_its_code_and_can_be_retried(jobs_db: str) -> None:
     retried = retry_job(jobs_db, job_id, ORG)
     assert retried["state"] == "queued" and retried["error_code"] is None and retried["finished_at"] is None
     assert [row[1] for row in queue_rows(jobs_db)] == ["todo", "todo"]  # a second queue entry
-    assert worker.run_job(jobs_db, job_id) == "failed"
+    assert worker.run_job(jobs_db, submitted.id) == "failed"
     assert get_job(jobs_db, job_id, ORG)["attempts"] == 2
 
 
@@ -125,13 +128,13 @@ def test_unexpected_error_is_retriable_until_the_last_attempt(
         raise MemoryError("out of memory")
 
     monkeypatch.setattr(pipeline, "process", broken)
-    job_id = submit_processing(jobs_db, organisation=ORG, name="b", stored=store(scan), filename=None)
+    submitted = submit_processing(jobs_db, organisation=ORG, name="b", stored=store(scan), filename=None)
     with pytest.raises(MemoryError):
-        worker.run_job(jobs_db, job_id, final_attempt=False)
-    job = get_job(jobs_db, job_id, ORG)
+        worker.run_job(jobs_db, submitted.id, final_attempt=False)
+    job = get_job(jobs_db, submitted.public_id, ORG)
     assert (job["state"], job["error_code"]) == ("queued", worker.INTERNAL_ERROR)
-    assert worker.run_job(jobs_db, job_id, final_attempt=True) == "failed"
-    job = get_job(jobs_db, job_id, ORG)
+    assert worker.run_job(jobs_db, submitted.id, final_attempt=True) == "failed"
+    job = get_job(jobs_db, submitted.public_id, ORG)
     assert job["state"] == "failed" and "MemoryError: out of memory" in job["error_message"]
 
 
@@ -148,7 +151,9 @@ def test_worker_runs_a_job_with_progress_into_the_row(
 
     monkeypatch.setattr(repository, "set_progress", recording)
     stored = store(scan)
-    job_id = submit_processing(jobs_db, organisation=ORG, name="small", stored=stored, filename="small.laz")
+    job_id = submit_processing(
+        jobs_db, organisation=ORG, name="small", stored=stored, filename="small.laz"
+    ).public_id
     worker.create_app(jobs_db).run_worker(
         queues=[queue.PROCESS_QUEUE], wait=False, install_signal_handlers=False
     )
@@ -159,7 +164,10 @@ def test_worker_runs_a_job_with_progress_into_the_row(
     assert main_stages == list(pipeline.STAGES)
     percents = [pct for _, pct in seen]
     assert percents == sorted(percents) and percents[0] == 0 and 80 < percents[-1] < 100
-    building_id = job["building_id"]
+    building_public_id = job["building_id"]
+    [(building_id,)] = query(
+        jobs_db, "SELECT id FROM octonav.buildings WHERE public_id = %s", (building_public_id,)
+    )
     assert query(
         jobs_db, "SELECT source_path, source_sha256 FROM octonav.buildings WHERE id = %s", (building_id,)
     )[0] == (str(stored.path.parent / f"{stored.sha256}.laz"), stored.sha256)  # published with its job
@@ -173,7 +181,8 @@ def test_worker_runs_a_job_with_progress_into_the_row(
     [again] = repository.submit_reprocessing(jobs_db)
     assert repository.submit_reprocessing(jobs_db) == []  # flag cleared, job active: nothing twice
     assert worker.run_job(jobs_db, again) == "succeeded"
-    assert get_job(jobs_db, again, ORG)["building_id"] == building_id
+    [(again_public_id,)] = query(jobs_db, "SELECT public_id FROM octonav.jobs WHERE id = %s", (again,))
+    assert get_job(jobs_db, again_public_id, ORG)["building_id"] == building_public_id
     assert building_counts(jobs_db, building_id) == before
     assert query(jobs_db, "SELECT count(*), bool_or(reprocess_requested) FROM octonav.buildings")[0] == (
         1,
@@ -184,11 +193,11 @@ def test_worker_runs_a_job_with_progress_into_the_row(
 def test_purge_removes_only_old_finished_jobs(jobs_db: str) -> None:
     finished = submit_processing(jobs_db, organisation=ORG, name="a", stored=garbage_upload(), filename=None)
     waiting = submit_processing(jobs_db, organisation=ORG, name="b", stored=garbage_upload(), filename=None)
-    worker.run_job(jobs_db, finished)
+    worker.run_job(jobs_db, finished.id)
     assert repository.purge_finished(jobs_db, older_than_s=3600) == (0, 0)
     removed_jobs, _ = repository.purge_finished(jobs_db, older_than_s=0)
     assert removed_jobs == 1
-    assert [row[0] for row in query(jobs_db, "SELECT id FROM octonav.jobs")] == [waiting]
+    assert [row[0] for row in query(jobs_db, "SELECT id FROM octonav.jobs")] == [waiting.id]
 
 
 def test_purge_removes_only_old_uploads_nothing_refers_to(jobs_db: str) -> None:
@@ -262,14 +271,14 @@ def test_process_dir_on_a_missing_folder_exits_2(jobs_db: str, tmp_path: Path) -
 def test_a_job_whose_queue_entry_ended_during_an_outage_is_queued_again(jobs_db: str) -> None:
     job_id = submit_processing(
         jobs_db, organisation=ORG, name="orphan", stored=garbage_upload(), filename=None
-    )
+    ).id
     finished = submit_processing(
         jobs_db,
         organisation=ORG,
         name="done",
         stored=storage.store_stream([b"LASF" + bytes(403)], max_bytes=10_000),
         filename=None,
-    )
+    ).id
     (old_queue_id,) = query(jobs_db, "SELECT queue_job_id FROM octonav.jobs WHERE id = %s", (job_id,))[0]
     # the database went away while the worker recorded the outcome: the queue gave up, the row did not move
     query(

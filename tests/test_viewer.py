@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from api_support import running_server
+from api_support import public_id, running_server
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -120,28 +120,29 @@ def test_served_page_is_per_organisation_and_routes_through_the_api(
     shutil.copytree(processed_dir(tmp_path_factory), storage.building_dir(result.building_id))
     key = create_api_key(database_url, "viewer-org")
     other = create_api_key(database_url, "viewer-other")
-    view = f"/v1/buildings/{result.building_id}/view"
+    building = public_id(database_url, result.building_id)
+    view = f"/v1/buildings/{building}/view"
     with running_server(database_url) as base_url, httpx.Client(base_url=base_url, timeout=60) as http:
         assert http.get(view).status_code == 401
         assert http.get(view, params={"api_key": other}).status_code == 404
         page = http.get(view, params={"api_key": key})
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         payload = page_payload(page.text)
-        assert payload["route_url"] == f"/v1/buildings/{result.building_id}/route"
+        assert payload["route_url"] == f"/v1/buildings/{building}/route"
         assert key not in page.text and payload["token"]  # the page carries a short-lived token, not the key
         assert '<script src="/v1/viewer/plotly.min.js">' in page.text
         start, goal = route_ends_input(processed_dir(tmp_path_factory))
         routed = http.get(payload["route_url"], params={"from": xyz_text(start), "to": xyz_text(goal),
                                                         "profile": "person", "token": payload["token"]})
         assert routed.status_code == 200 and routed.json()["properties"]["storeys"] == [0, 1]
-        elsewhere = f"/v1/buildings/{result.building_id + 1}/route"
+        elsewhere = f"/v1/buildings/bld_{'0' * 32}/route"
         assert http.get(elsewhere, params={"from": xyz_text(start), "to": xyz_text(goal),
                                            "token": payload["token"]}).status_code == 401
         assert http.get(payload["route_url"], params={"from": xyz_text(start), "to": xyz_text(goal),
                                                       "token": payload["token"][:-2]}).status_code == 401
-        issued = http.post(f"/v1/buildings/{result.building_id}/view-token", headers={"X-API-Key": key})
+        issued = http.post(f"/v1/buildings/{building}/view-token", headers={"X-API-Key": key})
         assert issued.status_code == 200 and http.get(issued.json()["view_url"]).status_code == 200
         bundle = http.get("/v1/viewer/plotly.min.js")
         assert bundle.status_code == 200 and b"Plotly" in bundle.content[:5000]
-        assert http.get(f"/v1/buildings/{result.building_id}/plots/..%2Fsummary.json",
+        assert http.get(f"/v1/buildings/{building}/plots/..%2Fsummary.json",
                         params={"api_key": key}).status_code in (404, 422)

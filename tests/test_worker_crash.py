@@ -60,7 +60,8 @@ def test_sigkilled_worker_job_completes_on_a_new_worker_without_duplicates(
     assert expected["storeys"] == 2 and expected["stairs"] >= 1 and expected["graph_edges"] > 0
 
     stored = storage.store_file(scan, max_bytes=1 << 30)
-    job_id = submit_processing(jobs_db, organisation=ORG, name="crash", stored=stored, filename=scan.name)
+    submitted = submit_processing(jobs_db, organisation=ORG, name="crash", stored=stored, filename=scan.name)
+    job_id = submitted.public_id
     data_dir, log = storage.data_root(), tmp_path / "worker.log"
     first = start_worker(jobs_db, data_dir, log, *FAST_RECOVERY)
     try:
@@ -76,7 +77,7 @@ def test_sigkilled_worker_job_completes_on_a_new_worker_without_duplicates(
         stop(first)
     killed = get_job(jobs_db, job_id, ORG)
     assert killed["state"] == "running", f"killed at {stage}, log:\n{log.read_text()}"
-    assert queue_state(jobs_db, job_id)[0] == "doing"  # procrastinate alone never picks it up again
+    assert queue_state(jobs_db, submitted.id)[0] == "doing"  # procrastinate alone never picks it up again
 
     started = time.monotonic()
     second = start_worker(jobs_db, data_dir, log, *FAST_RECOVERY)
@@ -95,10 +96,13 @@ def test_sigkilled_worker_job_completes_on_a_new_worker_without_duplicates(
     assert done["state"] == "succeeded", log.read_text()
     assert done["attempts"] == 2 and done["error_code"] is None
     # procrastinate counts the recovery's retry and the finished run: one queue entry, two tries
-    assert queue_state(jobs_db, job_id) == ("succeeded", 2)
-    assert building_counts(jobs_db, done["building_id"]) == expected
+    assert queue_state(jobs_db, submitted.id) == ("succeeded", 2)
+    [(building_id,)] = query(
+        jobs_db, "SELECT id FROM octonav.buildings WHERE public_id = %s", (done["building_id"],)
+    )
+    assert building_counts(jobs_db, building_id) == expected
     assert query(jobs_db, "SELECT count(*) FROM octonav.buildings WHERE organisation = %s", (ORG,))[0][0] == 1
-    outputs = storage.building_dir(done["building_id"])
+    outputs = storage.building_dir(building_id)
     assert (outputs / "labelled.laz").is_file()
     assert not list(outputs.parent.glob(".job-*"))  # the killed attempt's staging folder was replaced
 
@@ -113,7 +117,7 @@ def test_recovery_task_requeues_only_jobs_of_dead_workers(jobs_db: str) -> None:
             name=name,
             filename=None,
             stored=storage.store_stream([b"LASF" + name.encode()], max_bytes=10_000),
-        )
+        ).id
         for name in ("dead", "live")
     )
     with psycopg.connect(jobs_db, autocommit=True) as conn:

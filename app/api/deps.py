@@ -15,8 +15,9 @@ from fastapi.security import APIKeyHeader, APIKeyQuery, HTTPAuthorizationCredent
 
 from app.api import tokens
 from app.api.settings import ApiSettings
-from app.db import key_repository
+from app.db import api_repository, key_repository
 from app.errors import Unauthorized
+from app.public_ids import BUILDING_ID_PATTERN, JOB_ID_PATTERN, RowRef
 
 _header_key = APIKeyHeader(name="X-API-Key", auto_error=False, scheme_name="ApiKeyHeader")
 _bearer_key = HTTPBearer(auto_error=False, scheme_name="BearerKey", description="an octonav API key")
@@ -41,8 +42,15 @@ async def settings(request: Request) -> ApiSettings:
     return request.app.state.settings  # type: ignore[no-any-return]
 
 
-#: a building or job id in a path: a positive bigint (larger numbers are 422, not a database error)
-ResourceId = Annotated[int, Path(ge=1, le=2**63 - 1)]
+#: a building's public id in a path; anything else is 404 like an id of another organisation (the
+#: pattern documents the form and is checked by hand, so a malformed id is never a 422 that tells them apart)
+BuildingPublicId = Annotated[
+    str, Path(description="public id of a building", json_schema_extra={"pattern": BUILDING_ID_PATTERN})
+]
+#: a job's public id in a path, likewise
+JobPublicId = Annotated[
+    str, Path(description="public id of a job", json_schema_extra={"pattern": JOB_ID_PATTERN})
+]
 DbUrl = Annotated[str, Depends(db_url)]
 Settings = Annotated[ApiSettings, Depends(settings)]
 
@@ -92,3 +100,17 @@ def organisation(url: DbUrl, key_hash: KeySha256) -> str:
 
 
 Organisation = Annotated[str, Depends(organisation)]
+
+
+def owned_building(building_id: BuildingPublicId, url: DbUrl, organisation: Organisation) -> RowRef:
+    """The building of the path's public id, if the caller's organisation owns it.
+
+    Raises
+    ------
+    NotFound
+        A malformed id, no such building, or a building of another organisation (one answer for all).
+    """
+    return api_repository.resolve_building(url, organisation, building_id)
+
+
+OwnedBuilding = Annotated[RowRef, Depends(owned_building)]

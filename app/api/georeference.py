@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app import georef
-from app.api.deps import DbUrl, Organisation, ResourceId
+from app.api.deps import DbUrl, Organisation, OwnedBuilding
 from app.api.errors import error_responses
 from app.api.validation import Coordinate
 from app.db import api_repository, georef_repository
@@ -19,6 +19,7 @@ from app.graph.types import NODE_FLOOR, NavGraph
 from app.outputs.exits import exits_feature_collection, find_exits
 from app.outputs.indoorgml import indoorgml_document
 from app.pipeline import LocalFrame
+from app.public_ids import RowRef
 
 router = APIRouter(tags=["georeference"])
 
@@ -61,33 +62,35 @@ class GeoreferenceRequest(BaseModel):
     responses=error_responses(401, 404, 422),
 )
 def post_georeference(
-    building_id: ResourceId, body: GeoreferenceRequest, url: DbUrl, org: Organisation
+    building: OwnedBuilding, body: GeoreferenceRequest, url: DbUrl, org: Organisation
 ) -> dict[str, Any]:
     record = georef.georeference([p.model_dump() for p in body.control_points], body.epsg)
-    georef_repository.set_georeference(url, org, building_id, record)
+    georef_repository.set_georeference(url, org, building.id, record)
     return record
 
 
-def _required_georeference(url: str, org: str, building_id: int) -> dict[str, Any]:
+def _required_georeference(url: str, org: str, building: RowRef) -> dict[str, Any]:
     """The building's georeference record; InvalidConfig when it has none (a ``crs`` needs one)."""
-    record = georef_repository.get_georeference(url, org, building_id)
+    record = georef_repository.get_georeference(url, org, building.id)
     if record is None:
-        raise InvalidConfig(f"building {building_id} is not georeferenced; POST its control points first")
+        raise InvalidConfig(
+            f"building {building.public_id} is not georeferenced; POST its control points first"
+        )
     return record
 
 
-def _output(url: str, org: str, building_id: int, crs: str | None) -> tuple[Any, int | None]:
+def _output(url: str, org: str, building: RowRef, crs: str | None) -> tuple[Any, int | None]:
     """Local frame -> output coordinates, and the output EPSG code (None: the input coordinates)."""
-    frame: LocalFrame = api_repository.building_frame(url, org, building_id)
+    frame: LocalFrame = api_repository.building_frame(url, org, building.id)
     if crs is None:
         return frame.to_input, None
-    record = _required_georeference(url, org, building_id)
+    record = _required_georeference(url, org, building)
     epsg = georef.parse_crs(crs)
     georef.output_crs(epsg)  # refused before any work
     return (lambda xyz: georef.to_crs(frame.to_input(xyz), record, epsg)), epsg
 
 
-def in_crs(obj: Any, url: str, org: str, building_id: int, crs: str | None) -> Any:
+def in_crs(obj: Any, url: str, org: str, building: RowRef, crs: str | None) -> Any:
     """GeoJSON ``obj`` (input coordinates) mapped to ``crs``; ``obj`` itself when ``crs`` is None.
 
     Raises
@@ -97,7 +100,7 @@ def in_crs(obj: Any, url: str, org: str, building_id: int, crs: str | None) -> A
     """
     if crs is None:
         return obj
-    return georef.transform_geojson(obj, _required_georeference(url, org, building_id), georef.parse_crs(crs))
+    return georef.transform_geojson(obj, _required_georeference(url, org, building), georef.parse_crs(crs))
 
 
 def building_exits(url: str, building_id: int, graph: NavGraph) -> Any:
@@ -120,10 +123,10 @@ def building_exits(url: str, building_id: int, graph: NavGraph) -> Any:
     summary="Exits (floor nodes at exterior door openings) as GeoJSON Points",
     responses=error_responses(401, 404, 422),
 )
-def get_exits(building_id: ResourceId, url: DbUrl, org: Organisation, crs: CrsQuery = None) -> dict[str, Any]:
-    to_output, epsg = _output(url, org, building_id, crs)
-    graph = load_graph(url, building_id)
-    exits = building_exits(url, building_id, graph)
+def get_exits(building: OwnedBuilding, url: DbUrl, org: Organisation, crs: CrsQuery = None) -> dict[str, Any]:
+    to_output, epsg = _output(url, org, building, crs)
+    graph = load_graph(url, building.id)
+    exits = building_exits(url, building.id, graph)
     return exits_feature_collection(exits, to_output(exits.xyz_m), crs=f"EPSG:{epsg}" if epsg else "input")
 
 
@@ -133,9 +136,9 @@ def get_exits(building_id: ResourceId, url: DbUrl, org: Organisation, crs: CrsQu
     response_class=Response,
     responses={200: {"content": {"application/xml": {}}}, **error_responses(401, 404, 422)},
 )
-def get_indoorgml(building_id: ResourceId, url: DbUrl, org: Organisation, crs: CrsQuery = None) -> Response:
-    to_output, epsg = _output(url, org, building_id, crs)
+def get_indoorgml(building: OwnedBuilding, url: DbUrl, org: Organisation, crs: CrsQuery = None) -> Response:
+    to_output, epsg = _output(url, org, building, crs)
     srs = f"urn:ogc:def:crs:EPSG::{epsg}" if epsg else "urn:octonav:crs:input"
-    name = str(api_repository.get_building(url, org, building_id)["name"])
-    document = indoorgml_document(load_graph(url, building_id), to_output, srs_name=srs, name=name)
+    name = str(api_repository.get_building(url, org, building.id)["name"])
+    document = indoorgml_document(load_graph(url, building.id), to_output, srs_name=srs, name=name)
     return Response(document, media_type="application/xml")

@@ -11,10 +11,17 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.validation import Coordinate, SafeText
+from app.public_ids import BUILDING_ID_PATTERN, JOB_ID_PATTERN
 from app.routing.closures import CLOSURE_BUDGET
 
 Point3 = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
 Point2 = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
+BuildingId = Annotated[
+    str, Field(pattern=BUILDING_ID_PATTERN, examples=["bld_3f2b9c0e6d1a4b7e8c5d2f1a0b9e8d7c"])
+]
+"""Public id of a building: random, not a count (see :mod:`app.public_ids`)."""
+JobId = Annotated[str, Field(pattern=JOB_ID_PATTERN, examples=["job_0c4e1f7a9b2d4c6e8a1f3b5d7e9c2a4b"])]
+"""Public id of a job."""
 
 
 class ApiModel(BaseModel):
@@ -32,26 +39,26 @@ class Ready(ApiModel):
 
 
 class JobRef(ApiModel):
-    id: int
+    id: JobId
     state: Literal["queued", "running", "succeeded", "failed"]
 
 
 class JobAccepted(ApiModel):
-    job_id: int
+    job_id: JobId
     state: Literal["queued"] = "queued"
     status_url: str
     """Where to poll the job (``GET /v1/jobs/{id}``)."""
 
 
 class Job(ApiModel):
-    id: int
+    id: JobId
     state: Literal["queued", "running", "succeeded", "failed"]
     stage: str | None
     """Pipeline stage being run (or the last one run)."""
     progress_pct: float
     error_code: str | None
     error_message: str | None
-    building_id: int | None
+    building_id: BuildingId | None
     """Set once the building exists (after a successful run, or for a re-processing job)."""
     attempts: int
     name: str
@@ -63,7 +70,7 @@ class Job(ApiModel):
 
 
 class BuildingListItem(ApiModel):
-    id: int
+    id: BuildingId
     name: str
     status: str
     point_count: int
@@ -123,7 +130,7 @@ class Frame(ApiModel):
 
 
 class Building(ApiModel):
-    id: int
+    id: BuildingId
     name: str
     status: str
     source_sha256: str

@@ -3,7 +3,7 @@
 A token names the SHA-256 of the key that asked for it (the form in which keys are stored), one building
 and an expiry, signed with HMAC-SHA256 under the server's secret::
 
-    <base64url(key_sha256 "." building_id "." expires_unix)> "." <base64url(hmac)>
+    <base64url(key_sha256 "." building_public_id "." expires_unix)> "." <base64url(hmac)>
 
 It grants what the key grants on that building only, until it expires or the key is revoked (every use
 checks the key like a request carrying it). Every API process of one deployment must share the secret:
@@ -34,7 +34,8 @@ class ViewGrant:
     """What a valid token grants: the key (by its hash) and the building."""
 
     key_sha256: str
-    building_id: int
+    building_id: str
+    """Public id of the building."""
     expires_unix: int
 
 
@@ -68,10 +69,11 @@ def load_secret(explicit: str | None) -> bytes:
     return secret.encode()
 
 
-def issue(secret: bytes, key_sha256: str, building_id: int, ttl_s: float) -> tuple[str, int]:
-    """A token for ``building_id`` under the key of ``key_sha256``; returns it and its expiry (unix s)."""
+def issue(secret: bytes, key_sha256: str, building_id: str, ttl_s: float) -> tuple[str, int]:
+    """A token for the building of public id ``building_id`` under the key of ``key_sha256``; returns it
+    and its expiry (unix s)."""
     expires = int(time.time() + ttl_s)
-    body = _b64(f"{key_sha256}.{int(building_id)}.{expires}".encode())
+    body = _b64(f"{key_sha256}.{building_id}.{expires}".encode())
     signature = _b64(hmac.new(secret, body.encode(), hashlib.sha256).digest())
     return f"{body}.{signature}", expires
 
@@ -90,7 +92,7 @@ def verify(secret: bytes, token: str) -> ViewGrant:
         raise Unauthorized("invalid view token")
     try:
         key_hash, building, expires = _unb64(body).decode().split(".")
-        grant = ViewGrant(key_hash, int(building), int(expires))
+        grant = ViewGrant(key_hash, building, int(expires))
     except (binascii.Error, UnicodeDecodeError, ValueError) as exc:
         raise Unauthorized("invalid view token") from exc
     if grant.expires_unix < time.time():

@@ -16,10 +16,10 @@ from pydantic import BaseModel
 
 from app import storage
 from app.api import tokens
-from app.api.deps import DbUrl, KeySha256, Organisation, ResourceId
+from app.api.deps import KeySha256, OwnedBuilding
 from app.api.errors import error_responses
-from app.db import api_repository
 from app.errors import NotFound
+from app.public_ids import RowRef
 from app.viewer.page import PLOTS_DIR, RouteService, plot_links, plotly_bundle, render_html, view_payload
 
 router = APIRouter(tags=["viewer"])
@@ -36,12 +36,13 @@ def _cached_payload(out_dir: str, _summary_mtime_ns: int) -> dict[str, Any]:
     return view_payload(Path(out_dir))
 
 
-def _building_dir(url: str, organisation: str, building_id: int) -> Path:
-    """The output folder of one of the organisation's buildings, or NotFound."""
-    api_repository.get_building(url, organisation, building_id)
-    out_dir = storage.building_dir(building_id)
+def _building_dir(building: RowRef) -> Path:
+    """The output folder of a building, or NotFound."""
+    out_dir = storage.building_dir(building.id)
     if not (out_dir / "summary.json").is_file():
-        raise NotFound(f"building {building_id} has no processing outputs yet; wait for its job to finish")
+        raise NotFound(
+            f"building {building.public_id} has no processing outputs yet; wait for its job to finish"
+        )
     return out_dir
 
 
@@ -51,10 +52,9 @@ def _building_dir(url: str, organisation: str, building_id: int) -> Path:
     responses=error_responses(401, 404),
     summary="3D viewer page: labelled cells, storeys, graph and routes (open it in a browser)",
 )
-def get_view(
-    building_id: ResourceId, url: DbUrl, organisation: Organisation, key_hash: KeySha256, request: Request
-) -> HTMLResponse:
-    out_dir = _building_dir(url, organisation, building_id)
+def get_view(building: OwnedBuilding, key_hash: KeySha256, request: Request) -> HTMLResponse:
+    out_dir = _building_dir(building)
+    building_id = building.public_id
     payload = dict(_cached_payload(str(out_dir), (out_dir / "summary.json").stat().st_mtime_ns))
     # the page calls the route endpoint and links the plots with a short-lived token, never the key
     settings = request.app.state.settings
@@ -86,10 +86,8 @@ class ViewToken(BaseModel):
     responses=error_responses(401, 404),
     summary="A short-lived token for the viewer page, so links never carry the API key",
 )
-def post_view_token(
-    building_id: ResourceId, url: DbUrl, organisation: Organisation, key_hash: KeySha256, request: Request
-) -> ViewToken:
-    api_repository.building_frame(url, organisation, building_id)  # 404 for another organisation
+def post_view_token(building: OwnedBuilding, key_hash: KeySha256, request: Request) -> ViewToken:
+    building_id = building.public_id
     settings = request.app.state.settings
     token, expires = tokens.issue(
         request.app.state.token_secret, key_hash, building_id, settings.view_token_ttl_s
@@ -108,14 +106,13 @@ def post_view_token(
     summary="One diagnostic PNG written by `octonav plot`",
 )
 def get_plot(
-    building_id: ResourceId,
-    name: Annotated[str, PathParam(pattern=PLOT_NAME, max_length=80)],
-    url: DbUrl,
-    organisation: Organisation,
+    building: OwnedBuilding, name: Annotated[str, PathParam(pattern=PLOT_NAME, max_length=80)]
 ) -> FileResponse:
-    path = _building_dir(url, organisation, building_id) / PLOTS_DIR / name
+    path = _building_dir(building) / PLOTS_DIR / name
     if not re.match(PLOT_NAME, name) or not path.is_file():
-        raise NotFound(f"building {building_id} has no plot {name!r}; run `octonav plot` on its folder")
+        raise NotFound(
+            f"building {building.public_id} has no plot {name!r}; run `octonav plot` on its folder"
+        )
     return FileResponse(path, media_type="image/png")
 
 

@@ -65,7 +65,7 @@ def queue_directory(
         except InvalidPointCloud as error:
             on_skip(path, str(error))
             continue
-        job_id = submit_processing(
+        job = submit_processing(
             url,
             organisation=organisation,
             name=path.stem,
@@ -73,7 +73,7 @@ def queue_directory(
             filename=path.name,
             trajectory=stored_traj,
         )
-        queued.append(QueuedFile(path=path, job_id=job_id))
+        queued.append(QueuedFile(path=path, job_id=job.id))
     return queued
 
 

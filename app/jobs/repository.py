@@ -13,18 +13,21 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import BigInteger, Connection, column, delete, func, insert, select, text, union, update
+from sqlalchemy import BigInteger, Connection, and_, column, delete, func, insert, select, text, union, update
 
 from app.config import PipelineConfig
 from app.db import tables
 from app.db.connection import transaction
 from app.errors import Conflict, NotFound
 from app.jobs import queue
+from app.public_ids import RowRef, is_job_id
 from app.storage import StoredFile, is_received, publish_upload
 
 JOBS = tables.jobs
 ACTIVE_STATES = ("queued", "running")
 FINISHED_STATES = ("succeeded", "failed")
+#: the message of every unknown job: missing, malformed id and another organisation's are alike
+NO_JOB = "no job with this id"
 #: the keys :func:`get_job` returns (the API's job resource)
 PUBLIC_COLUMNS = (
     "id",
@@ -43,13 +46,24 @@ PUBLIC_COLUMNS = (
 )
 
 
-def _insert_and_defer(connection: Connection, values: dict[str, Any]) -> int:
-    """Insert one jobs row and queue its task in the caller's transaction; returns the job id."""
-    job_id = connection.execute(insert(JOBS).values(**values).returning(JOBS.c.id)).scalar_one()
+def _public_columns() -> list[Any]:
+    """The columns of :data:`PUBLIC_COLUMNS`: ``id`` and ``building_id`` are the public ids (the row ids
+    stay internal)."""
+    b = tables.buildings
+    building = select(b.c.public_id).where(b.c.id == JOBS.c.building_id).scalar_subquery()
+    renamed = {"id": JOBS.c.public_id.label("id"), "building_id": building.label("building_id")}
+    return [renamed.get(name, JOBS.c[name]) for name in PUBLIC_COLUMNS]
+
+
+def _insert_and_defer(connection: Connection, values: dict[str, Any]) -> RowRef:
+    """Insert one jobs row and queue its task in the caller's transaction; returns the job's ids."""
+    job_id, public_id = connection.execute(
+        insert(JOBS).values(**values).returning(JOBS.c.id, JOBS.c.public_id)
+    ).one()
     lock = queue.building_lock(values["organisation"], values["source_sha256"])
     queue_job_id = queue.defer_processing(connection, job_id, lock=lock)
     connection.execute(update(JOBS).where(JOBS.c.id == job_id).values(queue_job_id=queue_job_id))
-    return int(job_id)
+    return RowRef(int(job_id), str(public_id))
 
 
 def submit_processing(
@@ -62,8 +76,9 @@ def submit_processing(
     trajectory: StoredFile | None = None,
     params: dict[str, Any] | None = None,
     building_id: int | None = None,
-) -> int:
-    """Record a processing job for ``stored`` and queue it, in ONE transaction; returns the job id.
+) -> RowRef:
+    """Record a processing job for ``stored`` and queue it, in ONE transaction; returns the job's row id
+    and public id.
 
     A received (still private) ``stored`` or ``trajectory`` file is published to its shared,
     content-addressed name inside the transaction, under :func:`lock_uploads`, so a concurrent removal
@@ -115,50 +130,54 @@ def _public(row: Any) -> dict[str, Any]:
     return {name: row._mapping[name] for name in PUBLIC_COLUMNS}
 
 
-def get_job(url: str, job_id: int, organisation: str) -> dict[str, Any]:
-    """The job resource (keys :data:`PUBLIC_COLUMNS`).
+def _owned_job(public_id: str, organisation: str) -> Any:
+    """The condition of the job of ``public_id`` in ``organisation``; a malformed id matches nothing (and
+    never reaches the database as text: NUL and other odd characters are refused by PostgreSQL)."""
+    wanted = public_id if is_job_id(public_id) else None  # NULL: matches no row
+    return and_(JOBS.c.public_id == wanted, JOBS.c.organisation == organisation)
+
+
+def get_job(url: str, job_id: str, organisation: str) -> dict[str, Any]:
+    """The job resource (keys :data:`PUBLIC_COLUMNS`) of the job of public id ``job_id``.
 
     Raises
     ------
     NotFound
-        No such job in ``organisation`` (another organisation's job is reported the same way).
+        A malformed id, or no such job in ``organisation`` (another organisation's job is reported the same
+        way, with the same message).
     """
     with transaction(url) as connection:
-        row = connection.execute(
-            select(*(JOBS.c[name] for name in PUBLIC_COLUMNS)).where(
-                JOBS.c.id == job_id, JOBS.c.organisation == organisation
-            )
-        ).first()
+        row = connection.execute(select(*_public_columns()).where(_owned_job(job_id, organisation))).first()
     if row is None:
-        raise NotFound(f"job {job_id} not found")
+        raise NotFound(NO_JOB)
     return _public(row)
 
 
-def retry_job(url: str, job_id: int, organisation: str) -> dict[str, Any]:
-    """Queue a failed job again (same stored file and parameters); returns the updated job resource.
+def retry_job(url: str, job_id: str, organisation: str) -> dict[str, Any]:
+    """Queue the failed job of public id ``job_id`` again (same stored file and parameters); returns the
+    updated job resource.
 
     Raises
     ------
     NotFound
-        No such job in ``organisation``.
+        A malformed id, or no such job in ``organisation``.
     Conflict
         The job is not in state ``failed``.
     """
     with transaction(url) as connection:
-        row = connection.execute(
-            select(JOBS).where(JOBS.c.id == job_id, JOBS.c.organisation == organisation).with_for_update()
-        ).first()
+        owned = select(JOBS).where(_owned_job(job_id, organisation))
+        row = connection.execute(owned.with_for_update()).first()
         if row is None:
-            raise NotFound(f"job {job_id} not found")
+            raise NotFound(NO_JOB)
         if row.state != "failed":
             raise Conflict(f"job {job_id} is {row.state}; only failed jobs can be retried")
         lock = queue.building_lock(row.organisation, row.source_sha256)
-        queue_job_id = queue.defer_processing(connection, job_id, lock=lock)
+        queue_job_id = queue.defer_processing(connection, row.id, lock=lock)
         updated = connection.execute(
             update(JOBS)
-            .where(JOBS.c.id == job_id)
+            .where(JOBS.c.id == row.id)
             .values(state="queued", queue_job_id=queue_job_id, **_fresh_attempt())
-            .returning(*(JOBS.c[name] for name in PUBLIC_COLUMNS))
+            .returning(*_public_columns())
         ).one()
     return _public(updated)
 
@@ -379,7 +398,7 @@ def submit_reprocessing(url: str) -> list[int]:
                 "source_bytes": _file_size(row.source_path),
                 "building_id": row.id,
             }
-            job_ids.append(_insert_and_defer(connection, values))
+            job_ids.append(_insert_and_defer(connection, values).id)
         if flagged:
             connection.execute(
                 update(buildings)

@@ -45,7 +45,7 @@ class RouteService:
     """How a served page reaches the route endpoint."""
 
     route_url: str
-    """e.g. ``/v1/buildings/7/route``."""
+    """e.g. ``/v1/buildings/bld_3f2b9c0e6d1a4b7e8c5d2f1a0b9e8d7c/route``."""
     token: str | None
     """Short-lived view token passed on as ``token=`` (:mod:`app.api.tokens`), or None."""
     plotly_url: str

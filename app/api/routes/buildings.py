@@ -14,7 +14,7 @@ from fastapi import APIRouter, Query, Response
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from app import storage
-from app.api.deps import DbUrl, Organisation, ResourceId
+from app.api.deps import DbUrl, Organisation, OwnedBuilding
 from app.api.errors import error_responses
 from app.api.geojson import leaf_features
 from app.api.georeference import CrsQuery, in_crs
@@ -23,6 +23,7 @@ from app.api.validation import MAX_COORDINATE_M
 from app.constants import CLASS_NAMES
 from app.db import api_repository, feature_repository
 from app.errors import InvalidConfig, NotFound
+from app.public_ids import RowRef, is_building_id
 
 router = APIRouter(prefix="/v1/buildings", tags=["buildings"], responses=error_responses(401, 404, 422))
 
@@ -31,7 +32,7 @@ LABELLED_FILE = "labelled.laz"
 
 
 def encode_cursor(*values: int) -> str:
-    """Opaque keyset cursor of integers (``(level, code)`` of a leaf, the id of a building)."""
+    """Opaque keyset cursor of integers (``(level, code)`` of a leaf)."""
     return base64.urlsafe_b64encode(".".join(map(str, values)).encode()).decode().rstrip("=")
 
 
@@ -91,23 +92,24 @@ def list_buildings(
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     cursor: Annotated[str | None, Query(max_length=100)] = None,
 ) -> BuildingPage:
-    after = decode_cursor(cursor, 1)[0] if cursor else None
-    rows = api_repository.list_buildings(url, organisation, limit=limit + 1, after_id=after)
+    # the cursor is the public id of the page's last building (a row id would count the buildings)
+    if cursor is not None and not is_building_id(cursor):
+        raise InvalidConfig(f"cursor {cursor!r} is not valid; pass the next_cursor of the previous page")
+    rows = api_repository.list_buildings(url, organisation, limit=limit + 1, after=cursor)
     more = len(rows) > limit
     rows = rows[:limit]
-    return BuildingPage.model_validate(
-        {"buildings": rows, "next_cursor": encode_cursor(rows[-1]["id"]) if more else None}
-    )
+    return BuildingPage.model_validate({"buildings": rows, "next_cursor": rows[-1]["id"] if more else None})
 
 
 @router.get("/{building_id}", response_model=Building, summary="Status, storeys, stairs, counts and timings")
-def get_building(building_id: ResourceId, url: DbUrl, organisation: Organisation) -> Building:
-    row = api_repository.get_building(url, organisation, building_id)
+def get_building(building: OwnedBuilding, url: DbUrl, organisation: Organisation) -> Building:
+    row = api_repository.get_building(url, organisation, building.id)
     summary: dict[str, Any] = row["summary"] or {}
     octree = summary.get("octree", {})
     return Building.model_validate(
         {
             **row,
+            "id": building.public_id,
             "counts": {
                 "points": row["point_count"],
                 "full_leaves": octree.get("full_leaves"),
@@ -138,9 +140,9 @@ def get_building(building_id: ResourceId, url: DbUrl, organisation: Organisation
     responses=error_responses(409),
     summary="Delete a building, its rows and its output files",
 )
-def delete_building(building_id: ResourceId, url: DbUrl, organisation: Organisation) -> Response:
-    api_repository.delete_building(url, organisation, building_id)
-    shutil.rmtree(storage.building_dir(building_id), ignore_errors=True)
+def delete_building(building: OwnedBuilding, url: DbUrl, organisation: Organisation) -> Response:
+    api_repository.delete_building(url, organisation, building)
+    shutil.rmtree(storage.building_dir(building.id), ignore_errors=True)
     return Response(status_code=204)
 
 
@@ -150,7 +152,7 @@ def delete_building(building_id: ResourceId, url: DbUrl, organisation: Organisat
     summary="Labelled leaves as GeoJSON, paginated",
 )
 def leaves(
-    building_id: ResourceId,
+    building: OwnedBuilding,
     url: DbUrl,
     organisation: Organisation,
     leaf_class: Annotated[
@@ -165,7 +167,7 @@ def leaves(
     cursor: Annotated[str | None, Query(max_length=100)] = None,
     crs: CrsQuery = None,
 ) -> JSONResponse:
-    frame = api_repository.building_frame(url, organisation, building_id)
+    frame = api_repository.building_frame(url, organisation, building.id)
     footprint, z_range = None, None
     if bbox is not None:
         box = parse_numbers(bbox, (4, 6), "bbox")
@@ -178,7 +180,7 @@ def leaves(
     after = decode_cursor(cursor, 2) if cursor else None
     page = feature_repository.leaves_page(
         url,
-        building_id,
+        building.id,
         occupied=occupied,
         leaf_class=_leaf_class(leaf_class),
         storey=None if storey is None else storey,
@@ -191,13 +193,13 @@ def leaves(
     page = {name: column[:limit] for name, column in page.items()}
     next_cursor = encode_cursor(int(page["level"][-1]), int(page["code"][-1])) if more else None
     collection = {"type": "FeatureCollection", "features": leaf_features(page, frame)}
-    collection = in_crs(collection, url, organisation, building_id, crs)
+    collection = in_crs(collection, url, organisation, building, crs)
     return JSONResponse({**collection, "next_cursor": next_cursor})
 
 
 @router.get("/{building_id}/graph", response_model=GraphCollection, summary="Navigation graph as GeoJSON")
 def graph(
-    building_id: ResourceId,
+    building: OwnedBuilding,
     url: DbUrl,
     organisation: Organisation,
     storey: Annotated[
@@ -205,19 +207,17 @@ def graph(
     ] = None,
     crs: CrsQuery = None,
 ) -> Response:
-    frame = api_repository.building_frame(url, organisation, building_id)
+    frame = api_repository.building_frame(url, organisation, building.id)
     if crs is not None:
-        in_crs(
-            {"type": "FeatureCollection", "features": []}, url, organisation, building_id, crs
-        )  # 422 first
-    batches = feature_repository.graph_feature_batches(url, building_id, frame, storey=storey)
+        in_crs({"type": "FeatureCollection", "features": []}, url, organisation, building, crs)  # 422 first
+    batches = feature_repository.graph_feature_batches(url, building.id, frame, storey=storey)
     return StreamingResponse(
-        _graph_document(batches, url, organisation, building_id, crs), media_type="application/json"
+        _graph_document(batches, url, organisation, building, crs), media_type="application/json"
     )
 
 
 def _graph_document(
-    batches: Iterator[list[str]], url: str, organisation: str, building_id: int, crs: str | None
+    batches: Iterator[list[str]], url: str, organisation: str, building: RowRef, crs: str | None
 ) -> Iterator[bytes]:
     """The FeatureCollection text, one batch of features at a time (each mapped to ``crs`` on its own)."""
     yield b'{"type": "FeatureCollection", "features": ['
@@ -225,9 +225,7 @@ def _graph_document(
     for batch in batches:
         if crs is not None:
             collection = {"type": "FeatureCollection", "features": [json.loads(f) for f in batch]}
-            batch = [
-                json.dumps(f) for f in in_crs(collection, url, organisation, building_id, crs)["features"]
-            ]
+            batch = [json.dumps(f) for f in in_crs(collection, url, organisation, building, crs)["features"]]
         text = ", ".join(batch)
         if text:
             yield (("" if first else ", ") + text).encode()
@@ -243,9 +241,12 @@ def _graph_document(
     },
     summary="The labelled point cloud (LAZ, input order, class codes and storey dimension)",
 )
-def labelled(building_id: ResourceId, url: DbUrl, organisation: Organisation) -> FileResponse:
-    api_repository.building_frame(url, organisation, building_id)  # 404 for another organisation
-    path = storage.building_dir(building_id) / LABELLED_FILE
+def labelled(building: OwnedBuilding) -> FileResponse:
+    path = storage.building_dir(building.id) / LABELLED_FILE
     if not path.is_file():
-        raise NotFound(f"building {building_id} has no {LABELLED_FILE} (it was not processed by the service)")
-    return FileResponse(path, media_type="application/vnd.laszip", filename=f"building-{building_id}.laz")
+        raise NotFound(
+            f"building {building.public_id} has no {LABELLED_FILE} (it was not processed by the service)"
+        )
+    return FileResponse(
+        path, media_type="application/vnd.laszip", filename=f"building-{building.public_id}.laz"
+    )

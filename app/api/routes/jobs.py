@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from app import jobs
-from app.api.deps import DbUrl, Organisation, ResourceId
+from app.api.deps import DbUrl, JobPublicId, Organisation
 from app.api.errors import error_responses
 from app.api.schemas import Job
 
@@ -13,7 +13,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=error_responses(4
 
 
 @router.get("/{job_id}", response_model=Job, summary="State, current stage, progress and error of a job")
-def get_job(job_id: ResourceId, url: DbUrl, organisation: Organisation) -> Job:
+def get_job(job_id: JobPublicId, url: DbUrl, organisation: Organisation) -> Job:
     return Job.model_validate(jobs.get_job(url, job_id, organisation))
 
 
@@ -24,5 +24,5 @@ def get_job(job_id: ResourceId, url: DbUrl, organisation: Organisation) -> Job:
     responses=error_responses(409),
     summary="Queue a failed job again",
 )
-def retry_job(job_id: ResourceId, url: DbUrl, organisation: Organisation) -> Job:
+def retry_job(job_id: JobPublicId, url: DbUrl, organisation: Organisation) -> Job:
     return Job.model_validate(jobs.retry_job(url, job_id, organisation))

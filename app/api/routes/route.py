@@ -25,7 +25,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import DbUrl, KeySha256, ResourceId, Settings
+from app.api.deps import BuildingPublicId, DbUrl, KeySha256, Settings
 from app.api.errors import error_responses
 from app.api.georeference import in_crs
 from app.api.routes.buildings import parse_numbers
@@ -34,6 +34,7 @@ from app.db import api_repository, key_repository
 from app.errors import NoRoute
 from app.pipeline import LocalFrame
 from app.profiles import BUILTIN_PROFILES, ActorProfile, profile_from_dict
+from app.public_ids import RowRef
 from app.routing import Router, cached_router, route_query, router_for_version
 
 router = APIRouter(prefix="/v1/buildings", tags=["routing"], responses=error_responses(401, 404, 422))
@@ -60,29 +61,31 @@ OutputCrs = Annotated[
     ),
 ]
 
-_access: dict[tuple[str, str, int], tuple[float, LocalFrame, datetime]] = {}
+_Access = tuple[RowRef, LocalFrame, datetime]
+#: by (url, key, public id of the building): when asked, and the answer
+_access: dict[tuple[str, str, str], tuple[float, _Access]] = {}
 
 
-def _cached_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime] | None:
+def _cached_access(url: str, key: str, building_id: str) -> _Access | None:
     """The remembered answer of :func:`api_repository.route_building`, or None when it is older than
     ``ACCESS_TTL_S`` or was never asked (no I/O)."""
     hit = _access.get((url, key, building_id))
     if hit is not None and time.monotonic() - hit[0] < ACCESS_TTL_S:
-        return hit[1], hit[2]
+        return hit[1]
     return None
 
 
-def _building_access(url: str, key: str, building_id: int) -> tuple[LocalFrame, datetime]:
+def _building_access(url: str, key: str, building_id: str) -> _Access:
     """:func:`api_repository.route_building`, remembered for ``ACCESS_TTL_S`` per key and building (only
     successes: an unknown key or building is asked again every time)."""
     hit = _cached_access(url, key, building_id)
     if hit is not None:
         return hit
-    frame, updated_at = api_repository.route_building(url, key, building_id)
+    access = api_repository.route_building(url, key, building_id)
     if len(_access) >= ACCESS_CACHE_SIZE:
         _access.clear()
-    _access[(url, key, building_id)] = (time.monotonic(), frame, updated_at)
-    return frame, updated_at
+    _access[(url, key, building_id)] = (time.monotonic(), access)
+    return access
 
 
 @dataclass(frozen=True)
@@ -104,26 +107,28 @@ class _Query:
         return plain and isinstance(self.profile, str) and self.profile in BUILTIN_PROFILES
 
 
-def _warm(url: str, key: str, building_id: int, query: _Query) -> tuple[LocalFrame, Router] | None:
-    """The frame and router when ``query`` needs neither the database nor a search: a look-up whose key
-    access and router are cached, with the profile's tables built; else None (no I/O)."""
+_Warm = tuple[RowRef, LocalFrame, Router]
+
+
+def _warm(url: str, key: str, building_id: str, query: _Query) -> _Warm | None:
+    """The building, frame and router when ``query`` needs neither the database nor a search: a look-up
+    whose key access and router are cached, with the profile's tables built; else None (no I/O)."""
     access = _cached_access(url, key, building_id) if query.is_lookup else None
     if access is None:
         return None
-    router_ = cached_router(url, building_id, access[1])
+    building, frame, updated_at = access
+    router_ = cached_router(url, building.id, updated_at)
     if router_ is None or not router_.has_tables(BUILTIN_PROFILES[str(query.profile)]):
         return None
-    return access[0], router_
+    return building, frame, router_
 
 
-def _answer(
-    url: str, key: str, building_id: int, query: _Query, warm: tuple[LocalFrame, Router] | None = None
-) -> JSONResponse:
+def _answer(url: str, key: str, building_id: str, query: _Query, warm: _Warm | None = None) -> JSONResponse:
     if warm is None:
         # key, ownership, frame and graph version in one (cached) query; the router is cached per version
-        frame, updated_at = _building_access(url, key, building_id)
-        warm = frame, router_for_version(url, building_id, updated_at)
-    frame, router_ = warm
+        building, frame, updated_at = _building_access(url, key, building_id)
+        warm = building, frame, router_for_version(url, building.id, updated_at)
+    building, frame, router_ = warm
     q = query
     feature = route_query(
         router_, frame, q.start, q.targets, q.profile, q.boxes, q.polygons, time_budget_s=q.time_budget_s
@@ -132,11 +137,11 @@ def _answer(
         raise NoRoute(feature["properties"]["reason"])
     if q.crs is not None:
         organisation = key_repository.organisation_for_key_sha256(url, key) or ""
-        feature = in_crs(feature, url, organisation, building_id, q.crs)
+        feature = in_crs(feature, url, organisation, building, q.crs)
     return JSONResponse(feature)
 
 
-async def _route(url: str, key: str, building_id: int, query: _Query) -> JSONResponse:
+async def _route(url: str, key: str, building_id: str, query: _Query) -> JSONResponse:
     """Answer on the event loop when warm (see the module docstring), else in the thread pool."""
     warm = _warm(url, key, building_id, query)
     if warm is not None:
@@ -151,7 +156,7 @@ async def _route(url: str, key: str, building_id: int, query: _Query) -> JSONRes
     summary="Shortest route between two points for a built-in profile",
 )
 async def get_route(
-    building_id: ResourceId,
+    building_id: BuildingPublicId,
     url: DbUrl,
     key: KeySha256,
     settings: Settings,
@@ -185,7 +190,7 @@ async def get_route(
     summary="Route with a custom profile, closed boxes or polygons and several targets",
 )
 async def post_route(
-    building_id: ResourceId,
+    building_id: BuildingPublicId,
     query: RouteRequest,
     url: DbUrl,
     key: KeySha256,

@@ -132,8 +132,9 @@ def _form_file(form: FormData, name: str, *, required: bool) -> UploadFile | Non
     return value
 
 
-def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSettings) -> int:
-    """Store, validate and queue one upload; returns the job id. Runs in a worker thread (blocking I/O)."""
+def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSettings) -> str:
+    """Store, validate and queue one upload; returns the job's public id. Runs in a worker thread
+    (blocking I/O)."""
     cloud = _form_file(form, "file", required=True)
     trajectory = _form_file(form, "trajectory", required=False)
     name, leaf_size_m, config_json = (_form_text(form, field) for field in _TEXT_FIELDS)
@@ -158,7 +159,7 @@ def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSett
                 read_trajectory(stored_trajectory.path, ingest)
             except InvalidPointCloud as error:
                 raise _as_upload_message(error, stored_trajectory, "uploaded trajectory") from None
-        job_id = jobs.submit_processing(
+        job = jobs.submit_processing(
             url,
             organisation=organisation,
             name=name or filename or f"building {stored.sha256[:12]}",
@@ -170,7 +171,7 @@ def accept_upload(url: str, organisation: str, form: FormData, settings: ApiSett
     finally:
         storage.discard_received(stored)
         storage.discard_received(stored_trajectory)
-    return job_id
+    return job.public_id
 
 
 async def upload_building(
