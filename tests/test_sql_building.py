@@ -13,7 +13,7 @@ import numpy as np
 import psycopg
 import pytest
 import xmlschema
-from api_support import running_server
+from api_support import public_id, running_server
 from lxml import etree
 
 from app import pipeline
@@ -239,7 +239,7 @@ def test_http_georeference_exits_and_indoorgml(building: Building) -> None:
 def _http_checks(client: httpx.Client, building: Building) -> None:
     key = {"X-API-Key": key_repository.create_api_key(building.url, ORG)}
     other = {"X-API-Key": key_repository.create_api_key(building.url, "other-org")}
-    base = f"/v1/buildings/{building.id}"
+    base = f"/v1/buildings/{public_id(building.url, building.id)}"
     local = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [20.0, 12.0, 3.0], [0.0, 12.0, 3.0]])
     angle = math.radians(30.0)
     rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
