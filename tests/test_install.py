@@ -1,8 +1,8 @@
 """What the image installs, and nothing more: ``pip install -e '.[service]'`` (no dev extra) into a fresh
 venv, then ``octonav serve`` and ``octonav worker`` from it, and upload -> job -> route over HTTP.
 
-The venv is cached in the temporary directory under the hash of ``pyproject.toml`` (built once per change of
-the dependencies, about a minute from the local package mirror). Marked slow.
+The venv is cached in the temporary directory under the hash of the checkout's path and ``pyproject.toml``
+(built once per change of the dependencies, about a minute from the local package mirror). Marked slow.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ JOB_TIMEOUT_S = 300
 
 
 def service_venv() -> Path:
-    """A venv with exactly ``.[service]`` installed, cached per ``pyproject.toml``."""
-    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()[:16]
+    """A venv with exactly ``.[service]`` installed, cached per checkout and ``pyproject.toml``."""
+    # the install is editable: a venv cached for another checkout would run that checkout's code
+    digest = hashlib.sha256(str(ROOT).encode() + (ROOT / "pyproject.toml").read_bytes()).hexdigest()[:16]
     venv = Path(tempfile.gettempdir()) / f"octonav-service-venv-{digest}"
     if (venv / ".complete").is_file():
         return venv
