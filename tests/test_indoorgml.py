@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +12,7 @@ import xmlschema
 from lxml import etree
 
 from app.graph.types import NODE_FLOOR, NODE_STAIR, ClearanceRaster, NavGraph, assemble_graph
-from app.outputs.indoorgml import CORE_NS, GML_NS, indoorgml_document
+from app.outputs.indoorgml import CORE_NS, GML_NS, indoorgml_chunks, indoorgml_document
 
 SCHEMA_PATH = Path(__file__).parent / "data/schemas/net/opengis/indoorgml/core/v_1_0/indoorgmlcore.xsd"
 NS = {"c": CORE_NS, "gml": GML_NS, "xlink": "http://www.w3.org/1999/xlink"}
@@ -98,3 +100,48 @@ def test_the_validator_rejects_a_transition_with_one_end(schema) -> None:
     transition = root.find(".//c:Transition", NS)
     transition.remove(transition.find("c:connects", NS))
     assert not schema.is_valid(etree.tostring(root))
+
+
+def many_rooms(count: int) -> NavGraph:
+    """``count`` walkable strips of 2 x 10 cells on one floor, a wall cell between neighbours, one node in
+    each and an edge through every wall: ``count`` cells and ``count - 1`` transitions."""
+    clearance = np.zeros((3 * count, 10), np.float32)
+    clearance[np.arange(3 * count) % 3 != 2] = 0.4
+    raster = _raster(0, NODE_FLOOR, 0.0, 3 * count, 10, np.zeros(1))
+    raster = dataclasses.replace(raster, clearance_m=clearance)
+    x = (np.arange(count) * 3 + 1.0) * CELL_M
+    return assemble_graph(
+        node_xyz=np.column_stack([x, np.full(count, 0.55), np.zeros(count)]),
+        node_storey=np.zeros(count, np.int16),
+        node_kind=np.full(count, NODE_FLOOR, np.int8),
+        node_size_m=np.full(count, 0.1, np.float32),
+        node_clearance_m=np.full(count, 0.4, np.float32),
+        node_headroom_m=np.full(count, 2.5, np.float32),
+        node_layer=np.zeros(count, np.int16),
+        pair_a=np.arange(count - 1),
+        pair_b=np.arange(1, count),
+        max_step_m=0.5,
+        clearance_rasters=(raster,),
+        leaf_size_m=CELL_M,
+    )
+
+
+def test_the_document_streams_one_feature_at_a_time_in_bounded_memory(schema) -> None:
+    small, large = many_rooms(50), many_rooms(600)
+    document = indoorgml_document(small, lambda xyz: xyz, srs_name="local", min_area_m2=0.01)
+    schema.validate(document)
+    root = etree.fromstring(document)
+    assert len(root.findall(".//c:CellSpace", NS)) == 50 and len(root.findall(".//c:Transition", NS)) == 49
+
+    tracemalloc.start()
+    try:
+        total, largest = 0, 0
+        for chunk in indoorgml_chunks(large, lambda xyz: xyz, srs_name="local", min_area_m2=0.01):
+            total, largest = total + len(chunk), max(largest, len(chunk))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert total > 900_000  # 600 cells, states and transitions
+    assert largest < 5_000  # one feature per piece
+    # raster-sized work arrays only: a document made whole (as bytes) would alone take `total`
+    assert peak < total / 2, (peak, total)

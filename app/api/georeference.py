@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Query, Response
+from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app import georef
@@ -17,7 +18,7 @@ from app.db.graph_repository import load_graph
 from app.errors import InvalidConfig
 from app.graph.types import NODE_FLOOR, NavGraph
 from app.outputs.exits import exits_feature_collection, find_exits
-from app.outputs.indoorgml import indoorgml_document
+from app.outputs.indoorgml import indoorgml_chunks
 from app.pipeline import LocalFrame
 from app.public_ids import RowRef
 
@@ -132,7 +133,8 @@ def get_exits(building: OwnedBuilding, url: DbUrl, org: Organisation, crs: CrsQu
 
 @router.get(
     "/v1/buildings/{building_id}/indoorgml",
-    summary="IndoorGML 1.0 core document: walkable cells, states and transitions, one layer per storey",
+    summary="IndoorGML 1.0 core document: walkable cells, states and transitions, one layer per storey "
+    "(streamed, bounded memory)",
     response_class=Response,
     responses={200: {"content": {"application/xml": {}}}, **error_responses(401, 404, 422)},
 )
@@ -140,5 +142,6 @@ def get_indoorgml(building: OwnedBuilding, url: DbUrl, org: Organisation, crs: C
     to_output, epsg = _output(url, org, building, crs)
     srs = f"urn:ogc:def:crs:EPSG::{epsg}" if epsg else "urn:octonav:crs:input"
     name = str(api_repository.get_building(url, org, building.id)["name"])
-    document = indoorgml_document(load_graph(url, building.id), to_output, srs_name=srs, name=name)
-    return Response(document, media_type="application/xml")
+    graph = load_graph(url, building.id)  # any error is raised here, before the response starts
+    chunks = indoorgml_chunks(graph, to_output, srs_name=srs, name=name)
+    return StreamingResponse(chunks, media_type="application/xml")

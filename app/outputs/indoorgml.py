@@ -7,11 +7,16 @@ layer (a storey floor, a stair flight, a landing), with a ``Geometry2D`` polygon
 mean crossing point of those edges as the bend of its line. Multi-layer by storey: one ``SpaceLayer`` per
 storey (flights belong to their lower storey, landings to the storey whose band they lie in); cell pairs in
 different storeys (the head of a flight on the floor above) are ``InterLayerConnection``s.
+
+The document is written as it is made (:func:`indoorgml_chunks`, lxml's incremental ``xmlfile``): one cell,
+state or transition at a time, so beyond the graph's arrays and one region mask (cropped to its box) the
+memory it takes does not grow with the building.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 from lxml import etree
@@ -30,14 +35,16 @@ _HREF = f"{{{XLINK_NS}}}href"
 ToOutput = Callable[[np.ndarray], np.ndarray]
 
 
-def _el(parent: etree._Element, tag: str, ns: str = CORE_NS, **attrs: str) -> etree._Element:
-    node = etree.SubElement(parent, f"{{{ns}}}{tag}")
+def _el(parent: etree._Element | None, tag: str, ns: str = CORE_NS, **attrs: str) -> etree._Element:
+    """A new element, the last child of ``parent`` (or a free element, with the document's namespaces)."""
+    qname = f"{{{ns}}}{tag}"
+    node = etree.Element(qname, nsmap=_NSMAP) if parent is None else etree.SubElement(parent, qname)
     for key, value in attrs.items():
         node.set(_GML_ID if key == "gml_id" else _HREF if key == "href" else key, value)
     return node
 
 
-def _gml(parent: etree._Element, tag: str, text: str | None = None, **attrs: str) -> etree._Element:
+def _gml(parent: etree._Element | None, tag: str, text: str | None = None, **attrs: str) -> etree._Element:
     node = _el(parent, tag, GML_NS, **attrs)
     if text is not None:
         node.text = text
@@ -48,44 +55,66 @@ def _positions(xyz: np.ndarray) -> str:
     return " ".join(f"{v:.4f}" for v in np.asarray(xyz, dtype=np.float64).ravel())
 
 
-def cell_regions(
-    graph: NavGraph, min_area_m2: float = 0.25
-) -> tuple[list[tuple[int, int, np.ndarray]], np.ndarray]:
+@dataclass(frozen=True)
+class Region:
+    """Connected walkable cells of one graph layer: a future CellSpace."""
+
+    layer: int
+    storey: int
+    mask: np.ndarray
+    """(a, b) bool: the region's cells within its bounding box on the layer's raster."""
+    offset_ij: tuple[int, int]
+    """Raster cell of the box's first corner."""
+
+    def cells_ij(self) -> np.ndarray:
+        """(k, 2) int64 raster cells of the region."""
+        return np.argwhere(self.mask) + np.array(self.offset_ij)
+
+    def surface_z_m(self, graph: NavGraph) -> np.ndarray:
+        """(a, b) float32 walking-surface heights over the region's box."""
+        i, j = self.offset_ij
+        a, b = self.mask.shape
+        return graph.clearance_rasters[self.layer].surface_z_m[i : i + a, j : j + b]
+
+
+def cell_regions(graph: NavGraph, min_area_m2: float = 0.25) -> tuple[list[Region], np.ndarray]:
     """Walkable regions of every layer and the region of every node.
 
     Regions smaller than ``min_area_m2`` (scan specks narrower than a person's footprint) are left out.
 
     Returns
     -------
-    regions : list of (layer, storey, mask)
-        Connected walkable cells of a layer that hold at least one node; ``mask`` is the (nx, ny) bool
-        cell mask of the region on its layer's raster.
+    regions : list of Region
+        Connected walkable cells of a layer that hold at least one node, each mask cropped to its box.
     node_region : (n,) int64
         Index into ``regions`` of each node (-1 when its centre is on no walkable cell).
     """
-    regions: list[tuple[int, int, np.ndarray]] = []
+    regions: list[Region] = []
     node_region = np.full(graph.n_nodes, -1, dtype=np.int64)
     for layer, raster in enumerate(graph.clearance_rasters):
-        labels, count = ndimage.label(raster.clearance_m > 0)
+        labels, _ = ndimage.label(raster.clearance_m > 0)
         on_layer = np.flatnonzero(graph.node_layer == layer)
         ij = np.floor((graph.node_xyz[on_layer, :2] - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
         ij = np.clip(ij, 0, np.array(raster.shape) - 1)
         label_of_node = labels[ij[:, 0], ij[:, 1]]
         first = len(regions)
-        regions.extend((layer, int(raster.storey), labels == k) for k in range(1, count + 1))
+        regions.extend(
+            Region(layer, int(raster.storey), labels[box] == k, (box[0].start, box[1].start))
+            for k, box in enumerate(ndimage.find_objects(labels), start=1)
+        )
         node_region[on_layer] = np.where(label_of_node > 0, first + label_of_node - 1, -1)
     # specks of walkable cells too small to hold a node are no region anyone can be in
     used = np.unique(node_region[node_region >= 0])
-    cell_m2 = np.array([graph.clearance_rasters[layer].cell_m ** 2 for layer, _, _ in regions])
-    used = used[np.array([regions[i][2].sum() for i in used]) * cell_m2[used] >= min_area_m2]
+    cell_m2 = np.array([graph.clearance_rasters[r.layer].cell_m ** 2 for r in regions])
+    used = used[np.array([regions[i].mask.sum() for i in used]) * cell_m2[used] >= min_area_m2]
     renumber = np.full(len(regions) + 1, -1, dtype=np.int64)
     renumber[used] = np.arange(used.size)
     return [regions[i] for i in used], renumber[node_region]
 
 
-def _rings(graph: NavGraph, layer: int, mask: np.ndarray) -> list[np.ndarray]:
+def _rings(graph: NavGraph, region: Region) -> list[np.ndarray]:
     """Boundary rings of a region in the local frame, exterior first; (k, 3) closed, z on the surface."""
-    raster = graph.clearance_rasters[layer]
+    raster, mask = graph.clearance_rasters[region.layer], region.mask
     padded = np.pad(mask, 1)
     contours = [approximate_polygon(c, tolerance=0.75) for c in find_contours(padded.astype(np.float32), 0.5)]
     contours = [c for c in contours if len(c) >= 4]
@@ -96,20 +125,44 @@ def _rings(graph: NavGraph, layer: int, mask: np.ndarray) -> list[np.ndarray]:
     contours.sort(key=area, reverse=True)
     # surface z of the walkable cell nearest to each vertex
     _, nearest = ndimage.distance_transform_edt(~mask, return_indices=True)
+    surface_z = region.surface_z_m(graph)
     rings = []
     for contour in contours:
         cells = np.clip(np.round(contour - 1.0).astype(np.int64), 0, np.array(mask.shape) - 1)
         ni, nj = nearest[0][cells[:, 0], cells[:, 1]], nearest[1][cells[:, 0], cells[:, 1]]
-        z = raster.surface_z_m[ni, nj].astype(np.float64)
-        xy = raster.origin_xy_m + (contour - 1.0 + 0.5) * raster.cell_m
+        z = surface_z[ni, nj].astype(np.float64)
+        xy = raster.origin_xy_m + (contour - 1.0 + 0.5 + np.array(region.offset_ij)) * raster.cell_m
         rings.append(np.column_stack([xy, z]))
     return rings
 
 
-def indoorgml_document(
+class _Pending:
+    """The file lxml's ``xmlfile`` writes to: it keeps the bytes until :meth:`take` hands them out."""
+
+    def __init__(self) -> None:
+        self._parts: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self._parts.append(bytes(data))
+
+    def take(self) -> bytes:
+        data = b"".join(self._parts)
+        self._parts.clear()
+        return data
+
+
+def _q(tag: str, ns: str = CORE_NS) -> str:
+    return f"{{{ns}}}{tag}"
+
+
+def indoorgml_chunks(
     graph: NavGraph, to_output: ToOutput, *, srs_name: str, name: str = "building", min_area_m2: float = 0.25
-) -> bytes:
-    """The IndoorGML 1.0 core document (UTF-8 XML) of a building's walkable space.
+) -> Iterator[bytes]:
+    """The IndoorGML 1.0 core document (UTF-8 XML) of a building's walkable space, in pieces.
+
+    Each piece is the XML of one feature (a cell, a state, a transition, an inter-layer connection) with
+    the tags that open or close around it; only the graph-sized arrays (regions, centroids, transitions) are
+    held while writing. ``b"".join`` of the pieces is :func:`indoorgml_document`.
 
     Parameters
     ----------
@@ -121,15 +174,19 @@ def indoorgml_document(
         ``srsName`` of every geometry, e.g. ``"urn:ogc:def:crs:EPSG::28992"`` or ``"local"``.
     min_area_m2 : float
         Smallest walkable region that becomes a CellSpace [m²].
+
+    Yields
+    ------
+    bytes
+        Consecutive pieces of the document.
     """
     regions, node_region = cell_regions(graph, min_area_m2)
     centroids = np.zeros((len(regions), 3))
-    for index, (layer, _, mask) in enumerate(regions):
-        raster = graph.clearance_rasters[layer]
-        ij = np.argwhere(mask)
-        centroids[index, :2] = raster.origin_xy_m + (ij.mean(axis=0) + 0.5) * raster.cell_m
-        centroids[index, 2] = float(np.mean(raster.surface_z_m[mask]))
-    storey_of = np.array([r[1] for r in regions], dtype=np.int64)
+    for index, region in enumerate(regions):
+        raster = graph.clearance_rasters[region.layer]
+        centroids[index, :2] = raster.origin_xy_m + (region.cells_ij().mean(axis=0) + 0.5) * raster.cell_m
+        centroids[index, 2] = float(np.mean(region.surface_z_m(graph)[region.mask]))
+    storey_of = np.array([r.storey for r in regions], dtype=np.int64)
 
     # dual edges: graph edges whose ends lie in different regions, one transition per region pair
     a, b = node_region[graph.edge_src], node_region[graph.edge_dst]
@@ -142,76 +199,126 @@ def indoorgml_document(
     if len(pairs):
         np.add.at(bends, inverse, mid)
         bends /= np.bincount(inverse, minlength=len(pairs))[:, None]
-
-    root = etree.Element(f"{{{CORE_NS}}}IndoorFeatures", nsmap=_NSMAP)
-    root.set(_GML_ID, "IF1")
-    _gml(root, "name", name)
-    all_xyz = to_output(np.vstack([centroids, graph.node_xyz]))
-    envelope = _gml(_gml(root, "boundedBy"), "Envelope", srsName=srs_name, srsDimension="3")
-    _gml(envelope, "lowerCorner", _positions(all_xyz.min(axis=0)))
-    _gml(envelope, "upperCorner", _positions(all_xyz.max(axis=0)))
-
-    primal = _el(_el(root, "primalSpaceFeatures"), "PrimalSpaceFeatures", gml_id="PS1")
-    for index, (layer, storey, mask) in enumerate(regions):
-        kind = "floor" if graph.clearance_rasters[layer].kind == NODE_FLOOR else "stair"
-        cell = _el(_el(primal, "cellSpaceMember"), "CellSpace", gml_id=f"C{index}")
-        _gml(cell, "description", f"{kind} of storey {storey}, graph layer {layer}")
-        _gml(cell, "name", f"{kind} {storey}.{index}")
-        polygon = _gml(
-            _el(cell, "Geometry2D"), "Polygon", gml_id=f"C{index}_G", srsName=srs_name, srsDimension="3"
-        )
-        for ring_index, ring in enumerate(_rings(graph, layer, mask)):
-            holder = _gml(polygon, "exterior" if ring_index == 0 else "interior")
-            _gml(_gml(holder, "LinearRing"), "posList", _positions(to_output(ring)))
-        _el(cell, "duality", href=f"#S{index}")
-
-    graph_el = _el(root, "MultiLayeredGraph", gml_id="MLG1")
-    layers_el = _el(graph_el, "spaceLayers", gml_id="SLS1")
     same = storey_of[pairs[:, 0]] == storey_of[pairs[:, 1]] if len(pairs) else np.zeros(0, bool)
-    lines = [np.vstack([centroids[p], bend, centroids[q]]) for (p, q), bend in zip(pairs, bends, strict=True)]
-    for storey in np.unique(storey_of).tolist():
-        layer_el = _el(_el(layers_el, "spaceLayerMember"), "SpaceLayer", gml_id=f"SL{storey}")
-        _gml(layer_el, "name", f"storey {storey}")
-        _el(layer_el, "usage").text = "walkable space"
-        _el(layer_el, "class").text = "TOPOGRAPHIC"
-        nodes_el = _el(layer_el, "nodes", gml_id=f"N{storey}")
-        for index in np.flatnonzero(storey_of == storey).tolist():
-            state = _el(_el(nodes_el, "stateMember"), "State", gml_id=f"S{index}")
-            _el(state, "duality", href=f"#C{index}")
-            for t in np.flatnonzero(same & ((pairs[:, 0] == index) | (pairs[:, 1] == index))):
-                _el(state, "connects", href=f"#T{t}")
-            point = _gml(
-                _el(state, "geometry"), "Point", gml_id=f"S{index}_G", srsName=srs_name, srsDimension="3"
-            )
-            _gml(point, "pos", _positions(to_output(centroids[index][None])))
-        edges_el = _el(layer_el, "edges", gml_id=f"E{storey}")
-        for t in np.flatnonzero(same & (storey_of[pairs[:, 0]] == storey) if len(pairs) else same):
-            line = to_output(lines[t])
-            transition = _el(_el(edges_el, "transitionMember"), "Transition", gml_id=f"T{t}")
-            _el(
-                transition, "weight"
-            ).text = f"{float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()):.3f}"
-            for end in pairs[t]:
-                _el(transition, "connects", href=f"#S{end}")
-            curve = _gml(
-                _el(transition, "geometry"),
-                "LineString",
-                gml_id=f"T{t}_G",
-                srsName=srs_name,
-                srsDimension="3",
-            )
-            _gml(curve, "posList", _positions(line))
-    between = np.flatnonzero(~same)
-    if between.size:
-        inter = _el(graph_el, "interEdges", gml_id="IE1")
-        for t in between:
-            connection = _el(
-                _el(inter, "interLayerConnectionMember"), "InterLayerConnection", gml_id=f"ILC{t}"
-            )
-            _el(connection, "typeOfTopoExpression").text = "other. ADJACENT"
-            _el(connection, "comment").text = "walkable connection between storeys (stair flight end)"
-            for end in pairs[t]:
-                _el(connection, "interConnects", href=f"#S{end}")
-            for end in pairs[t]:
-                _el(connection, "ConnectedLayers", href=f"#SL{storey_of[end]}")
-    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    # the transitions of each state, in transition order (CSR over the pairs' ends)
+    ends = pairs[same].ravel()
+    transitions = np.repeat(np.flatnonzero(same), 2)
+    order = np.argsort(ends, kind="stable")
+    state_start = np.searchsorted(ends[order], np.arange(len(regions) + 1))
+    state_transitions = transitions[order]
+
+    pending = _Pending()
+    # each feature is serialised on its own, so it repeats the namespace declarations (valid, a little longer)
+    with etree.xmlfile(pending, encoding="UTF-8") as xf:
+        xf.write_declaration()
+        with xf.element(_q("IndoorFeatures"), {_GML_ID: "IF1"}, nsmap=_NSMAP):
+            all_xyz = to_output(np.vstack([centroids, graph.node_xyz]))
+            envelope = _gml(_gml(None, "boundedBy"), "Envelope", srsName=srs_name, srsDimension="3")
+            _gml(envelope, "lowerCorner", _positions(all_xyz.min(axis=0)))
+            _gml(envelope, "upperCorner", _positions(all_xyz.max(axis=0)))
+            del all_xyz
+            xf.write(_gml(None, "name", name), envelope.getparent(), pretty_print=True)
+            yield pending.take()
+
+            with (
+                xf.element(_q("primalSpaceFeatures")),
+                xf.element(_q("PrimalSpaceFeatures"), {_GML_ID: "PS1"}),
+            ):
+                for index, region in enumerate(regions):
+                    xf.write(_cell_space(graph, region, index, to_output, srs_name), pretty_print=True)
+                    yield pending.take()
+
+            with xf.element(_q("MultiLayeredGraph"), {_GML_ID: "MLG1"}):
+                with xf.element(_q("spaceLayers"), {_GML_ID: "SLS1"}):
+                    for storey in np.unique(storey_of).tolist():
+                        with (
+                            xf.element(_q("spaceLayerMember")),
+                            xf.element(_q("SpaceLayer"), {_GML_ID: f"SL{storey}"}),
+                        ):
+                            layer_name = _gml(None, "name", f"storey {storey}")
+                            usage, layer_class = _el(None, "usage"), _el(None, "class")
+                            usage.text, layer_class.text = "walkable space", "TOPOGRAPHIC"
+                            xf.write(layer_name, usage, layer_class, pretty_print=True)
+                            with xf.element(_q("nodes"), {_GML_ID: f"N{storey}"}):
+                                for index in np.flatnonzero(storey_of == storey).tolist():
+                                    connects = state_transitions[state_start[index] : state_start[index + 1]]
+                                    state = _state(
+                                        index, connects, to_output(centroids[index][None]), srs_name
+                                    )
+                                    xf.write(state, pretty_print=True)
+                                    yield pending.take()
+                            with xf.element(_q("edges"), {_GML_ID: f"E{storey}"}):
+                                on_storey = same & (storey_of[pairs[:, 0]] == storey) if len(pairs) else same
+                                for t in np.flatnonzero(on_storey).tolist():
+                                    p, q = pairs[t]
+                                    line = to_output(np.vstack([centroids[p], bends[t], centroids[q]]))
+                                    xf.write(_transition(t, pairs[t], line, srs_name), pretty_print=True)
+                                    yield pending.take()
+                between = np.flatnonzero(~same)
+                if between.size:
+                    with xf.element(_q("interEdges"), {_GML_ID: "IE1"}):
+                        for t in between.tolist():
+                            xf.write(_inter_layer_connection(t, pairs[t], storey_of), pretty_print=True)
+                            yield pending.take()
+    yield pending.take()
+
+
+def _cell_space(
+    graph: NavGraph, region: Region, index: int, to_output: ToOutput, srs_name: str
+) -> etree._Element:
+    kind = "floor" if graph.clearance_rasters[region.layer].kind == NODE_FLOOR else "stair"
+    member = _el(None, "cellSpaceMember")
+    cell = _el(member, "CellSpace", gml_id=f"C{index}")
+    _gml(cell, "description", f"{kind} of storey {region.storey}, graph layer {region.layer}")
+    _gml(cell, "name", f"{kind} {region.storey}.{index}")
+    polygon = _gml(
+        _el(cell, "Geometry2D"), "Polygon", gml_id=f"C{index}_G", srsName=srs_name, srsDimension="3"
+    )
+    for ring_index, ring in enumerate(_rings(graph, region)):
+        holder = _gml(polygon, "exterior" if ring_index == 0 else "interior")
+        _gml(_gml(holder, "LinearRing"), "posList", _positions(to_output(ring)))
+    _el(cell, "duality", href=f"#S{index}")
+    return member
+
+
+def _state(index: int, transitions: np.ndarray, xyz: np.ndarray, srs_name: str) -> etree._Element:
+    member = _el(None, "stateMember")
+    state = _el(member, "State", gml_id=f"S{index}")
+    _el(state, "duality", href=f"#C{index}")
+    for t in transitions.tolist():
+        _el(state, "connects", href=f"#T{t}")
+    point = _gml(_el(state, "geometry"), "Point", gml_id=f"S{index}_G", srsName=srs_name, srsDimension="3")
+    _gml(point, "pos", _positions(xyz))
+    return member
+
+
+def _transition(t: int, ends: np.ndarray, line: np.ndarray, srs_name: str) -> etree._Element:
+    member = _el(None, "transitionMember")
+    transition = _el(member, "Transition", gml_id=f"T{t}")
+    _el(transition, "weight").text = f"{float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()):.3f}"
+    for end in ends.tolist():
+        _el(transition, "connects", href=f"#S{end}")
+    curve = _gml(
+        _el(transition, "geometry"), "LineString", gml_id=f"T{t}_G", srsName=srs_name, srsDimension="3"
+    )
+    _gml(curve, "posList", _positions(line))
+    return member
+
+
+def _inter_layer_connection(t: int, ends: np.ndarray, storey_of: np.ndarray) -> etree._Element:
+    member = _el(None, "interLayerConnectionMember")
+    connection = _el(member, "InterLayerConnection", gml_id=f"ILC{t}")
+    _el(connection, "typeOfTopoExpression").text = "other. ADJACENT"
+    _el(connection, "comment").text = "walkable connection between storeys (stair flight end)"
+    for end in ends.tolist():
+        _el(connection, "interConnects", href=f"#S{end}")
+    for end in ends.tolist():
+        _el(connection, "ConnectedLayers", href=f"#SL{storey_of[end]}")
+    return member
+
+
+def indoorgml_document(
+    graph: NavGraph, to_output: ToOutput, *, srs_name: str, name: str = "building", min_area_m2: float = 0.25
+) -> bytes:
+    """The whole document of :func:`indoorgml_chunks` as one bytes object (files, tests)."""
+    return b"".join(indoorgml_chunks(graph, to_output, srs_name=srs_name, name=name, min_area_m2=min_area_m2))
