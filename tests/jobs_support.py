@@ -6,7 +6,8 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -70,3 +71,19 @@ def start_worker(url: str, data_dir: Path, log_path: Path, *extra: str) -> subpr
         stderr=subprocess.STDOUT,
         start_new_session=True,
     )
+
+
+@contextmanager
+def running_worker(url: str, data_dir: Path, log_path: Path,
+                   *extra: str) -> Iterator[subprocess.Popen[bytes]]:
+    """:func:`start_worker` for the length of a ``with`` block, then terminated (killed after 30 s)."""
+    process = start_worker(url, data_dir, log_path, *extra)
+    try:
+        yield process
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()

@@ -8,9 +8,7 @@ it. Marked slow: generating and processing the building takes ~15 s.
 from __future__ import annotations
 
 import io
-import os
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +19,7 @@ import laspy
 import numpy as np
 import pytest
 from api_support import BUILDING_SPEC, Served, client, new_organisation, row_id, serving
+from jobs_support import running_worker
 
 from app import storage
 from app.constants import LeafClass
@@ -46,22 +45,9 @@ def http(base_url: str, database_url: str) -> Iterator[httpx.Client]:
 
 @pytest.fixture(scope="module")
 def worker(database_url: str, data_dir: Path) -> Iterator[subprocess.Popen[bytes]]:
-    env = {**os.environ, "OCTONAV_DATA_DIR": str(data_dir)}
-    # the worker logs every job on stderr: a file, so a full pipe can never stall it
-    with (data_dir / "worker.log").open("wb") as log:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "worker", "--db", database_url],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=log,
-        )
-    yield process
-    process.terminate()
-    try:
-        process.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
+    # the worker logs every job: to a file, so a full pipe can never stall it
+    with running_worker(database_url, data_dir, data_dir / "worker.log") as process:
+        yield process
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +63,7 @@ def uploaded(
     status_url = response.json()["status_url"]
     stages, deadline = set(), time.monotonic() + JOB_TIMEOUT_S
     while (job := http.get(status_url).json())["state"] not in ("succeeded", "failed"):
-        assert worker.poll() is None, worker.stderr.read().decode() if worker.stderr else "worker exited"
+        assert worker.poll() is None, "the worker exited (its log: worker.log in the data directory)"
         assert time.monotonic() < deadline, f"job still {job['state']} after {JOB_TIMEOUT_S} s"
         stages.add(job["stage"])
         time.sleep(0.2)

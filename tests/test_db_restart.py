@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +16,7 @@ from pathlib import Path
 import pytest
 from api_support import Served, client, new_organisation, serving
 from hostile_files import cloud_xyz, write_cloud
+from jobs_support import running_worker
 from sqlalchemy.engine import make_url
 
 from app.db.embedded import ensure_cluster, stop_cluster
@@ -38,21 +38,9 @@ def served(database_url: str, tmp_path_factory: pytest.TempPathFactory) -> Itera
 
 @pytest.fixture(scope="module")
 def worker(database_url: str, data_dir: Path) -> Iterator[subprocess.Popen[bytes]]:
-    env = {**os.environ, "OCTONAV_DATA_DIR": str(data_dir)}
-    with (data_dir / "worker.log").open("wb") as log:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "worker", "--db", database_url],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=log,
-        )
-    yield process
-    process.terminate()
-    try:
-        process.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
+    # the worker logs every job: to a file, so a full pipe can never stall it
+    with running_worker(database_url, data_dir, data_dir / "worker.log") as process:
+        yield process
 
 
 def wait_for(condition, timeout_s: float, what: str) -> float:
