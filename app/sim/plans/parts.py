@@ -388,13 +388,13 @@ def add_sloped_ceiling(builder: SceneBuilder, rect: tuple[float, float, float, f
     """A pitched-roof underside over a rectangle (ridge along x): two sloped plates, CEILING both faces."""
     x0, y0, x1, y1 = rect
     ym = (y0 + y1) / 2
-    tris = []
+    corners = []
     for ya, za in ((y0, eaves_z_m), (y1, eaves_z_m)):
         for dz in (0.0, 0.15):  # underside and its top face make a plate
             a, b = (x0, ya, za + dz), (x1, ya, za + dz)
             c, d = (x1, ym, ridge_z_m + dz), (x0, ym, ridge_z_m + dz)
-            tris += [[a, b, c], [a, c, d]]
-    tris = np.array(tris, float)
+            corners += [[a, b, c], [a, c, d]]
+    tris = np.array(corners, float)
     # the underside faces down and the top face up (a body below sees a ceiling, not the top of a solid)
     normal_z = ((tris[:, 1, 0] - tris[:, 0, 0]) * (tris[:, 2, 1] - tris[:, 0, 1])
                 - (tris[:, 1, 1] - tris[:, 0, 1]) * (tris[:, 2, 0] - tris[:, 0, 0]))
