@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
+import numpy as np
 import psycopg
 import pytest
 import uvicorn
@@ -22,6 +23,8 @@ import uvicorn
 from app.api.main import create_app
 from app.api.slow_clients import uvicorn_options
 from app.db.key_repository import create_api_key
+from app.db.repository import save_building
+from app.octree.types import Octree
 from app.public_ids import BUILDING_PREFIX
 from app.synth import SUITE
 
@@ -111,3 +114,19 @@ def row_id(database_url: str, public: str) -> int:
         row = connection.execute(f"SELECT id FROM octonav.{table} WHERE public_id = %s", (public,)).fetchone()
     assert row is not None
     return int(row[0])
+
+
+def save_tiny_building(database_url: str, organisation: str, octree: Octree, source_sha256: str) -> int:
+    """The tiny hand-built octree (three labelled leaves, turned 30°) stored for ``organisation``."""
+    return save_building(
+        database_url,
+        name="tiny",
+        organisation=organisation,
+        source_sha256=source_sha256,
+        point_count=9,
+        origin_xyz=(10.0, 20.0, 0.0),
+        rotation_deg=30.0,
+        octree=octree,
+        leaf_class=np.array([64, 66, 64]),
+        leaf_storey=np.array([0, 0, -1]),
+    )

@@ -10,7 +10,7 @@ from pathlib import Path
 import httpx
 import psycopg
 import pytest
-from api_support import Served, client, new_organisation, public_id, row_id, serving
+from api_support import Served, client, new_organisation, public_id, row_id, save_tiny_building, serving
 from hostile_files import cloud_xyz, write_cloud
 
 pytestmark = pytest.mark.db
@@ -136,25 +136,10 @@ def georeferenced(base_url: str, database_url: str, tiny_building_org: tuple[str
 
 @pytest.fixture(scope="module")
 def tiny_building_org(database_url: str) -> tuple[str, str]:
-    import numpy as np
     from conftest import make_tiny_octree
 
-    from app.db.repository import save_building
-
-    octree = make_tiny_octree()
     organisation = new_organisation("odd")
-    building_id = save_building(
-        database_url,
-        name="tiny",
-        organisation=organisation,
-        source_sha256="1" * 64,
-        point_count=9,
-        origin_xyz=(10.0, 20.0, 0.0),
-        rotation_deg=30.0,
-        octree=octree,
-        leaf_class=np.array([64, 66, 64]),
-        leaf_storey=np.array([0, 0, -1]),
-    )
+    building_id = save_tiny_building(database_url, organisation, make_tiny_octree(), "1" * 64)
     return organisation, public_id(database_url, building_id)
 
 

@@ -10,12 +10,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
-import numpy as np
 import pytest
-from api_support import new_organisation, serving
+from api_support import new_organisation, save_tiny_building, serving
 
 from app.db.key_repository import create_api_key
-from app.db.repository import save_building
 from app.octree.types import Octree
 
 pytestmark = [pytest.mark.db, pytest.mark.slow]
@@ -43,18 +41,7 @@ def base_url(database_url: str, tmp_path_factory: pytest.TempPathFactory) -> Ite
 def api_key(database_url: str, base_url: str, tiny_octree: Octree) -> str:
     organisation = new_organisation("schema")
     # a building of the key's organisation; generated ids have the documented form and reach no row (404)
-    save_building(
-        database_url,
-        name="tiny",
-        organisation=organisation,
-        source_sha256="0" * 64,
-        point_count=9,
-        origin_xyz=(10.0, 20.0, 0.0),
-        rotation_deg=30.0,
-        octree=tiny_octree,
-        leaf_class=np.array([64, 66, 64]),
-        leaf_storey=np.array([0, 0, -1]),
-    )
+    save_tiny_building(database_url, organisation, tiny_octree, "0" * 64)
     return create_api_key(database_url, organisation)
 
 
