@@ -39,7 +39,25 @@ class OctreeConfig:
     """The linear octree of full and empty space."""
 
     leaf_size_m: float = 0.05
-    """Edge of a deepest-level leaf; the thesis found about 5 cm best. [Units: m] [Limit: 0.005 .. 1]"""
+    """Edge of a deepest-level leaf on a dense scan; the thesis found about 5 cm best. A sparser scan gets
+    coarser leaves when ``adaptive`` is on. [Units: m] [Limit: 0.005 .. 1]"""
+    adaptive: bool = True
+    """Coarsen the leaf of a sparse scan so that a surface leaf holds ``points_per_leaf`` points on average
+    (:mod:`app.octree.spacing`): below that most leaves of a floor are empty and the stages see holes, not
+    planes. [Units: -]"""
+    points_per_leaf: float = 2.0
+    """Surface points a leaf should hold on average. With Poisson-like sampling two points leave ~14 % of a
+    surface's leaves empty, few enough for the hole tolerance of the stages; more would blur 13-22 cm risers
+    on sparse scans. [Units: points] [Limit: > 0]"""
+    max_leaf_size_m: float = 0.16
+    """Coarsest leaf the adaptive choice may pick: a riser of 0.13-0.22 m must still span about a leaf, and a
+    0.8 m door five leaves. [Units: m] [Limit: >= leaf_size_m]"""
+    density_probe_m: float = 0.25
+    """Edge of the probe cells whose median point count measures the surface density. At 80 pts/m^2 a probe
+    cell holds ~5 points, enough for a median. [Units: m] [Limit: > 0]"""
+    density_max_samples: int = 2_000_000
+    """Points counted for the density (a regular stride through the file): bounds the cost on big scans.
+    [Units: points] [Limit: >= 1]"""
     min_points_per_leaf: int = 1
     """Leaves with fewer points are treated as empty (denoising). [Units: points] [Limit: >= 1]"""
     max_depth: int = MAX_OCTREE_DEPTH
@@ -312,6 +330,19 @@ def validate_config(cfg: PipelineConfig) -> None:
         f"octree.leaf_size_m must be within 0.005..1 m, got {o.leaf_size_m}",
     )
     _require(o.min_points_per_leaf >= 1, "octree.min_points_per_leaf must be >= 1")
+    _require(
+        math.isfinite(o.points_per_leaf) and o.points_per_leaf > 0,
+        f"octree.points_per_leaf must be > 0, got {o.points_per_leaf}",
+    )
+    _require(
+        math.isfinite(o.max_leaf_size_m) and o.leaf_size_m <= o.max_leaf_size_m <= 1.0,
+        f"octree.max_leaf_size_m must be within leaf_size_m..1 m, got {o.max_leaf_size_m}",
+    )
+    _require(
+        math.isfinite(o.density_probe_m) and 0 < o.density_probe_m <= 10.0,
+        f"octree.density_probe_m must be within 0..10 m, got {o.density_probe_m}",
+    )
+    _require(o.density_max_samples >= 1, "octree.density_max_samples must be >= 1")
     _require(1 <= o.max_depth <= MAX_OCTREE_DEPTH, f"octree.max_depth must be within 1..{MAX_OCTREE_DEPTH}")
     _require(i.max_extent_m > 0 and math.isfinite(i.max_extent_m), "ingest.max_extent_m must be > 0")
     _require(i.max_points >= 1, "ingest.max_points must be >= 1")

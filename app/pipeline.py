@@ -28,6 +28,7 @@ from app.graph.types import NavGraph
 from app.io import las, trajectory
 from app.octree import build as octree_build
 from app.octree import neighbours
+from app.octree import spacing as octree_spacing
 from app.octree.types import Octree
 from app.outputs import summary as summary_output
 from app.timing import BuildContext
@@ -290,8 +291,11 @@ def process(
             local = frame.to_local_columns(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
 
-        # Step 3: linear octree of full and empty space.
+        # Step 3: linear octree of full and empty space, its leaf chosen from the scan's point spacing (every
+        # later stage reads the leaf size from the octree's frame).
         with ctx.stage("octree"):
+            spacing = octree_spacing.choose_leaf_size(local, config.octree)
+            config = config.with_leaf_size(spacing.leaf_size_m)
             octree, face = octree_build.build_octree_and_neighbours(local, config.octree)
         del local
 
@@ -334,6 +338,7 @@ def process(
                 config=config,
                 timings_s=ctx.timings_s,
                 graph_nodes=len(graph.node_xyz),
+                surface_density_per_m2=spacing.density_per_m2,
             )
             # the database save runs on the server while this process writes the graph and waits for
             # labelled.laz

@@ -87,6 +87,7 @@ def build_summary(
     config: PipelineConfig,
     timings_s: dict[str, float],
     graph_nodes: int,
+    surface_density_per_m2: float | None = None,
 ) -> dict[str, Any]:
     """Assemble the JSON-able summary of one run (see ARCHITECTURE.md "CLI contract")."""
     z0 = float(frame.origin[2])
@@ -110,7 +111,14 @@ def build_summary(
             "depth": octree.frame.depth,
             "octree_origin_local": _round(octree.frame.origin, 4),
         },
-        "octree": {"full_leaves": len(octree.full), "empty_leaves": len(octree.empty)},
+        "octree": {
+            "full_leaves": len(octree.full),
+            "empty_leaves": len(octree.empty),
+            # the measured sampling the leaf size was chosen from (app.octree.spacing)
+            "surface_density_per_m2": (
+                None if surface_density_per_m2 is None else round(float(surface_density_per_m2), 1)
+            ),
+        },
         "storeys": [
             {
                 "number": int(s.number),
