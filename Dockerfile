@@ -9,10 +9,10 @@ COPY pyproject.toml README.md ./
 COPY app/__init__.py app/__init__.py
 RUN pip install -e '.[service]'
 
-# an editable install keeps migrations/ and sql/ beside the package, where app.db.migrate finds them
+# an editable install keeps migrations/ (with each revision's SQL) beside the package, where app.db.migrate
+# finds them
 COPY alembic.ini ./
 COPY migrations migrations
-COPY sql sql
 COPY app app
 
 RUN useradd --system --home-dir /srv/octonav octonav && mkdir -p out data .numba && chown octonav out data .numba

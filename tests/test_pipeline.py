@@ -80,7 +80,11 @@ def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(process
         assert np.all(np.abs(ring - np.array(SPEC.offset_m[:2])) < max(SPEC.footprint_m) * 1.5)
         assert 0.15 <= stair["riser_m"] <= 0.21 and stair["tread_m"] >= 0.185
     assert set(summary["timings_s"]) == set(pipeline.STAGES)
-    assert summary["config"]["octree"]["leaf_size_m"] == 0.05
+    # the leaf follows the measured surface density (app.octree.spacing) and the summary says which was used
+    leaf = summary["frame"]["leaf_size_m"]
+    assert summary["config"]["octree"]["leaf_size_m"] == leaf and 0.05 <= leaf <= 0.16
+    density = summary["octree"]["surface_density_per_m2"]
+    assert leaf == pytest.approx(max(0.05, (2.0 / density) ** 0.5), abs=0.011)
 
 
 def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:

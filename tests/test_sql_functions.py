@@ -1,4 +1,4 @@
-"""The analysts' SQL in sql/: Morton decoding and leaf boxes agree with app.octree.morton."""
+"""The analysts' SQL functions (migrations/sql/): Morton decoding and leaf boxes agree with app.octree.morton."""
 
 from __future__ import annotations
 

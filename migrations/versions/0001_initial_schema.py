@@ -17,7 +17,8 @@ down_revision: str | None = None
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-SQL_DIR = Path(__file__).resolve().parents[2] / "sql"
+#: this revision's own SQL (functions and views as they were at 0001); never edited: a change is a new revision
+SQL_DIR = Path(__file__).resolve().parents[1] / "sql" / revision
 
 SCHEMA_DDL = """
 CREATE EXTENSION IF NOT EXISTS postgis;
@@ -153,7 +154,6 @@ def _run_script(sql: str) -> None:
 
 def upgrade() -> None:
     _run_script(SCHEMA_DDL)
-    # sql/ holds the current CREATE OR REPLACE definitions; a migration that changes them runs them again
     for path in sorted(SQL_DIR.glob("*.sql")):
         _run_script(path.read_text())
 

@@ -1,8 +1,7 @@
 """Analysts' SQL: v_* views, Morton code functions, the read-only role octonav_analyst; georeference column.
 
-Runs sql/functions.sql and sql/views.sql again (their current CREATE OR REPLACE definitions), then
-sql/analyst/*.sql in name order. sql/analyst/ is a folder of its own because its views read the graph tables
-of 0002, which do not exist yet when 0001 installs the top-level sql/*.sql.
+Runs its own frozen scripts, ``migrations/sql/0004/*.sql`` in name order (they read the graph tables of 0002,
+so they could not be part of 0001). A later change to a view or function is a new revision with its own SQL.
 
 Revision ID: 0004
 Revises: 0003
@@ -21,7 +20,7 @@ down_revision: str | None = "0003"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-SQL_DIR = Path(__file__).resolve().parents[2] / "sql"
+SQL_DIR = Path(__file__).resolve().parents[1] / "sql" / revision
 
 GEOREFERENCE_DDL = """
 COMMENT ON COLUMN octonav.buildings.georeference IS
@@ -61,7 +60,7 @@ def _run_script(sql: str) -> None:
 
 def analyst_scripts() -> list[Path]:
     """The SQL files this migration runs, in order."""
-    return [*sorted(SQL_DIR.glob("*.sql")), *sorted((SQL_DIR / "analyst").glob("*.sql"))]
+    return sorted(SQL_DIR.glob("*.sql"))
 
 
 def upgrade() -> None:
