@@ -174,10 +174,12 @@ def save_building(
     leaf_normals : (n_full, 3) float, optional
         Unit normal of each full leaf; rows with a NaN are stored as NULL.
     storeys : list of dict
-        Keys ``number``, ``floor_z`` and optionally ``ceiling_z``, ``landing``, ``area_m2`` (local frame).
+        Keys ``number``, ``floor_z`` and optionally ``ceiling_z``, ``landing``, ``area_m2``, in input
+        coordinates (the summary's records).
     stairs : list of dict
         Keys ``id``, ``bottom_z``, ``top_z`` and optionally ``footprint`` (WKT or (n, 2) ring),
-        ``bottom_storey``, ``top_storey``, ``direction``, ``riser_m``, ``tread_m``, ``width_m``.
+        ``bottom_storey``, ``top_storey``, ``direction``, ``riser_m``, ``tread_m``, ``width_m``, in input
+        coordinates.
         Other keys of storey and stair dicts are ignored (they live in ``summary``).
     graph : NavGraph, optional
         The navigation graph; its nodes, edges and clearance rasters replace the building's old ones.

@@ -1,8 +1,10 @@
 """SQLAlchemy Core tables of schema ``octonav`` (the shape migration 0001 creates).
 
-Coordinates of ``leaves``, ``storeys`` and ``stairs`` are in the building's *local octree frame* (metres,
-SRID 0). The ``buildings`` row keeps the input coordinates of the local origin, the rotation about z and the
-input SRID, so every output can be mapped back to the input CRS.
+Frames (metres, SRID 0 in every table): ``leaves``, ``graph_nodes`` and ``graph_edges`` are in the building's
+*local octree frame*; ``storeys`` and ``stairs`` are in *input* coordinates (those of the uploaded cloud). The
+``buildings`` row keeps the input coordinates of the local origin and the rotation about z, and, once
+georeferenced, the world transform and its SRID; the analysts' views (migration 0006) show every geometry in
+input and world coordinates (``*_input``, ``*_world``), see docs/sql.md.
 """
 
 from __future__ import annotations
