@@ -33,7 +33,7 @@ system-packages:
 # Re-installs only when pyproject.toml changed since the last install.
 $(VENV)/.installed: pyproject.toml | system-packages
 	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q -e '.[service,sim,dev]'
+	$(PY) -m pip install -q -e '.[service,sim,viewer,plot,dev]'
 	touch $@
 
 venv: system-packages $(VENV)/.installed

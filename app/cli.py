@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from app.cli_support import EXIT_NO_ROUTE, resolve_db, user_errors
+from app.cli_support import EXIT_NO_ROUTE, require_extra, resolve_db, user_errors
 from app.config import PipelineConfig
 from app.progress import stage_progress
 
@@ -250,18 +250,11 @@ def _simulate_and_print(build_scene: Callable[[], Any], out_path: Path, points: 
 
     A missing package of the ``[sim]`` extra is one line and exit 2, like any bad input.
     """
-    import importlib.util
-
-    from app.errors import InvalidConfig
-
     with user_errors():
         from app.sim.simulate import check_request
 
         check_request(out_path, points, density, seed)
-        missing = [m for m in modules if importlib.util.find_spec(m) is None]
-        if missing:
-            raise InvalidConfig(f"simulated scans need the [sim] extra (missing {', '.join(missing)}): "
-                                "pip install 'octonav[sim]'")
+        require_extra("sim", modules, "simulated scans")
     from app.sim.simulate import simulate_scene
 
     with user_errors(), stage_progress(("build", "simulate"), err) as ctx:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -9,7 +10,7 @@ from typing import Annotated, NoReturn
 
 import typer
 
-from app.errors import NoRoute, OctonavError
+from app.errors import InvalidConfig, NoRoute, OctonavError
 
 EXIT_BAD_INPUT = 2
 EXIT_NO_ROUTE = 3
@@ -40,3 +41,13 @@ def resolve_db(url: str | None) -> str:
     from app.db.settings import database_url
 
     return database_url(None if url in (None, "auto") else url)
+
+
+def require_extra(extra: str, modules: tuple[str, ...], what: str) -> None:
+    """Raise :class:`InvalidConfig` naming ``pip install 'octonav[extra]'`` when one of ``modules`` is missing
+    (a command of an optional part is then one line and exit 2, like any bad input)."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise InvalidConfig(
+            f"{what} need the [{extra}] extra (missing {', '.join(missing)}): pip install 'octonav[{extra}]'"
+        )

@@ -15,7 +15,6 @@ import logging
 import os
 import signal
 import socket
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,8 @@ import procrastinate
 import psycopg
 import sqlalchemy.exc
 from procrastinate import JobContext, PsycopgConnector, RetryStrategy
+from pydantic import Field, ValidationError
+from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from app import pipeline, storage
 from app.config import PipelineConfig
@@ -49,51 +50,39 @@ CONNECTION_ERRORS = (
 CONNECTION_LOST = (DatabaseUnavailable, psycopg.OperationalError, sqlalchemy.exc.OperationalError)
 
 
-@dataclass(frozen=True)
-class WorkerSettings:
+class WorkerSettings(BaseSettings):
     """Timing of the worker and its batch tasks; each field can be set by ``$OCTONAV_WORKER_<FIELD>``."""
 
-    stalled_after_s: float = 30.0
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, frozen=True, use_attribute_docstrings=True)
+
+    stalled_after_s: float = Field(30.0, ge=1)
     """[Units: s] [Limit: >= 1] A worker whose heartbeat is older than this is dead; its jobs are retried."""
-    recover_every_s: int = 30
+    recover_every_s: int = Field(30, ge=1)
     """[Units: s] [Limit: >= 1] Period of the stalled-job recovery task."""
-    purge_every_s: int = 3600
+    purge_every_s: int = Field(3600, ge=1)
     """[Units: s] [Limit: >= 1] Period of the purge task."""
-    purge_after_s: float = 7 * 24 * 3600.0
+    purge_after_s: float = Field(7 * 24 * 3600.0, ge=0)
     """[Units: s] [Limit: >= 0] Finished jobs older than this are deleted by the purge task."""
-    reprocess_every_s: int = 60
+    reprocess_every_s: int = Field(60, ge=1)
     """[Units: s] [Limit: >= 1] Period of the task that queues buildings flagged ``reprocess_requested``."""
-    max_attempts: int = 3
+    max_attempts: int = Field(3, ge=1)
     """[Units: attempts] [Limit: >= 1] Tries of a job failing with an unexpected (non-input) error."""
-    retry_wait_s: int = 10
+    retry_wait_s: int = Field(10, ge=0)
     """[Units: s] [Limit: >= 0] Wait before an automatic retry."""
 
-    def __post_init__(self) -> None:
-        for name in (
-            "stalled_after_s",
-            "recover_every_s",
-            "purge_every_s",
-            "reprocess_every_s",
-            "max_attempts",
-        ):
-            if getattr(self, name) < 1:
-                raise InvalidConfig(f"worker setting {name} must be >= 1, got {getattr(self, name)}")
-        if self.purge_after_s < 0 or self.retry_wait_s < 0:
-            raise InvalidConfig("worker settings purge_after_s and retry_wait_s must be >= 0")
+    def __init__(self, **values: Any) -> None:
+        try:
+            super().__init__(**values)
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"{ENV_PREFIX}{'.'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in exc.errors()
+            )
+            raise InvalidConfig(f"worker settings: {problems}") from None
 
     @classmethod
     def from_env(cls, **overrides: float | int | None) -> WorkerSettings:
         """Defaults < ``$OCTONAV_WORKER_<FIELD>`` < ``overrides`` that are not None."""
-        values: dict[str, float | int] = {}
-        for field in fields(cls):
-            raw = os.environ.get(ENV_PREFIX + field.name.upper())
-            if raw is not None:
-                try:
-                    values[field.name] = int(raw) if field.type == "int" else float(raw)
-                except ValueError as exc:
-                    raise InvalidConfig(f"{ENV_PREFIX}{field.name.upper()}={raw!r} is not a number") from exc
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        return cls(**values)  # type: ignore[arg-type]
+        return cls(**{k: v for k, v in overrides.items() if v is not None})
 
     @property
     def heartbeat_s(self) -> float:

@@ -94,8 +94,18 @@ def processes(venv: Path, database_url: str, tmp_path_factory: pytest.TempPathFa
 
 def test_the_service_install_has_no_dev_packages(venv: Path) -> None:
     python = str(venv / "bin" / "python")
-    assert subprocess.run([python, "-c", "import app.api.main, lxml"], check=False).returncode == 0
-    assert subprocess.run([python, "-c", "import pytest"], check=False, capture_output=True).returncode != 0
+    assert subprocess.run([python, "-c", "import app.api.main, lxml, plotly"], check=False).returncode == 0
+    for extra_only in ("pytest", "matplotlib", "trimesh"):  # dev, plot and sim extras
+        found = subprocess.run([python, "-c", f"import {extra_only}"], check=False, capture_output=True)
+        assert found.returncode != 0, f"{extra_only} is installed with .[service]"
+
+
+def test_a_command_of_a_missing_extra_names_it_and_exits_2(venv: Path, tmp_path: Path) -> None:
+    plotted = subprocess.run(
+        [str(venv / "bin" / "octonav"), "plot", str(tmp_path)], check=False, capture_output=True, text=True
+    )
+    assert plotted.returncode == 2, plotted.stderr
+    assert "pip install 'octonav[plot]'" in plotted.stderr and "Traceback" not in plotted.stderr
 
 
 def test_upload_job_and_route_through_the_installed_commands(

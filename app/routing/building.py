@@ -7,8 +7,9 @@ processing the building again (or any other update of its row) makes the next qu
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 from datetime import datetime
+
+from cachetools import LRUCache
 
 from app.db.graph_repository import building_frame, load_graph
 from app.pipeline import LocalFrame
@@ -19,7 +20,7 @@ from app.routing.router import Router
 #: ~40 MB of portal tables per built-in profile that may use stairs)
 CACHED_BUILDINGS = 4
 
-_routers: OrderedDict[tuple[str, int, datetime], Router] = OrderedDict()  # least recently used first
+_routers: LRUCache[tuple[str, int, datetime], Router] = LRUCache(maxsize=CACHED_BUILDINGS)
 _routers_lock = threading.Lock()
 _loading: dict[tuple[str, int, datetime], threading.Lock] = {}  # one load per version at a time
 
@@ -27,10 +28,7 @@ _loading: dict[tuple[str, int, datetime], threading.Lock] = {}  # one load per v
 def cached_router(url: str, building_id: int, updated_at: datetime) -> Router | None:
     """The router of that building version if this process holds it already, else None (no I/O)."""
     with _routers_lock:
-        router = _routers.get((url, building_id, updated_at))
-        if router is not None:
-            _routers.move_to_end((url, building_id, updated_at))
-        return router
+        return _routers.get((url, building_id, updated_at))  # a hit counts as a use
 
 
 def router_for_version(url: str, building_id: int, updated_at: datetime) -> Router:
@@ -57,9 +55,7 @@ def router_for_version(url: str, building_id: int, updated_at: datetime) -> Rout
             router = Router(load_graph(url, building_id))
             router.prepare(tuple(BUILTIN_PROFILES.values()))
             with _routers_lock:
-                _routers[version] = router
-                while len(_routers) > CACHED_BUILDINGS:
-                    _routers.popitem(last=False)
+                _routers[version] = router  # evicts the least recently used beyond CACHED_BUILDINGS
     with _routers_lock:
         _loading.pop(version, None)
     return router

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from app.cli_support import user_errors
+from app.cli_support import require_extra, user_errors
 from app.viewer import MAX_CELLS_PER_CLASS
 
 ProcessedDir = Annotated[Path, typer.Argument(help="directory written by 'octonav process'")]
@@ -21,9 +21,10 @@ def view(
     ] = MAX_CELLS_PER_CLASS,
 ) -> None:
     """Write one standalone HTML page: 3D labelled cells, storeys, graph and routes (no network needed)."""
-    from app.viewer.page import write_view
-
     with user_errors():
+        require_extra("viewer", ("plotly",), "the viewer's pages")
+        from app.viewer.page import write_view
+
         path = write_view(out_dir, out, max_cells_per_class=max_cells)
     print(path)
 
@@ -34,6 +35,8 @@ def plot(
     profile: Annotated[str, typer.Option(help="actor profile of the route on the clearance maps")] = "person",
 ) -> None:
     """Write diagnostic PNGs: z histogram, wall histograms with Hough lines, stair responses, clearance."""
+    with user_errors():
+        require_extra("plot", ("matplotlib",), "diagnostic plots")
     from app.plots import write_plots
     from app.progress import step_progress
 

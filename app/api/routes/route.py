@@ -16,11 +16,13 @@ in the thread pool. ``key`` below is always the SHA-256 of the caller's API key
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Annotated, Any
 
+from cachetools import TTLCache
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
@@ -49,7 +51,7 @@ _ROUTE_RESPONSES[404]["description"] = "no such building, or no route for the pr
 #: seconds a key's access to a building (and its frame and graph version) is reused without asking the
 #: database: revoking the key, deleting or re-processing the building take effect within this time
 ACCESS_TTL_S = 0.5
-#: cached (key, building) pairs; beyond this the cache starts afresh (a bound, not an LRU)
+#: cached (key, building) pairs; the least recently used go first beyond this
 ACCESS_CACHE_SIZE = 4096
 
 OutputCrs = Annotated[
@@ -62,17 +64,18 @@ OutputCrs = Annotated[
 ]
 
 _Access = tuple[RowRef, LocalFrame, datetime]
-#: by (url, key, public id of the building): when asked, and the answer
-_access: dict[tuple[str, str, str], tuple[float, _Access]] = {}
+#: by (url, key, public id of the building): the answer, forgotten ``ACCESS_TTL_S`` after it was asked
+_access: TTLCache[tuple[str, str, str], _Access] = TTLCache(
+    maxsize=ACCESS_CACHE_SIZE, ttl=ACCESS_TTL_S, timer=time.monotonic
+)
+_access_lock = threading.Lock()  # cachetools' caches are not thread-safe; requests run in a thread pool
 
 
 def _cached_access(url: str, key: str, building_id: str) -> _Access | None:
     """The remembered answer of :func:`api_repository.route_building`, or None when it is older than
     ``ACCESS_TTL_S`` or was never asked (no I/O)."""
-    hit = _access.get((url, key, building_id))
-    if hit is not None and time.monotonic() - hit[0] < ACCESS_TTL_S:
-        return hit[1]
-    return None
+    with _access_lock:
+        return _access.get((url, key, building_id))
 
 
 def _building_access(url: str, key: str, building_id: str) -> _Access:
@@ -82,9 +85,8 @@ def _building_access(url: str, key: str, building_id: str) -> _Access:
     if hit is not None:
         return hit
     access = api_repository.route_building(url, key, building_id)
-    if len(_access) >= ACCESS_CACHE_SIZE:
-        _access.clear()
-    _access[(url, key, building_id)] = (time.monotonic(), access)
+    with _access_lock:
+        _access[(url, key, building_id)] = access
     return access
 
 
