@@ -146,3 +146,67 @@ def test_served_page_is_per_organisation_and_routes_through_the_api(
         assert bundle.status_code == 200 and b"Plotly" in bundle.content[:5000]
         assert http.get(f"/v1/buildings/{building}/plots/..%2Fsummary.json",
                         params={"api_key": key}).status_code in (404, 422)
+
+
+NODE_HARNESS = r"""
+const fs = require("fs");
+const {usableAdjacency, aStar} = require(process.argv[2]);
+const job = JSON.parse(fs.readFileSync(process.argv[3], "utf8"));
+const decode = (b64, Type) => { const b = Buffer.from(b64, "base64");
+  return new Type(b.buffer, b.byteOffset, b.byteLength / Type.BYTES_PER_ELEMENT); };
+const xyz = decode(job.graph.xyz, Float32Array), n = xyz.length / 3;
+const nodes = {x: xyz.subarray(0, n), y: xyz.subarray(n, 2 * n), z: xyz.subarray(2 * n)};
+const out = {};
+for (const [name, pairs] of Object.entries(job.pairs)) {
+  const u = job.graph.usable[name];
+  const adjacency = usableAdjacency(n, {allowed: decode(u.allowed, Uint8Array), src: decode(u.edge_src, Int32Array),
+    dst: decode(u.edge_dst, Int32Array), length: decode(u.edge_length_m, Float32Array)});
+  out[name] = pairs.map(([a, b]) => { const r = aStar(a, b, adjacency, nodes); return r ? r.length_m : null; });
+}
+console.log(JSON.stringify(out));
+"""
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="needs node to run the page's routing")
+def test_the_standalone_page_finds_the_servers_routes(building: Path, tmp_path: Path) -> None:
+    """route.js on the page's data gives the router's graph distances, corner edges included, per profile."""
+    import subprocess
+
+    from scipy.sparse.csgraph import dijkstra
+
+    from app.profiles import BUILTIN_PROFILES
+    from app.routing.router import Router
+    from app.viewer.page import graph_payload
+
+    graph = load_npz(building / "graph.npz")
+    router = Router(graph)
+    rng = np.random.default_rng(11)
+    pairs, expected = {}, {}
+    for name, profile in BUILTIN_PROFILES.items():
+        usable = np.flatnonzero(router.profile_graph(profile).node_allowed)
+        chosen = rng.choice(usable, size=(12, 2)).tolist() if usable.size else []
+        pairs[name] = chosen
+        csr = router.profile_graph(profile).csr
+        expected[name] = [float(dijkstra(csr, indices=a)[b]) for a, b in chosen]
+    job = tmp_path / "job.json"
+    job.write_text(json.dumps({"graph": graph_payload(graph), "pairs": pairs}))
+    harness = tmp_path / "harness.js"
+    harness.write_text(NODE_HARNESS)
+    route_js = Path(__file__).resolve().parents[1] / "app" / "viewer" / "route.js"
+    ran = subprocess.run(["node", str(harness), str(route_js), str(job)], capture_output=True, text=True,
+                         check=True, timeout=120)
+    found = json.loads(ran.stdout)
+    reachable = 0
+    for name in BUILTIN_PROFILES:
+        for want, got in zip(expected[name], found[name], strict=True):
+            if np.isfinite(want):
+                reachable += 1
+                assert got == pytest.approx(want, rel=1e-5), name
+            else:
+                assert got is None, name
+    assert reachable >= 12  # the building's storeys are walkable: most pairs connect
+    # and a route the server gives between two node centres has the same length
+    person = BUILTIN_PROFILES["person"]
+    a, b = next((a, b) for (a, b), d in zip(pairs["person"], expected["person"], strict=True) if np.isfinite(d))
+    server = router.route(graph.node_xyz[a], graph.node_xyz[b], person, smooth=False)
+    assert server.length_m == pytest.approx(found["person"][pairs["person"].index([a, b])], rel=1e-3)

@@ -44,10 +44,16 @@ def csr_rows(csr: csr_matrix) -> np.ndarray:
     return np.repeat(np.arange(csr.shape[0], dtype=np.int32), np.diff(csr.indptr))
 
 
-def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> ProfileGraph:
-    """Nodes and edges ``profile`` may use (width/2 <= clearance, height <= headroom, stairs, step).
+def profile_filter(graph: NavGraph, edges: Edges, profile: ActorProfile) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes and edges ``profile`` may use: width/2 <= clearance, height <= headroom, step <= the
+    profile's largest step, stairs only when allowed. The one filter of the router and the viewer's page.
 
-    The landmark distances (a few full Dijkstra runs) are paid here once per profile, so queries are cheap.
+    Returns
+    -------
+    allowed : (n,) bool
+        Nodes the actor fits on.
+    index : (k,) int64
+        Indices into ``edges`` of the edges it may use.
     """
     g, e, eps = graph, edges, 1e-6
     allowed = (g.node_clearance_m >= profile.radius_m - eps) & (g.node_headroom_m >= profile.height_m - eps)
@@ -62,7 +68,16 @@ def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> 
     )
     if not profile.stairs_allowed:
         edge_ok &= e.kind == EDGE_FLOOR
-    index = np.flatnonzero(edge_ok)
+    return allowed, np.flatnonzero(edge_ok)
+
+
+def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> ProfileGraph:
+    """The graph as ``profile`` may use it (:func:`profile_filter`), with components and landmarks.
+
+    The landmark distances (a few full Dijkstra runs) are paid here once per profile, so queries are cheap.
+    """
+    g, e = graph, edges
+    allowed, index = profile_filter(g, e, profile)
     csr = symmetric_csr(e.src[index], e.dst[index], e.length_m[index], g.n_nodes)
     _, labels = connected_components(csr, directed=True, connection="weak")
     component = np.where(allowed, labels, -1).astype(np.int64)

@@ -25,6 +25,7 @@ from app.graph.types import NavGraph, load_npz
 from app.outputs.route_geojson import load_frame
 from app.pipeline import GRAPH_FILE, LocalFrame
 from app.profiles import BUILTIN_PROFILES
+from app.routing.profile_graph import profile_filter, with_corner_edges
 from app.viewer.scene import MAX_CELLS_PER_CLASS, ClassCells, read_labelled, scene_cells
 
 #: the thesis's colours: floor yellow, wall green, stair red, obstacle grey (ceiling: pale blue, hidden)
@@ -88,9 +89,26 @@ def class_payload(cells: ClassCells) -> dict[str, Any]:
     }
 
 
+def usable_payload(graph: NavGraph) -> dict[str, dict[str, str]]:
+    """Per built-in profile, the nodes and edges the router's filter lets it use (corner edges included):
+    the page routes on these, so it finds the server's routes."""
+    edges = with_corner_edges(graph)
+    usable = {}
+    for name, profile in BUILTIN_PROFILES.items():
+        allowed, index = profile_filter(graph, edges, profile)
+        usable[name] = {
+            "allowed": _b64(allowed, np.uint8),
+            "edge_src": _b64(edges.src[index], np.int32),
+            "edge_dst": _b64(edges.dst[index], np.int32),
+            "edge_length_m": _b64(edges.length_m[index], np.float32),
+        }
+    return usable
+
+
 def graph_payload(graph: NavGraph) -> dict[str, Any]:
-    """Nodes and edges for drawing and for routing in the page (edge attributes follow from the nodes)."""
+    """Nodes and edges for drawing, and each profile's usable edges for routing in the page."""
     return {
+        "usable": usable_payload(graph),
         "xyz": _planar_b64(graph.node_xyz),
         "clearance_m": _b64(graph.node_clearance_m, np.float32),
         "headroom_m": _b64(graph.node_headroom_m, np.float32),
@@ -163,7 +181,10 @@ def render_html(payload: dict[str, Any], service: RouteService | None = None) ->
     else:
         plotly_tag = f"<script>{plotly_bundle()}</script>"
     template = resources.files("app.viewer").joinpath("viewer.html").read_text(encoding="utf-8")
-    script = resources.files("app.viewer").joinpath("viewer.js").read_text(encoding="utf-8")
+    script = "\n".join(
+        resources.files("app.viewer").joinpath(name).read_text(encoding="utf-8")
+        for name in ("route.js", "viewer.js")
+    )
     values = {
         "TITLE": html.escape(str(payload["title"])),
         "PLOTLY": plotly_tag,

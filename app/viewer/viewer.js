@@ -90,104 +90,28 @@ function graphTrace() {
           line: {color: GRAPH_COLOUR, width: 1}};
 }
 
-// --- routing on the embedded graph (standalone page) ---------------------------------------------------
-// The same filter as the server's router: width/2 <= clearance, height <= headroom, step <= max step,
-// stairs only when allowed; A* with the straight-line distance as heuristic.
-function profileAdjacency(profile) {
-  const eps = 1e-6, n = graph.n;
-  const allowed = new Uint8Array(n);
-  for (let i = 0; i < n; i++) {
-    allowed[i] = graph.clearance[i] >= profile.width_m / 2 - eps && graph.headroom[i] >= profile.height_m - eps
-      && (profile.stairs_allowed || graph.kind[i] === NODE_FLOOR) ? 1 : 0;
-  }
-  const degree = new Int32Array(n + 1), keep = new Uint8Array(graph.src.length);
-  for (let e = 0; e < graph.src.length; e++) {
-    const a = graph.src[e], b = graph.dst[e];
-    const stairEdge = graph.ekind[e] === EDGE_STAIR || graph.ekind[e] === EDGE_TRANSITION;
-    if (allowed[a] && allowed[b] && Math.abs(graph.z[a] - graph.z[b]) <= profile.max_step_m + eps
-        && (profile.stairs_allowed || !stairEdge)) {
-      keep[e] = 1; degree[a + 1]++; degree[b + 1]++;
-    }
-  }
-  for (let i = 0; i < n; i++) degree[i + 1] += degree[i];
-  const fill = degree.slice(0, n), neighbour = new Int32Array(degree[n]);
-  for (let e = 0; e < graph.src.length; e++) {
-    if (!keep[e]) continue;
-    neighbour[fill[graph.src[e]]++] = graph.dst[e];
-    neighbour[fill[graph.dst[e]]++] = graph.src[e];
-  }
-  return {allowed: allowed, start: degree, neighbour: neighbour};
-}
-
+// --- routing on the embedded graph (standalone page): route.js, on the server's usable edges ------------
 function distance(a, b) {
   return Math.hypot(graph.x[a] - graph.x[b], graph.y[a] - graph.y[b], graph.z[a] - graph.z[b]);
-}
-
-// the allowed node nearest in plan to p whose surface lies at most 2.5 m below / 0.3 m above p
-function snap(p, adjacency) {
-  let best = -1, bestD = Infinity;
-  for (let i = 0; i < graph.n; i++) {
-    const dz = p[2] - graph.z[i];
-    if (!adjacency.allowed[i] || dz > 2.5 || dz < -0.3) continue;
-    const d = Math.hypot(graph.x[i] - p[0], graph.y[i] - p[1]) + 0.01 * Math.abs(dz);
-    if (d < bestD) { bestD = d; best = i; }
-  }
-  return best;
-}
-
-function aStar(from, to, adjacency) {
-  const n = graph.n, g = new Float64Array(n).fill(Infinity), prev = new Int32Array(n).fill(-1);
-  const heap = [[distance(from, to), from]];
-  g[from] = 0;
-  const push = (item) => {
-    heap.push(item);
-    for (let i = heap.length - 1; i > 0;) {
-      const up = (i - 1) >> 1;
-      if (heap[up][0] <= heap[i][0]) break;
-      [heap[up], heap[i]] = [heap[i], heap[up]]; i = up;
-    }
-  };
-  const pop = () => {
-    const top = heap[0], last = heap.pop();
-    if (heap.length) {
-      heap[0] = last;
-      for (let i = 0; ;) {
-        const l = 2 * i + 1, r = l + 1;
-        let m = i;
-        if (l < heap.length && heap[l][0] < heap[m][0]) m = l;
-        if (r < heap.length && heap[r][0] < heap[m][0]) m = r;
-        if (m === i) break;
-        [heap[m], heap[i]] = [heap[i], heap[m]]; i = m;
-      }
-    }
-    return top;
-  };
-  const closed = new Uint8Array(n);
-  while (heap.length) {
-    const [, u] = pop();
-    if (closed[u]) continue;
-    if (u === to) break;
-    closed[u] = 1;
-    for (let k = adjacency.start[u]; k < adjacency.start[u + 1]; k++) {
-      const v = adjacency.neighbour[k], cost = g[u] + distance(u, v);
-      if (cost < g[v]) { g[v] = cost; prev[v] = u; push([cost + distance(v, to), v]); }
-    }
-  }
-  if (!isFinite(g[to])) return null;
-  const path = [];
-  for (let v = to; v !== -1; v = prev[v]) path.push(v);
-  return path.reverse();
 }
 
 const adjacencies = {};
 function routeOnEmbeddedGraph(fromLocal, toLocal, profileName) {
   const profile = DATA.profiles[profileName];
   if (!graph) return Promise.resolve({reason: "this page has no navigation graph"});
-  const adjacency = adjacencies[profileName] || (adjacencies[profileName] = profileAdjacency(profile));
-  const a = snap(fromLocal, adjacency), b = snap(toLocal, adjacency);
+  if (!adjacencies[profileName]) {
+    const u = DATA.graph.usable[profileName];
+    adjacencies[profileName] = usableAdjacency(graph.n, {
+      allowed: decode(u.allowed, Uint8Array), src: decode(u.edge_src, Int32Array),
+      dst: decode(u.edge_dst, Int32Array), length: decode(u.edge_length_m, Float32Array),
+    });
+  }
+  const adjacency = adjacencies[profileName];
+  const a = snapNode(fromLocal, adjacency, graph), b = snapNode(toLocal, adjacency, graph);
   if (a < 0 || b < 0) return Promise.resolve({reason: `no walkable space for a ${profileName} near the ${a < 0 ? "start" : "goal"}`});
-  const path = aStar(a, b, adjacency);
-  if (!path) return Promise.resolve({reason: `start and goal are not connected for a ${profileName}`});
+  const found = aStar(a, b, adjacency, graph);
+  if (!found) return Promise.resolve({reason: `start and goal are not connected for a ${profileName}`});
+  const path = found.path;
   let length = 0, time = 0, stairs = false;
   const storeys = [];
   for (let i = 0; i < path.length; i++) {
