@@ -102,7 +102,7 @@ def evaluate_arrays(
     """
     true_class, true_storey, true_flight = truth["class"], truth["storey"], truth["flight"]
     if "landing" in truth:
-        # ARCHITECTURE.md: a landing may be labelled floor or stair (it is flagged either way)
+        # docs/architecture.md: a landing may be labelled floor or stair (it is flagged either way)
         either = truth["landing"] & np.isin(predicted_class, LANDING_CLASSES)
         true_class = np.where(either, predicted_class, true_class)
     true_floor_z = np.asarray(truth["storey_floor_z"], dtype=np.float64)

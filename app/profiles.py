@@ -2,7 +2,7 @@
 
 A profile filters the one navigation graph of a building at query time (width/2 <= clearance,
 height <= headroom, stairs allowed, step <= max step), so adding a profile never rebuilds the graph.
-Built-in profiles follow ARCHITECTURE.md; a custom profile is a JSON file with the same fields.
+Built-in profiles are those of docs/architecture.md; a custom profile is a JSON file with the same fields.
 
 >>> load_profile("wheelchair").stairs_allowed
 False
@@ -72,7 +72,7 @@ class ActorProfile:
         return self.width_m / 2
 
 
-#: the profiles of ARCHITECTURE.md; 0.21 m is the Bouwbesluit maximum riser
+#: the profiles of docs/architecture.md; 0.21 m is the Bouwbesluit maximum riser
 BUILTIN_PROFILES: dict[str, ActorProfile] = {
     "person": ActorProfile("person", 0.50, 1.80, MAX_RISER_M, True, 1.3, 0.6),
     "firefighter": ActorProfile("firefighter", 0.80, 2.00, MAX_RISER_M, True, 1.0, 0.5),

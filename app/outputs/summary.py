@@ -89,7 +89,7 @@ def build_summary(
     graph_nodes: int,
     surface_density_per_m2: float | None = None,
 ) -> dict[str, Any]:
-    """Assemble the JSON-able summary of one run (see ARCHITECTURE.md "CLI contract")."""
+    """Assemble the JSON-able summary of one run (docs/architecture.md, "Outputs")."""
     z0 = float(frame.origin[2])
     header = cloud.header
     leaf_counts = np.bincount(enrichment.leaf_class, weights=octree.full.counts, minlength=256)
