@@ -23,6 +23,7 @@ from app.constants import NO_STOREY, LeafClass
 from app.enrich import normals as normals_stage
 from app.enrich import obstacles, stairs, storeys, walls
 from app.errors import InvalidPointCloud
+from app.frame import LocalFrame
 from app.graph import build_graph, save_npz
 from app.graph.types import NavGraph
 from app.io import las, trajectory
@@ -33,7 +34,6 @@ from app.octree.types import Octree
 from app.outputs import summary as summary_output
 from app.timing import BuildContext
 
-_PIVOT = np.zeros(2)
 #: the navigation graph beside labelled.laz and summary.json
 GRAPH_FILE = "graph.npz"
 STAGES = (
@@ -49,33 +49,6 @@ STAGES = (
     "graph",
     "write",
 )
-
-
-@dataclass(frozen=True)
-class LocalFrame:
-    """Input coordinates -> local frame: ``local = R(-rotation) @ (xyz - origin)``."""
-
-    origin: np.ndarray
-    """(3,) float64, input coordinates of the local origin (the cloud minimum)."""
-    rotation_rad: float
-    """Rotation about z that aligns the building with the axes."""
-
-    @classmethod
-    def from_degrees(cls, origin_xyz: Any, rotation_deg: float) -> LocalFrame:
-        """The frame as it is stored: origin (3,) and rotation in degrees (buildings row, summary.json)."""
-        return cls(origin=np.asarray(origin_xyz, np.float64), rotation_rad=math.radians(float(rotation_deg)))
-
-    def to_local(self, xyz: np.ndarray) -> np.ndarray:
-        return align.rotate_about_z(xyz - self.origin, -self.rotation_rad, _PIVOT)
-
-    def to_local_columns(self, xyz: np.ndarray) -> np.ndarray:
-        """:meth:`to_local` with the same values, column-major and faster (for the whole cloud)."""
-        return align.to_local_columns(xyz, self.origin, -self.rotation_rad)
-
-    def to_input(self, local: np.ndarray) -> np.ndarray:
-        return (
-            align.rotate_about_z(np.asarray(local, dtype=np.float64), self.rotation_rad, _PIVOT) + self.origin
-        )
 
 
 @dataclass(frozen=True)

@@ -205,8 +205,60 @@ def _score_routes(scene: Any, grid: Any, out_dir: Path, seed: int) -> list[dict[
     return rows
 
 
-def run_case(case: Case, work: Path) -> dict[str, Any]:
-    """Scan (or read), process and score one case; errors become a row with ``error`` set."""
+def simulator_version() -> str:
+    """Hash of the simulator's sources: a cached scan is reused only while the scanner, the plans and the
+    reference planner that made it are unchanged."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted((ROOT / "app" / "sim").rglob("*.py")):
+        digest.update(path.relative_to(ROOT).as_posix().encode() + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _scan(case: Case, scene: Any, work: Path, cache: Path | None) -> tuple[Path, Any, dict[str, Any]]:
+    """The scan of ``case`` (``.laz`` with its ``.traj.las`` and ``.truth.npz``), the reference walk grid
+    and the scan's figures; from ``cache`` when it holds this case made by the same simulator, else made
+    (and cached)."""
+    import pickle
+    import shutil
+
+    from app.sim.simulate import simulate_scene
+    from app.sim.walkgrid import WalkGrid
+
+    key = f"{case.name}-d{case.density_per_m2:.3f}-n{case.max_points}-{simulator_version()}"
+    if cache is not None and (cache / f"{key}.pkl").is_file():
+        with (cache / f"{key}.pkl").open("rb") as stream:
+            grid, figures = pickle.load(stream)
+        return cache / f"{key}.laz", grid, {**figures, "cached": True}
+    laz = work / f"{case.name}.laz"
+    t0 = time.perf_counter()
+    grid = WalkGrid.build(scene)  # one grid for the scanner's walk and the reference routes
+    walk_grid_s = round(time.perf_counter() - t0, 2)
+    sim = simulate_scene(
+        scene, laz, density_per_m2=case.density_per_m2, max_points=case.max_points, seed=case.seed, grid=grid
+    )
+    figures = {
+        "walk_grid_s": walk_grid_s,
+        "simulate_s": round(sim.seconds, 2),
+        "points": int(sim.n_points),
+        "density_per_m2": float(sim.density_per_m2),
+    }
+    if cache is None:
+        return laz, grid, figures
+    cache.mkdir(parents=True, exist_ok=True)
+    for suffix in (".laz", ".traj.las", ".truth.npz"):
+        shutil.copyfile(laz.with_suffix(suffix), cache / f"{key}{suffix}.part")
+        (cache / f"{key}{suffix}.part").replace(cache / f"{key}{suffix}")
+    with (cache / f"{key}.pkl.part").open("wb") as stream:
+        pickle.dump((grid, figures), stream)
+    (cache / f"{key}.pkl.part").replace(cache / f"{key}.pkl")  # last: marks the entry complete
+    return laz, grid, figures
+
+
+def run_case(case: Case, work: Path, cache: Path | None = None) -> dict[str, Any]:
+    """Scan (or read), process and score one case; errors become a row with ``error`` set. Scans are
+    reused from ``cache`` when given (see :func:`_scan`)."""
     from app import pipeline
 
     started = time.perf_counter()
@@ -228,9 +280,6 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
             row["points"] = int(len(xyz))
             row["process_s"] = round(float(sum(result.summary["timings_s"].values())), 2)
             return row
-        from app.sim.simulate import simulate_scene
-        from app.sim.walkgrid import WalkGrid
-
         if case.kind == "random":
             from app.sim.plans import random_scene
 
@@ -241,21 +290,9 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
             scene = scene_from_ifc(Path(case.path))
         row["family"] = scene.family or case.kind
         row["stair_types"] = sorted({f.stair_type for f in scene.flights})
-        laz = work / f"{case.name}.laz"
-        t0 = time.perf_counter()
-        grid = WalkGrid.build(scene)  # one grid for the scanner's walk and the reference routes
-        row["walk_grid_s"] = round(time.perf_counter() - t0, 2)
-        sim = simulate_scene(
-            scene,
-            laz,
-            density_per_m2=case.density_per_m2,
-            max_points=case.max_points,
-            seed=case.seed,
-            grid=grid,
-        )
-        row["simulate_s"] = round(sim.seconds, 2)
-        row["points"], row["density_per_m2"] = int(sim.n_points), float(sim.density_per_m2)
-        row["density_band"] = density_band(float(sim.density_per_m2))
+        laz, grid, figures = _scan(case, scene, work, cache)
+        row.update(figures)
+        row["density_band"] = density_band(row["density_per_m2"])
         t0 = time.perf_counter()
         result = pipeline.process(laz, out_dir)
         row["process_s"] = round(time.perf_counter() - t0, 2)
@@ -274,9 +311,9 @@ def run_case(case: Case, work: Path) -> dict[str, Any]:
     return row
 
 
-def _run_in_worker(case: Case) -> dict[str, Any]:
+def _run_in_worker(case: Case, cache: Path | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="octonav-gen-") as tmp:
-        return run_case(case, Path(tmp))
+        return run_case(case, Path(tmp), cache)
 
 
 # -- aggregation -----------------------------------------------------------------------------------------
@@ -499,6 +536,12 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     parser.add_argument("--limit", type=int, help="run only the first N cases (development)")
     parser.add_argument("--out", type=Path, default=RESULTS, help="folder for the JSON and Markdown results")
+    parser.add_argument(
+        "--scan-cache",
+        type=Path,
+        help="keep the simulated scans here and reuse them while app/sim is unchanged (saves the scanner's "
+        "and the reference grid's time on a re-run; the processing and scoring always run)",
+    )
     args = parser.parse_args()
 
     from rich.console import Console
@@ -513,7 +556,7 @@ def main() -> int:
         step_progress("buildings", len(cases)) as advance,
         ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool,
     ):
-        futures = {pool.submit(_run_in_worker, case): case for case in cases}
+        futures = {pool.submit(_run_in_worker, case, args.scan_cache): case for case in cases}
         for future in as_completed(futures):
             row = future.result()
             rows.append(row)

@@ -26,6 +26,7 @@ import numpy as np
 
 from app import pipeline
 from app.errors import NoRoute
+from app.frame import LocalFrame
 from app.graph.types import NODE_FLOOR, NavGraph, assemble_graph, load_npz
 from app.profiles import load_profile
 from app.routing import Router
@@ -155,7 +156,7 @@ def length_ratios(
     grid: ReferenceGrid,
     sources: np.ndarray,
     targets: np.ndarray,
-    frame: pipeline.LocalFrame,
+    frame: LocalFrame,
     model: object,
 ) -> dict[str, list[float]]:
     profile = grid.profile

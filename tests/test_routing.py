@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from app.errors import NoRoute, OutsideBuilding
+from app.frame import LocalFrame
 from app.graph.types import (
     NODE_FLOOR,
     NODE_STAIR,
@@ -22,7 +23,6 @@ from app.graph.types import (
     save_npz,
 )
 from app.outputs.route_geojson import route_from_dir
-from app.pipeline import LocalFrame
 from app.profiles import ActorProfile, load_profile
 from app.routing import BoxClosure, PolygonClosure, Router, closed_mask, turn_by_turn
 from app.routing.sight import Sight

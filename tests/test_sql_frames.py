@@ -21,7 +21,12 @@ pytestmark = [pytest.mark.db, pytest.mark.slow]
 ORG = "frames-tests"
 #: turned by 25 degrees and placed in a national grid, so local, input and world frames all differ
 SPEC = BuildingSpec(
-    storeys=2, furniture_density=0.0, pillars=False, rotation_deg=25.0, offset_m=(85000.0, 445000.0, 2.0), seed=5
+    storeys=2,
+    furniture_density=0.0,
+    pillars=False,
+    rotation_deg=25.0,
+    offset_m=(85000.0, 445000.0, 2.0),
+    seed=5,
 )
 RD_NEW = 28992
 #: the surveyed transform input -> RD New the control points are made from
@@ -63,7 +68,9 @@ def test_a_stair_footprint_holds_its_own_stair_leaves_in_input_coordinates(build
     assert all(n > 20 for _, n in counts), counts
     # the stored leaf geometry is in the local frame: the same join on it finds nothing (what the input
     # columns are for)
-    local = _rows(url, STAIR_LEAVES_IN_FOOTPRINT.format(centre="centre", footprint="footprint"), (building_id,))
+    local = _rows(
+        url, STAIR_LEAVES_IN_FOOTPRINT.format(centre="centre", footprint="footprint"), (building_id,)
+    )
     assert all(n == 0 for _, n in local), local
 
 

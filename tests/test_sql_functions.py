@@ -1,4 +1,5 @@
-"""The analysts' SQL functions (migrations/sql/): Morton decoding and leaf boxes agree with app.octree.morton."""
+"""Analysts' SQL functions (migrations/sql/): Morton decoding and leaf boxes agree with
+app.octree.morton."""
 
 from __future__ import annotations
 

@@ -159,9 +159,13 @@ const nodes = {x: xyz.subarray(0, n), y: xyz.subarray(n, 2 * n), z: xyz.subarray
 const out = {};
 for (const [name, pairs] of Object.entries(job.pairs)) {
   const u = job.graph.usable[name];
-  const adjacency = usableAdjacency(n, {allowed: decode(u.allowed, Uint8Array), src: decode(u.edge_src, Int32Array),
-    dst: decode(u.edge_dst, Int32Array), length: decode(u.edge_length_m, Float32Array)});
-  out[name] = pairs.map(([a, b]) => { const r = aStar(a, b, adjacency, nodes); return r ? r.length_m : null; });
+  const adjacency = usableAdjacency(n, {allowed: decode(u.allowed, Uint8Array),
+    src: decode(u.edge_src, Int32Array), dst: decode(u.edge_dst, Int32Array),
+    length: decode(u.edge_length_m, Float32Array)});
+  out[name] = pairs.map(([a, b]) => {
+    const r = aStar(a, b, adjacency, nodes);
+    return r ? r.length_m : null;
+  });
 }
 console.log(JSON.stringify(out));
 """
@@ -207,6 +211,8 @@ def test_the_standalone_page_finds_the_servers_routes(building: Path, tmp_path: 
     assert reachable >= 12  # the building's storeys are walkable: most pairs connect
     # and a route the server gives between two node centres has the same length
     person = BUILTIN_PROFILES["person"]
-    a, b = next((a, b) for (a, b), d in zip(pairs["person"], expected["person"], strict=True) if np.isfinite(d))
+    a, b = next(
+        (a, b) for (a, b), d in zip(pairs["person"], expected["person"], strict=True) if np.isfinite(d)
+    )
     server = router.route(graph.node_xyz[a], graph.node_xyz[b], person, smooth=False)
     assert server.length_m == pytest.approx(found["person"][pairs["person"].index([a, b])], rel=1e-3)

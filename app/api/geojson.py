@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from app.constants import CLASS_NAMES
-from app.pipeline import LocalFrame
+from app.frame import LocalFrame
 
 _DIGITS = 4
 

@@ -16,10 +16,10 @@ from app.api.validation import Coordinate
 from app.db import api_repository, georef_repository
 from app.db.graph_repository import load_graph
 from app.errors import InvalidConfig
+from app.frame import LocalFrame
 from app.graph.types import NODE_FLOOR, NavGraph
 from app.outputs.exits import exits_feature_collection, find_exits
 from app.outputs.indoorgml import indoorgml_chunks
-from app.pipeline import LocalFrame
 from app.public_ids import RowRef
 
 router = APIRouter(tags=["georeference"])

@@ -8,7 +8,7 @@ building that does not exist (:class:`~app.errors.NotFound`, one message for bot
 across tenants. Callers name a building by its public id (:mod:`app.public_ids`) once,
 :func:`resolve_building`; the row id it returns is for the queries that follow and never leaves the API.
 Geometries are read in the building's local frame; callers map them to input coordinates with the
-building's :class:`~app.pipeline.LocalFrame` (:func:`building_frame`).
+building's :class:`~app.frame.LocalFrame` (:func:`building_frame`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from app.db import tables
 from app.db.connection import transaction
 from app.db.feature_repository import graph_edges, graph_nodes
 from app.errors import Conflict, InvalidConfig, NotFound, Unauthorized
+from app.frame import LocalFrame
 from app.jobs.repository import remove_unreferenced
-from app.pipeline import LocalFrame
 from app.public_ids import RowRef, is_building_id
 
 ACTIVE_JOB_STATES = ("queued", "running")

@@ -2,7 +2,7 @@
 
 The caller has checked that the building belongs to its organisation (:mod:`app.db.api_repository`).
 Geometries are stored in the building's local frame; the graph is mapped to input coordinates here, in
-PostGIS, with the building's :class:`~app.pipeline.LocalFrame`.
+PostGIS, with the building's :class:`~app.frame.LocalFrame`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from sqlalchemy import JSON, Text, cast, column, func, literal, or_, select, tab
 
 from app.db import tables
 from app.db.connection import transaction
-from app.pipeline import LocalFrame
+from app.frame import LocalFrame
 
 #: decimals of GeoJSON coordinates (0.1 mm)
 GEOJSON_DIGITS = 4

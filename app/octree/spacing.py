@@ -56,7 +56,7 @@ def surface_density(xyz: np.ndarray, *, probe_m: float, max_samples: int) -> flo
 
     Examples
     --------
-    >>> g = np.mgrid[0:4:0.05, 0:4:0.05].reshape(2, -1).T            # 400 points / m^2 on a plane
+    >>> g = np.mgrid[0:4:0.05, 0:4:0.05].reshape(2, -1).T  # 400 points / m^2 on a plane
     >>> plane = np.c_[g, np.full(len(g), 0.1)]
     >>> round(surface_density(plane, probe_m=0.25, max_samples=10**6))
     400
@@ -75,12 +75,12 @@ def surface_density(xyz: np.ndarray, *, probe_m: float, max_samples: int) -> flo
 
 def choose_leaf_size(xyz: np.ndarray, cfg: OctreeConfig) -> SurfaceSpacing:
     """The leaf size for ``xyz``: ``cfg.leaf_size_m``, coarsened to hold ``cfg.points_per_leaf`` points of a
-    surface on average when the scan is sparser, up to ``cfg.max_leaf_size_m``; ``cfg.leaf_size_m`` itself when
-    ``cfg.adaptive`` is off.
+    surface on average when the scan is sparser, up to ``cfg.max_leaf_size_m``; ``cfg.leaf_size_m`` itself
+    when ``cfg.adaptive`` is off.
 
     Examples
     --------
-    >>> g = np.mgrid[0:4:0.1, 0:4:0.1].reshape(2, -1).T             # 100 points / m^2
+    >>> g = np.mgrid[0:4:0.1, 0:4:0.1].reshape(2, -1).T  # 100 points / m^2
     >>> sparse = np.c_[g, np.full(len(g), 0.1)]
     >>> choose_leaf_size(sparse, OctreeConfig()).leaf_size_m
     0.15

@@ -13,9 +13,10 @@ from app.config import PipelineConfig
 from app.constants import CLASS_NAMES
 
 if TYPE_CHECKING:
+    from app.frame import LocalFrame
     from app.io.las import PointCloud
     from app.octree.types import Octree
-    from app.pipeline import Enrichment, LocalFrame
+    from app.pipeline import Enrichment
 
 #: unit vectors of the local-frame ascent directions
 _DIRECTIONS = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}

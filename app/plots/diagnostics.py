@@ -20,6 +20,7 @@ import numpy as np
 from app import pipeline
 from app.config import PipelineConfig
 from app.enrich.normals import classify_orientation
+from app.frame import LocalFrame
 from app.graph.types import NODE_FLOOR, NavGraph, load_npz
 from app.io import read_trajectory
 from app.octree import build as octree_build
@@ -40,7 +41,7 @@ class Diagnostics:
     orientation: np.ndarray
     """(n,) int8 ``ORIENT_*`` per full leaf (from the leaf normals)."""
     graph: NavGraph | None
-    frame: pipeline.LocalFrame
+    frame: LocalFrame
     summary: dict[str, Any]
 
 

@@ -12,7 +12,7 @@ from datetime import datetime
 from cachetools import LRUCache
 
 from app.db.graph_repository import building_frame, load_graph
-from app.pipeline import LocalFrame
+from app.frame import LocalFrame
 from app.profiles import BUILTIN_PROFILES
 from app.routing.router import Router
 

@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from app.constants import CLASS_NAMES, LeafClass
+from app.frame import LocalFrame
 from app.graph.types import NavGraph, load_npz
 from app.outputs.route_geojson import load_frame
-from app.pipeline import GRAPH_FILE, LocalFrame
+from app.pipeline import GRAPH_FILE
 from app.profiles import BUILTIN_PROFILES
 from app.routing.profile_graph import profile_filter, with_corner_edges
 from app.viewer.scene import MAX_CELLS_PER_CLASS, ClassCells, read_labelled, scene_cells

@@ -16,8 +16,8 @@ import numpy as np
 
 from app.constants import NO_STOREY, STOREY_DIMENSION, LeafClass
 from app.errors import NotFound
+from app.frame import LocalFrame
 from app.io.las import LAZ_BACKENDS
-from app.pipeline import LocalFrame
 from app.viewer import MAX_CELLS_PER_CLASS
 
 #: classes the viewer draws, in drawing order (unclassified points are denoised leftovers)

@@ -34,7 +34,7 @@ from app.api.routes.buildings import parse_numbers
 from app.api.schemas import BoxClosureIn, RouteFeature, RouteRequest
 from app.db import api_repository, key_repository
 from app.errors import NoRoute
-from app.pipeline import LocalFrame
+from app.frame import LocalFrame
 from app.profiles import BUILTIN_PROFILES, ActorProfile, profile_from_dict
 from app.public_ids import RowRef
 from app.routing import Router, cached_router, route_query, router_for_version
