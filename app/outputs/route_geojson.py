@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from app.errors import InvalidConfig, NoRoute, NotFound, UnknownProfile
-from app.pipeline import LocalFrame
+from app.frame import LocalFrame
 from app.profiles import BUILTIN_PROFILES, ActorProfile, load_profile
 from app.routing.closures import CLOSURE_BUDGET, Closure, PolygonClosure
 from app.routing.route_shape import Route
