@@ -145,33 +145,44 @@ class StoreyConfig:
 
 @dataclass(frozen=True)
 class WallConfig:
-    """Walls from 1D histograms, verified by Canny + probabilistic Hough on vertical leaves."""
+    """Walls from the vertical cover of xy columns, at any orientation (no dominant axes assumed)."""
 
     max_wall_thickness_m: float = 0.5
-    """Two histogram peaks closer than this are the two faces of one wall. [Units: m] [Limit: > 0]"""
+    """Thickest wall: a wall column finds its room's floor and ceiling within half of this. [Units: m]
+    [Limit: > 0]"""
     min_wall_length_m: float = 1.0
-    """Shortest Hough segment accepted as wall evidence. [Units: m] [Limit: > 0]"""
-    line_distance_m: float = 0.15
-    """A vertical leaf this close to a verified line may be wall. [Units: m] [Limit: > 0]"""
+    """Length of the straight segments that describe a wall's footprint (a curved wall becomes a chain of
+    them). [Units: m] [Limit: > 0]"""
     min_height_fraction: float = 0.75
-    """Share of the storey height a column of leaves must cover to be wall rather than furniture.
-    [Units: -] [Limit: 0 .. 1]"""
+    """Share of the clear height that a column of leaves, with its 8 neighbours, must cover to be wall
+    rather than furniture. [Units: -] [Limit: 0 .. 1]"""
+    min_column_cover: float = 0.5
+    """Share of the clear height that a column's own leaves (without its neighbours) must cover to bridge a
+    stretch of wall whose top is hidden: the wall below a hidden top still covers its column, the side of a
+    stair flight or a cabinet beside a wall only borrows its neighbours' cover. [Units: -] [Limit: 0 .. 1]"""
     ceiling_contact_m: float = 0.15
     """Band under the ceiling that a wall column's leaves must reach into (half filled, with neighbours);
     tall lockers stop below it. [Units: m] [Limit: > 0]"""
     max_opening_m: float = 2.0
-    """Widest door or window opening bridged by a lintel along a wall. [Units: m] [Limit: >= 0]"""
+    """Widest door or window opening bridged by a lintel: leaves hanging from the ceiling within half of
+    this from a wall are the wall above an opening. [Units: m] [Limit: >= 0]"""
+    line_distance_m: float = 0.15
+    """Half-width of the band beside an axis-aligned wall's faces in which its columns are looked for.
+    [Units: m] [Limit: > 0]"""
     max_pillar_side_m: float = 1.0
     """Largest footprint side of a free-standing floor-to-ceiling column counted as a pillar.
     [Units: m] [Limit: >= 0]"""
     obstacle_offset_m: float = 0.7
-    """A peak this close to a main wall, seen in no other storey, is furniture against that wall.
-    [Units: m] [Limit: >= 0]"""
+    """An axis-aligned histogram peak this close to a main wall, seen in no other storey, is furniture
+    against that wall. [Units: m] [Limit: >= 0]"""
     hough_angle_tolerance_deg: float = 2.0
-    """Largest deviation from the x or y axis of a Hough line (Manhattan frame). [Units: degrees]
-    [Limit: 0 .. 10]"""
+    """Largest deviation from the x or y axis of a Hough line verifying an axis-aligned wall. [Units:
+    degrees] [Limit: 0 .. 10]"""
     hough_seed: int = 0
     """Seed of the probabilistic Hough transform, for reproducible lines. [Units: -]"""
+    max_hidden_top_m: float = 0.6
+    """Longest stretch of wall between wall columns whose top is hidden (behind the top of a stair flight)
+    that is still wall where its leaves stay tall. [Units: m] [Limit: >= 0]"""
 
 
 @dataclass(frozen=True)

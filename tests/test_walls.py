@@ -11,7 +11,8 @@ from app.config import WallConfig
 from app.constants import LeafClass
 from app.enrich.normals import ORIENT_HORIZONTAL, ORIENT_OTHER, ORIENT_VERTICAL
 from app.enrich.storeys import Storey
-from app.enrich.walls import _main_walls, detect_walls
+from app.enrich.wall_axes import _main_walls
+from app.enrich.walls import detect_walls
 
 LEAF_M = 0.05
 CEILING_K = 55  # floor leaves at k = 0, ceiling leaves at k = 55: clear height cells 1..54 = 2.7 m
@@ -206,12 +207,66 @@ def test_walls_invariant_under_translation_and_leaf_order(di, dj, dk, seed):
     assert base.is_wall.sum() > 0
 
 
-def test_wall_needs_a_hough_line_of_vertical_leaves():
-    # the same full-height slab, but no leaf has a vertical normal: nothing in the 2D histogram verifies it
+def test_wall_with_oblique_normals_is_found_by_its_column_cover():
+    # the same full-height slab, but no leaf has a vertical normal: no Hough line verifies it along the
+    # axes, its columns' cover still makes it wall
     cells, orient = shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))
     result, ijk, orient_out, label = run([(cells, np.full(len(orient), ORIENT_OTHER, np.int8))])
-    assert not result.is_wall.any()
     assert len(result.candidates[0]) > 0 and not result.candidates[0]["verified"].any()
+    assert result.is_wall[label == 0].mean() > 0.99
+
+
+def slanted_wall(start, end, t=0.2, z=(0.05, 2.75), gap=None):
+    """Leaves of a wall of thickness ``t`` from ``start`` to ``end`` (m, plan) at any angle; ``gap`` (u0, u1,
+    head_m) leaves a doorway from u0 to u1 m along it, open below head_m."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    length = np.linalg.norm(end - start)
+    u = (end - start) / length
+    v = np.array([-u[1], u[0]])
+    su, sv, sz = np.meshgrid(np.arange(0, length, LEAF_M / 3), np.arange(-t / 2, t / 2 + 1e-9, LEAF_M / 3),
+                             np.arange(z[0], z[1], LEAF_M / 2), indexing="ij")
+    keep = np.ones(su.shape, bool)
+    if gap is not None:
+        keep &= ~((su >= gap[0]) & (su < gap[1]) & (sz < gap[2]))
+    xy = start + su[keep, None] * u + sv[keep, None] * v
+    cells = np.unique(np.floor(np.column_stack([xy, sz[keep]]) / LEAF_M).astype(int), axis=0)
+    return cells, np.full(len(cells), ORIENT_VERTICAL, np.int8)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 17.0, 30.0, 45.0, 62.0])
+def test_wall_at_any_angle_is_wall_and_its_door_stays_open(angle_deg):
+    a = np.radians(angle_deg)
+    start = np.array([1.5, 1.0])
+    end = start + 5.0 * np.array([np.cos(a), np.sin(a)]) * (0.8 if angle_deg > 40 else 1.0)
+    wall = slanted_wall(start, end, gap=(1.5, 2.4, 2.1))
+    cabinet = shell((5.0, 4.6, 0.05), (5.8, 5.4, 1.0), skip=("-z",))
+    result, ijk, orient, label = run([wall, cabinet])
+    assert share_wall(result, label, 0) > 0.97
+    assert not result.is_wall[label == 1].any()
+    # under the lintel of the doorway nothing is occupied, so nothing was filled; the lintel is wall
+    lintel = (label == 0) & (ijk[:, 2] * LEAF_M > 2.15)
+    assert lintel.sum() > 0 and result.is_wall[lintel].mean() > 0.95
+
+
+def test_curved_wall_is_wall_and_a_chain_of_segments():
+    phi = np.linspace(0, np.pi / 2, 12)
+    centre, radius = np.array([1.0, 1.0]), 4.0
+    arc = centre + radius * np.column_stack([np.cos(phi), np.sin(phi)])
+    pieces = [slanted_wall(p0, p1) for p0, p1 in zip(arc[:-1], arc[1:], strict=True)]
+    cells = np.unique(np.concatenate([c for c, _ in pieces]), axis=0)
+    result, ijk, orient, label = run([(cells, np.full(len(cells), ORIENT_VERTICAL, np.int8))])
+    assert share_wall(result, label, 0) > 0.97
+    segments = result.segments[0]
+    assert len(segments) >= 5  # 6.3 m of arc in 1 m pieces
+    ends = (segments * LEAF_M - centre).reshape(-1, 2)
+    assert np.all(np.abs(np.linalg.norm(ends, axis=1) - radius) < 0.35)
+
+
+def test_shelving_short_of_the_ceiling_in_a_room_is_not_wall():
+    shelving = shell((3.0, 2.0, 0.05), (3.45, 4.0, 2.4), skip=("-z",))
+    result, ijk, orient, label = run(room_walls() + [shelving])
+    assert not result.is_wall[label == 4].any()
+    assert all(share_wall(result, label, w, orient) == 1.0 for w in range(4))
 
 
 def test_synthetic_building_wall_and_obstacle_scores():
@@ -277,6 +332,10 @@ def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
     # partition; the ceiling above the locker is scanned in every other column only
     partition = shell((4.0, 0.0, 0.05), (4.2, 6.0, 2.75))
     locker = shell((4.2, 2.0, 0.05), (4.8, 3.2, 2.05), skip=("-z", "-x"))
+    # the locker hides the partition's face behind it
+    hidden = (partition[0][:, 0] == 83) & (partition[0][:, 1] >= 40) & (partition[0][:, 1] < 64) & (
+        partition[0][:, 2] <= 40)
+    partition = (partition[0][~hidden], partition[1][~hidden])
     ijk, orient, leaf_storey, available, label = scene(room_walls() + [partition, locker])
     ceiling = label == -1
     ceiling &= ijk[:, 2] == CEILING_K

@@ -1,11 +1,14 @@
-"""Which xy columns of a storey are wall: full height, reaching the ceiling, in doors, pillars, and thin
-objects fixed to a wall (the column half of :mod:`app.enrich.walls`, which finds and verifies the walls).
+"""Which xy columns of a storey are wall: full height and reaching the ceiling, lintels over openings, and
+thin objects fixed to a wall (the column half of :mod:`app.enrich.walls`).
 
 Columns are images over the storey's xy cells, in cells from the grid corner. A column is full height when
-its leaves span the local clear height (floor to ceiling above it), judged with its 8 neighbours.
+its leaves span the local clear height (floor to ceiling above it), judged with its 8 neighbours; its own
+cover is judged without them. Nothing here assumes a wall direction.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -13,15 +16,25 @@ from scipy import ndimage
 from app.config import WallConfig
 
 GAP_CELLS = 2  # a sparse scan leaves at most this many cells of a floor or ceiling empty in a row
-# a door's jamb lies up to two cells beyond the gap in the full-height cells (``full`` is widened by one)
-JAMB_CELLS = 2
 CONTACT_FILL = 0.5  # sparse scans leave a third of 5 cm cells empty, so half the band under the ceiling
+
+
+@dataclass(frozen=True)
+class Cover:
+    """Per-column images of one storey's cover (see :func:`column_cover`)."""
+
+    full: np.ndarray
+    reaches: np.ndarray
+    tall: np.ndarray
+    own: np.ndarray
+    ceiling: np.ndarray
+    """(shape) int64 cell row of the ceiling above each column (the first row above its clear height)."""
 
 
 def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_floor: int,
                   height_cells: int, leaf_size_m: float, cfg: WallConfig
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Full-height columns of one storey, and columns whose leaves reach the ceiling.
+                  ) -> Cover:
+    """Full-height columns of one storey, columns whose leaves reach the ceiling, and each column's own cover.
 
     ``local`` (p, 3) are the storey's candidate leaves and ``slab`` (q, 3) its floor and ceiling leaves, in
     cells from the grid corner; the storey's floor lies in cell row ``k_floor``. The clear height of a column
@@ -31,6 +44,9 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
 
     Returns
     -------
+    Cover
+        With these (shape) images:
+
     full : (shape) bool
         The leaves cover ``min_height_fraction`` of the clear height and touch the ceiling.
     reaches : (shape) bool
@@ -39,9 +55,14 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
         stray leaves just under the ceiling.
     tall : (shape) bool
         The leaves cover ``min_height_fraction`` of the clear height, touching the ceiling or not.
+    own : (shape) float64
+        Share of the clear height covered by the column's own leaves, without its neighbours (0 .. 1). A wall
+        face crosses every column it passes through over its whole height, at any orientation; the column
+        beside a door jamb or in front of a wall borrows only its neighbours' cover.
     """
     if len(local) == 0:
-        return np.zeros(shape, bool), np.zeros(shape, bool), np.zeros(shape, bool)
+        none = np.zeros(shape, bool)
+        return Cover(none, none, none, np.zeros(shape), np.zeros(shape, np.int64))
     reach = round(cfg.max_wall_thickness_m / leaf_size_m) // 2 + 2
     is_low = slab[:, 2] <= k_floor + height_cells // 2
     floor = _surface_height(shape, slab[is_low, :2], slab[is_low, 2], False, k_floor, reach)
@@ -51,6 +72,8 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
     inside = (local[:, 2] > low) & (local[:, 2] < high)  # not the slab edges of a stairwell, say
     k = local[inside, 2] - int(floor.min())
     covered = _neighbourhood_count(local[inside, 0], local[inside, 1], k, shape, int(k.max(initial=0)) + 1)
+    alone = _neighbourhood_count(local[inside, 0], local[inside, 1], k, shape, int(k.max(initial=0)) + 1,
+                                 radius=0)
     contact_cells = max(1, round(cfg.ceiling_contact_m / leaf_size_m))
     depth = high - local[:, 2] - 1  # 0 = right under the ceiling
     near = (depth >= 0) & (depth < contact_cells)
@@ -63,8 +86,9 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
     # is also full height)
     self_contact = ndimage.binary_dilation(own > 0, np.ones((3, 3), bool))
     touches = (contact >= CONTACT_FILL * contact_cells) & self_contact
-    tall = covered >= cfg.min_height_fraction * (ceiling - floor - 1)
-    return touches & tall, touches & (own > 0), tall
+    clear = np.maximum(ceiling - floor - 1, 1)
+    tall = covered >= cfg.min_height_fraction * clear
+    return Cover(touches & tall, touches & (own > 0), tall, np.minimum(alone / clear, 1.0), ceiling)
 
 
 def _neighbourhood_count(i: np.ndarray, j: np.ndarray, k: np.ndarray, shape: tuple[int, int], k_size: int,
@@ -106,68 +130,123 @@ def _surface_height(shape: tuple[int, int], ij: np.ndarray, k: np.ndarray, lowes
     return np.where(image == sentinel, default, image)
 
 
-def mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
-               axis: int, core: tuple[int, int], band_cells: int, along: np.ndarray,
-               opening_cells: int) -> None:
-    """Mark the columns of one verified wall in ``wall_columns`` (in place).
+def wall_columns(cover: Cover, occupied: np.ndarray, leaf_size_m: float, cfg: WallConfig
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Wall columns of one storey and the lintel columns beside them, at any wall orientation.
 
-    ``columns`` are the storey's (shape) bool images ``full``, ``reaches``, ``tall`` (see
-    :func:`column_cover`),
-    ``occupied`` (the column holds a leaf still to classify) and ``floor_columns`` (it holds a floor leaf).
-    ``core`` [first, stop) are the rows of the wall's faces and the space between them, ``band_cells`` more
-    on either side take noisy faces. A cell along the wall is wall where the band is full height, or where
-    it lies in a gap of at most ``opening_cells`` between full-height cells and reaches the ceiling (a lintel
-    over a door, the wall above a cupboard). There, core columns that are full height or reach the ceiling
-    are wall, margin columns only when they reach the ceiling themselves: the side of a cupboard standing
-    against the wall does not. A door is a gap with floor between the faces (a cupboard stands on the floor
-    and hides it): there and at its jambs every occupied core column is wall, since the lintel underside and
-    the jamb faces are all that lies between the faces of a wall. In such a gap, core columns that are tall
-    but stop short of the ceiling are wall too: the wall behind the top of a stair flight is hidden by the
-    flight over its last metre, and a stretch of wall between full-height wall is the same wall.
+    Parameters
+    ----------
+    cover : Cover
+        The storey's column cover from :func:`column_cover`.
+    occupied : (shape) bool
+        The column holds a leaf still to classify.
+    leaf_size_m : float
+        Edge of a leaf [m].
+    cfg : WallConfig
+
+    Returns
+    -------
+    columns : (shape) bool
+        Occupied and full height with their neighbours (see :func:`column_cover`); plus, between such
+        columns, columns within ``max_hidden_top_m`` whose own leaves cover ``min_column_cover`` of the clear
+        height and that are tall with their neighbours but miss the ceiling (the top hidden behind a stair
+        flight).
+    lintel : (shape) bool
+        Not wall columns, their own leaves reaching the ceiling, within ``max_opening_m`` / 2 of a wall
+        column: the wall over a door or window (only the leaves hanging from the ceiling are wall there,
+        see :func:`hanging_run`).
     """
-    full, reaches, tall, occupied, floor_columns = columns
-    first, stop = max(core[0] - band_cells, 0), core[1] + band_cells
-    band_full = (full[first:stop] if axis == 0 else full[:, first:stop].T).any(axis=0)
-    band_reaches = (reaches[first:stop] if axis == 0 else reaches[:, first:stop].T).any(axis=0)
-    index = np.arange(along.shape[0])
-    before = np.maximum.accumulate(np.where(band_full, index, -len(index)))
-    after = np.minimum.accumulate(np.where(band_full, index, 2 * len(index))[::-1])[::-1]
-    lintel = ~band_full & band_reaches & (after - before - 1 <= opening_cells)
-    wall = (band_full | lintel) & along
-    section = (slice(first, stop), wall) if axis == 0 else (wall, slice(first, stop))
-    wall_columns[section] |= reaches[section]
-    section = (slice(*core), wall) if axis == 0 else (wall, slice(*core))
-    wall_columns[section] |= full[section]
-    # the wall's top hidden behind the top of a stair flight: tall core columns in a short gap between
-    # full-height stretches (not along them, where a tall locker's side may pair with the wall's face)
-    hidden = ~band_full & (after - before - 1 <= opening_cells) & along
-    section = (slice(*core), hidden) if axis == 0 else (hidden, slice(*core))
-    wall_columns[section] |= tall[section]
-    # a few columns of a face that a sparse scan or an occluding baluster left short, between wall columns
-    core_view = wall_columns[slice(*core)] if axis == 0 else wall_columns[:, slice(*core)].T
-    core_occupied = occupied[slice(*core)] if axis == 0 else occupied[:, slice(*core)].T
-    core_view |= ndimage.binary_closing(core_view, structure=np.ones((1, 5), bool)) & core_occupied & along
-    # and what lies between the two faces along full-height stretches (noise off a jamb's face, say), not in
-    # a door, where a doorstop stands between the jambs
-    below = np.logical_or.accumulate(core_view, axis=0)
-    between = below & np.logical_or.accumulate(core_view[::-1], axis=0)[::-1]
-    core_view |= between & core_occupied & band_full
-    # not along full-height stretches, where the "two faces" may be a wall and a cupboard front against it
-    core_floor = floor_columns[slice(*core)] if axis == 0 else floor_columns[:, slice(*core)].T
-    floor_between = core_floor.any(axis=0)
-    opening = ndimage.binary_dilation(lintel & along & floor_between, iterations=JAMB_CELLS)
-    section = (slice(*core), opening) if axis == 0 else (opening, slice(*core))
-    wall_columns[section] |= occupied[section]
+    own_ok = cover.own >= cfg.min_column_cover
+    core = cover.full & cover.reaches
+    hidden = _closing(core, _radius_cells(cfg.max_hidden_top_m, leaf_size_m)) & own_ok & cover.tall
+    columns = core | hidden
+    near = _dilation(columns, _radius_cells(cfg.max_opening_m, leaf_size_m))
+    return columns, near & cover.reaches & ~columns
 
 
-def pillar_columns(full: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> np.ndarray:
-    """(shape) bool: connected full-height columns whose footprint fits in ``max_pillar_side_m`` squared."""
-    labels, _ = ndimage.label(full, structure=np.ones((3, 3), bool))
-    boxes = ndimage.find_objects(labels)
-    # the neighbour union in column_cover widens a footprint by one column on each side
-    limit = cfg.max_pillar_side_m / leaf_size_m + 2
-    small = [b is not None and max(b[0].stop - b[0].start, b[1].stop - b[1].start) <= limit for b in boxes]
-    return np.array([False, *small], dtype=bool)[labels]
+def _radius_cells(length_m: float, leaf_size_m: float) -> int:
+    """Radius in cells of a disk whose diameter spans ``length_m`` of gap."""
+    return int(round(length_m / leaf_size_m / 2))
+
+
+def _disk(radius: int) -> np.ndarray:
+    d = np.arange(-radius, radius + 1)
+    return d[:, None] ** 2 + d[None, :] ** 2 <= radius * radius + radius  # a rounder disk than r^2
+
+
+def _dilation(image: np.ndarray, radius: int) -> np.ndarray:
+    if radius <= 0:
+        return image.copy()
+    return ndimage.binary_dilation(image, _disk(radius))
+
+
+def _closing(image: np.ndarray, radius: int) -> np.ndarray:
+    """Binary closing by a disk, with the image padded so that nothing at its border erodes away."""
+    if radius <= 0:
+        return image.copy()
+    padded = np.pad(image, radius + 1)
+    closed = ndimage.binary_closing(padded, _disk(radius))
+    return closed[radius + 1:-radius - 1, radius + 1:-radius - 1]
+
+
+def hanging_run(cells: np.ndarray, ceiling: np.ndarray, max_gap_cells: int = 1) -> np.ndarray:
+    """(p,) bool: the leaves that hang from the ceiling of their column in an unbroken run.
+
+    ``cells`` (p, 3) are leaves in non-negative cells, ``ceiling`` (shape) the first cell row above each
+    column's clear height. Going down a column from the ceiling, a leaf belongs to the run while at most
+    ``max_gap_cells`` rows above it (in total) are empty; the lintel over a door, not the leaf or doorstop
+    under it.
+
+    Examples
+    --------
+    >>> cells = np.array([[0, 0, 9], [0, 0, 8], [0, 0, 6], [0, 0, 2], [1, 0, 5]])
+    >>> hanging_run(cells, np.full((2, 1), 10)).tolist()
+    [True, True, True, False, False]
+    """
+    run = np.zeros(len(cells), dtype=bool)
+    if len(cells) == 0:
+        return run
+    depth = ceiling[cells[:, 0], cells[:, 1]] - cells[:, 2] - 1  # 0 = right under the ceiling
+    inside = np.flatnonzero(depth >= 0)
+    column = cells[inside, 0] * ceiling.shape[1] + cells[inside, 1]
+    order = np.lexsort((depth[inside], column))
+    column, d = column[order], depth[inside][order]
+    first = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
+    rank = np.arange(len(column)) - np.repeat(first, np.diff(np.r_[first, len(column)]))
+    run[inside[order]] = d - rank <= max_gap_cells
+    return run
+
+
+def beside_wall(cells: np.ndarray, in_wall: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """(p,) bool: leaves outside wall columns, in a column next to one, with a wall leaf at their height.
+
+    ``cells`` (p, 3) are a storey's leaves in non-negative cells, ``in_wall`` (p,) those already wall,
+    ``columns`` (shape) the wall columns. A face that noise, or its angle to the grid, spreads over two
+    columns leaves the second one thin; its leaves lie beside the first column's at the same heights.
+    Furniture against a wall hides the wall at its own heights, so beside its leaves the wall column is
+    empty (only a top that reaches into the wall's column has wall leaves beside it).
+
+    Examples
+    --------
+    >>> cells = np.array([[0, 0, k] for k in range(6)] + [[1, 0, 2], [1, 0, 5], [1, 0, 9]])
+    >>> columns = np.zeros((3, 1), bool); columns[0, 0] = True
+    >>> beside_wall(cells, np.arange(9) < 4, columns).tolist()
+    [False, False, False, False, False, False, True, False, False]
+    """
+    out = np.zeros(len(cells), dtype=bool)
+    near = _dilation(columns, 1) & ~columns
+    candidate = np.flatnonzero(near[cells[:, 0], cells[:, 1]])
+    if len(candidate) == 0 or not in_wall.any():
+        return out
+    wall = cells[in_wall]
+    k0 = int(min(wall[:, 2].min(), cells[candidate, 2].min())) - 1
+    image = np.zeros((*columns.shape, int(max(wall[:, 2].max(), cells[candidate, 2].max())) - k0 + 2), bool)
+    image[wall[:, 0], wall[:, 1], wall[:, 2] - k0] = True
+    # face neighbours at the same height: a cupboard's side edge touches the wall only diagonally
+    grown = ndimage.binary_dilation(image, ndimage.generate_binary_structure(2, 1)[:, :, None])
+    c = cells[candidate]
+    out[candidate] = grown[c[:, 0], c[:, 1], c[:, 2] - k0]
+    return out
 
 
 def thin_attachments(wall: np.ndarray, other: np.ndarray, axis: int) -> np.ndarray:
