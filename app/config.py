@@ -166,6 +166,16 @@ class WallConfig:
     max_opening_m: float = 2.0
     """Widest door or window opening bridged by a lintel: leaves hanging from the ceiling within half of
     this from a wall are the wall above an opening. [Units: m] [Limit: >= 0]"""
+    min_wall_height_m: float = 2.5
+    """Shortest vertical run of leaves (a column with its 8 neighbours, from the floor's leaves to the
+    ceiling's) that is a wall found without storeys: above the tallest furniture (2.4 m shelving on its
+    floor leaf), below a room's clear height with its floor and ceiling leaves. [Units: m] [Limit: > 0]"""
+    wall_end_tolerance_m: float = 0.6
+    """The column's own upright leaves reach both ends of its run within this (a sparse scan leaves the
+    last leaves under the ceiling empty); a locker stops 0.5 m or more short. [Units: m] [Limit: >= 0]"""
+    min_run_cover: float = 0.3
+    """Share of its run that a wall column's own upright leaves cover (a sparse face or one half hidden
+    behind furniture still covers this much; a lintel or a table top does not). [Units: -] [Limit: 0 .. 1]"""
     line_distance_m: float = 0.15
     """Half-width of the band beside an axis-aligned wall's faces in which its columns are looked for.
     [Units: m] [Limit: > 0]"""

@@ -168,9 +168,11 @@ def test_door_opening_lintel_is_wall_opening_is_not():
 
 
 def test_landings_and_empty_input_give_no_walls():
+    # a landing has no walls of its own; a wall through it is still found on its vertical runs
     landing = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=2.75, landing=True, area_m2=3.0),)
-    result, *_ = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))], storeys=landing)
-    assert not result.is_wall.any() and len(result.lines[0]) == 0
+    result, ijk, orient, label = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))], storeys=landing)
+    assert len(result.lines[0]) == 0 and len(result.segments[0]) == 0 and len(result.candidates[0]) == 0
+    assert share_wall(result, label, 0, orient) == 1.0
     empty = detect_walls(np.zeros((0, 3), np.int32), np.zeros(0, np.int8), np.zeros(0, np.int16), STOREY,
                          np.zeros(0, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
     assert empty.is_wall.shape == (0,)
@@ -398,3 +400,26 @@ def test_handrail_flush_on_a_wall_is_not_wall():
     result, ijk, orient_out, label = run(walls + [(rail, np.full(len(rail), ORIENT_VERTICAL, np.int8))])
     assert (label == 4).sum() == len(rail) and not result.is_wall[label == 4].any()
     assert share_wall(result, label, 0, orient_out) == 1.0
+
+
+def test_walls_without_their_storey_are_found_on_vertical_runs():
+    # the storey stage found no storey here: the walls still run from the floor to the ceiling, the cabinet
+    # and the locker against them stop short of it
+    cabinet = shell((0.2, 1.0, 0.05), (0.65, 2.2, 1.15), skip=("-x", "-z"))
+    locker = shell((7.3, 2.0, 0.05), (7.8, 3.2, 1.95), skip=("+x", "-z"))
+    walls = room_walls()
+    for index, part in ((0, cabinet), (1, locker)):
+        cells, orient = walls[index]
+        box_j = (part[0][:, 1].min(), part[0][:, 1].max())
+        box_k = part[0][:, 2].max()
+        hidden = (cells[:, 1] >= box_j[0]) & (cells[:, 1] <= box_j[1]) & (cells[:, 2] <= box_k) & (
+            np.abs(cells[:, 0] - part[0][:, 0].min()) <= 1 if index == 0 else
+            np.abs(cells[:, 0] - part[0][:, 0].max()) <= 1)
+        walls[index] = (cells[~hidden], orient[~hidden])
+    result, ijk, orient, label = run(walls + [cabinet, locker], storeys=())
+    assert share_wall(result, label, 2, orient) == 1.0 and share_wall(result, label, 3, orient) == 1.0
+    # without a storey the wall over a piece of furniture misses its floor end: only the free stretches
+    free = (label <= 1) & (label >= 0) & ((ijk[:, 1] < 18) | (ijk[:, 1] > 66))
+    assert free.sum() > 1000 and result.is_wall[free].mean() > 0.99
+    assert not result.is_wall[label >= 4].any()
+    assert not result.is_wall[label == -1].any()

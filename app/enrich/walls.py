@@ -26,9 +26,11 @@ obstacles, not walls: they neither close a room nor carry anything, a route may 
 the graph blocks any occupied leaf above the floor whatever its class. Only what reaches the ceiling is
 wall.
 
-The axis-aligned walls of :mod:`app.enrich.wall_axes` (histogram peaks of the aligned frame verified by a
-Hough transform, with their lintels, doors and pillars) are added: along a verified line they also take
-columns that the cover test above misses where a scan is sparse or occluded.
+Two more sets of walls are added. Those of :mod:`app.enrich.wall_runs`, found on vertical runs of leaves
+without storeys, hold where a storey, its floor or its ceiling went undetected (leaves outside every storey
+are labelled by it too). The axis-aligned walls of :mod:`app.enrich.wall_axes` (histogram peaks of the
+aligned frame verified by a Hough transform, with their lintels, doors and pillars) take, along a verified
+line, columns that the cover tests miss where a scan is sparse or occluded.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
 from app.enrich.wall_axes import CANDIDATE_DTYPE, detect_axis_walls
 from app.enrich.wall_columns import beside_wall, column_cover, hanging_run, thin_attachments, wall_columns
+from app.enrich.wall_runs import run_walls
 
 
 class StoreyLike(Protocol):
@@ -105,7 +108,8 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
     Returns
     -------
     WallResult
-        The union of the walls found here at any orientation and the axis-aligned walls of
+        The union of the walls found here at any orientation, those on vertical runs
+        (:func:`app.enrich.wall_runs.run_walls`, also without storeys) and the axis-aligned walls of
         :func:`app.enrich.wall_axes.detect_axis_walls`. Horizontal leaves never make a column wall, but are
         wall in a wall column.
 
@@ -118,7 +122,8 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
     if ijk.shape != (n, 3) or not orientation.shape == leaf_storey.shape == available.shape == (n,):
         raise ValueError(f"detect_walls needs ijk (n, 3) and (n,) orientation/leaf_storey/available; got "
                          f"{ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
-    is_wall = np.zeros(n, dtype=bool)
+    # the runs need no storey: they hold where a storey, its floor or its ceiling went undetected
+    is_wall = run_walls(ijk, orientation, available, leaf_size_m=leaf_size_m, cfg=cfg)
     no_lines = np.zeros((0, 2, 2), np.int64)
     real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
     if n == 0 or not real:
@@ -145,7 +150,7 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         occupied = np.zeros(shape, dtype=bool)
         occupied[cells[:, 0], cells[:, 1]] = True
         columns, lintel = wall_columns(cover, occupied, leaf_size_m, cfg)
-        in_wall = columns[cells[:, 0], cells[:, 1]]
+        in_wall = columns[cells[:, 0], cells[:, 1]] | is_wall[mine]
         # a handrail flush on a face, seen along either axis of the grid
         for a in (0, 1):
             pick = np.flatnonzero(in_wall)

@@ -1,0 +1,94 @@
+"""Walls from vertical runs of leaves, without storeys: the part of :mod:`app.enrich.walls` that holds when
+a storey, its floor or its ceiling was not found.
+
+A wall runs from a floor up to a ceiling in every column it crosses, at any orientation. Per xy column, with
+its 8 neighbours (a face spread over two columns, the empty leaves of a sparse scan), the occupied cells
+form vertical runs; a wall's run reaches from the floor surface beside it to the ceiling surface beside it,
+at least ``min_wall_height_m``. Furniture beside a wall shares the wall's run through its neighbours, so
+the column's own upright leaves (not floor or ceiling, which lie flat) must reach both ends of the run, within
+``wall_end_tolerance_m``, and cover ``min_run_cover`` of it: a cabinet or a locker stops well below the
+ceiling, a doorway's column holds only the lintel at the top, a table top only a thin slab. Nothing here
+reads the storeys, so a wall in a storey whose floor or ceiling went undetected is still a wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.config import WallConfig
+from app.enrich.normals import ORIENT_HORIZONTAL
+
+#: largest 3D grid of cells handled at once; finer leaves are merged in blocks of 2, 3, ... per axis
+MAX_GRID_CELLS = 24_000_000
+GAP_CELLS = 1  # a run bridges this many empty cells (with the neighbours, a sparse face leaves no more)
+
+
+def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *, leaf_size_m: float,
+              cfg: WallConfig) -> np.ndarray:
+    """(n,) bool: available leaves on a vertical run from a floor to a ceiling (see the module docstring).
+
+    Parameters
+    ----------
+    ijk : (n, 3) int32
+        Deepest-level cell coordinates of the full leaves.
+    orientation : (n,) int8
+        ``ORIENT_*`` code of each leaf.
+    available : (n,) bool
+        Leaves still to classify (not floor or ceiling); every leaf makes the runs, only these are labelled.
+    leaf_size_m : float
+        Edge of a leaf [m].
+    cfg : WallConfig
+
+    Returns
+    -------
+    (n,) bool
+    """
+    n = len(ijk)
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or not available.any():
+        return out
+    cells = ijk.astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    factor = 1
+    while np.prod(-(-span // factor) + 2) > MAX_GRID_CELLS:
+        factor += 1
+    cells = cells // factor + 1  # one empty cell of padding round the grid
+    shape = tuple(int(s) for s in -(-span // factor) + 2)
+    cell_m = leaf_size_m * factor
+    occupied = np.zeros(shape, dtype=bool)
+    occupied[cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    own = np.zeros(shape, dtype=bool)
+    mine = available & (orientation != ORIENT_HORIZONTAL)
+    own[cells[mine, 0], cells[mine, 1], cells[mine, 2]] = True
+    union = occupied.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di or dj:
+                union[1:-1, 1:-1] |= occupied[1 + di:shape[0] - 1 + di, 1 + dj:shape[1] - 1 + dj]
+    del occupied
+    for _ in range(GAP_CELLS):
+        union[:, :, 1:-1] |= union[:, :, :-2] & union[:, :, 2:]
+    nk = shape[2]
+    index = np.arange(nk, dtype=np.int16)
+    # the leaves' runs only: first and last cell of the run through each leaf's cell, in its own column
+    below = np.maximum.accumulate(np.where(union, np.int16(-1), index), axis=2)
+    bottom = below[cells[:, 0], cells[:, 1], cells[:, 2]] + 1
+    del below
+    above = np.minimum.accumulate(np.where(union, np.int16(nk), index)[:, :, ::-1], axis=2)[:, :, ::-1]
+    top = above[cells[:, 0], cells[:, 1], cells[:, 2]] - 1
+    del above, union
+    count = np.cumsum(own, axis=2, dtype=np.int16)
+    own_cells = count[cells[:, 0], cells[:, 1], top] - count[cells[:, 0], cells[:, 1], bottom - 1]
+    del count
+    highest = np.maximum.accumulate(np.where(own, index, np.int16(-1)), axis=2)
+    own_top = highest[cells[:, 0], cells[:, 1], top]
+    del highest
+    lowest = np.minimum.accumulate(np.where(own, index, np.int16(nk))[:, :, ::-1], axis=2)[:, :, ::-1]
+    own_bottom = lowest[cells[:, 0], cells[:, 1], bottom]
+    del lowest
+    length = top.astype(np.int64) - bottom + 1
+    tolerance = cfg.wall_end_tolerance_m / cell_m
+    wall = ((length * cell_m >= cfg.min_wall_height_m) & (own_top >= top - tolerance)
+            & (own_bottom <= bottom + tolerance) & (own_cells >= cfg.min_run_cover * length))
+    return wall & available
