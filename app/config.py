@@ -170,9 +170,14 @@ class WallConfig:
     """Shortest vertical run of leaves (a column with its 8 neighbours, from the floor's leaves to the
     ceiling's) that is a wall found without storeys: above the tallest furniture (2.4 m shelving on its
     floor leaf), below a room's clear height with its floor and ceiling leaves. [Units: m] [Limit: > 0]"""
+    max_run_gap_m: float = 0.3
+    """Longest empty stretch inside a vertical run of leaves (a column with its 8 neighbours): a glass wall
+    returns a tenth to a third of the beams; a locker stays 0.35 m or more under the ceiling and does not
+    join it. [Units: m] [Limit: >= 0]"""
     wall_end_tolerance_m: float = 0.6
-    """The column's own upright leaves reach both ends of its run within this (a sparse scan leaves the
-    last leaves under the ceiling empty); a locker stops 0.5 m or more short. [Units: m] [Limit: >= 0]"""
+    """The column's own upright leaves reach both ends of its run within this (a sparse scan or glass
+    leaves the last leaves under the ceiling empty, and the ceiling's band claims some); a cabinet stops
+    1 m or more short, a locker under a 2.5 m ceiling may not. [Units: m] [Limit: >= 0]"""
     min_run_cover: float = 0.3
     """Share of its run that a wall column's own upright leaves cover (a sparse face or one half hidden
     behind furniture still covers this much; a lintel or a table top does not). [Units: -] [Limit: 0 .. 1]"""

@@ -3,7 +3,7 @@ a storey, its floor or its ceiling was not found.
 
 A wall runs from a floor up to a ceiling in every column it crosses, at any orientation. Per xy column, with
 its 8 neighbours (a face spread over two columns, the empty leaves of a sparse scan), the occupied cells
-form vertical runs; a wall's run reaches from the floor surface beside it to the ceiling surface beside it,
+form vertical runs, bridging empty stretches up to ``max_run_gap_m`` (glass); a wall's run reaches from the floor surface beside it to the ceiling surface beside it,
 at least ``min_wall_height_m``. Furniture beside a wall shares the wall's run through its neighbours, so
 the column's own upright leaves (not floor or ceiling, which lie flat) must reach both ends of the run, within
 ``wall_end_tolerance_m``, and cover ``min_run_cover`` of it: a cabinet or a locker stops well below the
@@ -20,7 +20,6 @@ from app.enrich.normals import ORIENT_HORIZONTAL
 
 #: largest 3D grid of cells handled at once; finer leaves are merged in blocks of 2, 3, ... per axis
 MAX_GRID_CELLS = 24_000_000
-GAP_CELLS = 1  # a run bridges this many empty cells (with the neighbours, a sparse face leaves no more)
 
 
 def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *, leaf_size_m: float,
@@ -67,24 +66,30 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
             if di or dj:
                 union[1:-1, 1:-1] |= occupied[1 + di:shape[0] - 1 + di, 1 + dj:shape[1] - 1 + dj]
     del occupied
-    for _ in range(GAP_CELLS):
-        union[:, :, 1:-1] |= union[:, :, :-2] & union[:, :, 2:]
     nk = shape[2]
-    index = np.arange(nk, dtype=np.int16)
+    dtype = np.int16 if 2 * nk < np.iinfo(np.int16).max else np.int32  # half the memory of int32
+    index = np.arange(nk, dtype=dtype)
+    # bridge the short empty stretches of a run (a glass wall returns only some of the beams)
+    gap_cells = int(np.floor(cfg.max_run_gap_m / cell_m + 1e-9))
+    if gap_cells > 0:
+        last = np.maximum.accumulate(np.where(union, index, dtype(-nk)), axis=2)
+        after = np.minimum.accumulate(np.where(union, index, dtype(2 * nk))[:, :, ::-1], axis=2)[:, :, ::-1]
+        union |= after.astype(np.int32) - last - 1 <= gap_cells
+        del last, after
     # the leaves' runs only: first and last cell of the run through each leaf's cell, in its own column
-    below = np.maximum.accumulate(np.where(union, np.int16(-1), index), axis=2)
+    below = np.maximum.accumulate(np.where(union, dtype(-1), index), axis=2)
     bottom = below[cells[:, 0], cells[:, 1], cells[:, 2]] + 1
     del below
-    above = np.minimum.accumulate(np.where(union, np.int16(nk), index)[:, :, ::-1], axis=2)[:, :, ::-1]
+    above = np.minimum.accumulate(np.where(union, dtype(nk), index)[:, :, ::-1], axis=2)[:, :, ::-1]
     top = above[cells[:, 0], cells[:, 1], cells[:, 2]] - 1
     del above, union
-    count = np.cumsum(own, axis=2, dtype=np.int16)
+    count = np.cumsum(own, axis=2, dtype=dtype)
     own_cells = count[cells[:, 0], cells[:, 1], top] - count[cells[:, 0], cells[:, 1], bottom - 1]
     del count
-    highest = np.maximum.accumulate(np.where(own, index, np.int16(-1)), axis=2)
+    highest = np.maximum.accumulate(np.where(own, index, dtype(-1)), axis=2)
     own_top = highest[cells[:, 0], cells[:, 1], top]
     del highest
-    lowest = np.minimum.accumulate(np.where(own, index, np.int16(nk))[:, :, ::-1], axis=2)[:, :, ::-1]
+    lowest = np.minimum.accumulate(np.where(own, index, dtype(nk))[:, :, ::-1], axis=2)[:, :, ::-1]
     own_bottom = lowest[cells[:, 0], cells[:, 1], bottom]
     del lowest
     length = top.astype(np.int64) - bottom + 1
