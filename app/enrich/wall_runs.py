@@ -3,12 +3,14 @@ a storey, its floor or its ceiling was not found.
 
 A wall runs from a floor up to a ceiling in every column it crosses, at any orientation. Per xy column, with
 its 8 neighbours (a face spread over two columns, the empty leaves of a sparse scan), the occupied cells
-form vertical runs, bridging empty stretches up to ``max_run_gap_m`` (glass); a wall's run reaches from the floor surface beside it to the ceiling surface beside it,
-at least ``min_wall_height_m``. Furniture beside a wall shares the wall's run through its neighbours, so
-the column's own upright leaves (not floor or ceiling, which lie flat) must reach both ends of the run, within
-``wall_end_tolerance_m``, and cover ``min_run_cover`` of it: a cabinet or a locker stops well below the
-ceiling, a doorway's column holds only the lintel at the top, a table top only a thin slab. Nothing here
-reads the storeys, so a wall in a storey whose floor or ceiling went undetected is still a wall.
+form vertical runs, bridging empty stretches up to ``max_run_gap_m`` (glass); a wall's run reaches from the
+floor's leaves beside it to the ceiling's, at least ``min_wall_height_m``. Furniture beside a wall shares
+the wall's run through its neighbours, so the column's own upright leaves (not floor or ceiling, which lie
+flat) must reach both ends of the run, within ``wall_end_tolerance_m``, and cover ``min_run_cover`` of it:
+a cabinet stops well below the ceiling, a doorway's column holds only the lintel at the top, a table top
+only a thin slab. Nothing here reads the storeys, so a wall in a storey whose floor or ceiling went
+undetected is still a wall; the price is the wall above a cupboard, whose own leaves miss the floor (the
+storey-based tests of :mod:`app.enrich.walls` take it where the storey is known).
 """
 
 from __future__ import annotations
