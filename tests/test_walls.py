@@ -11,7 +11,8 @@ from app.config import WallConfig
 from app.constants import LeafClass
 from app.enrich.normals import ORIENT_HORIZONTAL, ORIENT_OTHER, ORIENT_VERTICAL
 from app.enrich.storeys import Storey
-from app.enrich.walls import _main_walls, detect_walls
+from app.enrich.wall_axes import _main_walls
+from app.enrich.walls import detect_walls
 
 LEAF_M = 0.05
 CEILING_K = 55  # floor leaves at k = 0, ceiling leaves at k = 55: clear height cells 1..54 = 2.7 m
@@ -167,9 +168,11 @@ def test_door_opening_lintel_is_wall_opening_is_not():
 
 
 def test_landings_and_empty_input_give_no_walls():
+    # a landing has no walls of its own; a wall through it is still found on its vertical runs
     landing = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=2.75, landing=True, area_m2=3.0),)
-    result, *_ = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))], storeys=landing)
-    assert not result.is_wall.any() and len(result.lines[0]) == 0
+    result, ijk, orient, label = run([shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))], storeys=landing)
+    assert len(result.lines[0]) == 0 and len(result.segments[0]) == 0 and len(result.candidates[0]) == 0
+    assert share_wall(result, label, 0, orient) == 1.0
     empty = detect_walls(np.zeros((0, 3), np.int32), np.zeros(0, np.int8), np.zeros(0, np.int16), STOREY,
                          np.zeros(0, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
     assert empty.is_wall.shape == (0,)
@@ -206,12 +209,66 @@ def test_walls_invariant_under_translation_and_leaf_order(di, dj, dk, seed):
     assert base.is_wall.sum() > 0
 
 
-def test_wall_needs_a_hough_line_of_vertical_leaves():
-    # the same full-height slab, but no leaf has a vertical normal: nothing in the 2D histogram verifies it
+def test_wall_with_oblique_normals_is_found_by_its_column_cover():
+    # the same full-height slab, but no leaf has a vertical normal: no Hough line verifies it along the
+    # axes, its columns' cover still makes it wall
     cells, orient = shell((3.0, 1.0, 0.05), (3.2, 5.0, 2.75))
     result, ijk, orient_out, label = run([(cells, np.full(len(orient), ORIENT_OTHER, np.int8))])
-    assert not result.is_wall.any()
     assert len(result.candidates[0]) > 0 and not result.candidates[0]["verified"].any()
+    assert result.is_wall[label == 0].mean() > 0.99
+
+
+def slanted_wall(start, end, t=0.2, z=(0.05, 2.75), gap=None):
+    """Leaves of a wall of thickness ``t`` from ``start`` to ``end`` (m, plan) at any angle; ``gap`` (u0, u1,
+    head_m) leaves a doorway from u0 to u1 m along it, open below head_m."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    length = np.linalg.norm(end - start)
+    u = (end - start) / length
+    v = np.array([-u[1], u[0]])
+    su, sv, sz = np.meshgrid(np.arange(0, length, LEAF_M / 3), np.arange(-t / 2, t / 2 + 1e-9, LEAF_M / 3),
+                             np.arange(z[0], z[1], LEAF_M / 2), indexing="ij")
+    keep = np.ones(su.shape, bool)
+    if gap is not None:
+        keep &= ~((su >= gap[0]) & (su < gap[1]) & (sz < gap[2]))
+    xy = start + su[keep, None] * u + sv[keep, None] * v
+    cells = np.unique(np.floor(np.column_stack([xy, sz[keep]]) / LEAF_M).astype(int), axis=0)
+    return cells, np.full(len(cells), ORIENT_VERTICAL, np.int8)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 17.0, 30.0, 45.0, 62.0])
+def test_wall_at_any_angle_is_wall_and_its_door_stays_open(angle_deg):
+    a = np.radians(angle_deg)
+    start = np.array([1.5, 1.0])
+    end = start + 5.0 * np.array([np.cos(a), np.sin(a)]) * (0.8 if angle_deg > 40 else 1.0)
+    wall = slanted_wall(start, end, gap=(1.5, 2.4, 2.1))
+    cabinet = shell((5.0, 4.6, 0.05), (5.8, 5.4, 1.0), skip=("-z",))
+    result, ijk, orient, label = run([wall, cabinet])
+    assert share_wall(result, label, 0) > 0.97
+    assert not result.is_wall[label == 1].any()
+    # under the lintel of the doorway nothing is occupied, so nothing was filled; the lintel is wall
+    lintel = (label == 0) & (ijk[:, 2] * LEAF_M > 2.15)
+    assert lintel.sum() > 0 and result.is_wall[lintel].mean() > 0.95
+
+
+def test_curved_wall_is_wall_and_a_chain_of_segments():
+    phi = np.linspace(0, np.pi / 2, 12)
+    centre, radius = np.array([1.0, 1.0]), 4.0
+    arc = centre + radius * np.column_stack([np.cos(phi), np.sin(phi)])
+    pieces = [slanted_wall(p0, p1) for p0, p1 in zip(arc[:-1], arc[1:], strict=True)]
+    cells = np.unique(np.concatenate([c for c, _ in pieces]), axis=0)
+    result, ijk, orient, label = run([(cells, np.full(len(cells), ORIENT_VERTICAL, np.int8))])
+    assert share_wall(result, label, 0) > 0.97
+    segments = result.segments[0]
+    assert len(segments) >= 5  # 6.3 m of arc in 1 m pieces
+    ends = (segments * LEAF_M - centre).reshape(-1, 2)
+    assert np.all(np.abs(np.linalg.norm(ends, axis=1) - radius) < 0.35)
+
+
+def test_shelving_short_of_the_ceiling_in_a_room_is_not_wall():
+    shelving = shell((3.0, 2.0, 0.05), (3.45, 4.0, 2.4), skip=("-z",))
+    result, ijk, orient, label = run(room_walls() + [shelving])
+    assert not result.is_wall[label == 4].any()
+    assert all(share_wall(result, label, w, orient) == 1.0 for w in range(4))
 
 
 def test_synthetic_building_wall_and_obstacle_scores():
@@ -277,6 +334,10 @@ def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
     # partition; the ceiling above the locker is scanned in every other column only
     partition = shell((4.0, 0.0, 0.05), (4.2, 6.0, 2.75))
     locker = shell((4.2, 2.0, 0.05), (4.8, 3.2, 2.05), skip=("-z", "-x"))
+    # the locker hides the partition's face behind it
+    hidden = (partition[0][:, 0] == 83) & (partition[0][:, 1] >= 40) & (partition[0][:, 1] < 64) & (
+        partition[0][:, 2] <= 40)
+    partition = (partition[0][~hidden], partition[1][~hidden])
     ijk, orient, leaf_storey, available, label = scene(room_walls() + [partition, locker])
     ceiling = label == -1
     ceiling &= ijk[:, 2] == CEILING_K
@@ -339,3 +400,26 @@ def test_handrail_flush_on_a_wall_is_not_wall():
     result, ijk, orient_out, label = run(walls + [(rail, np.full(len(rail), ORIENT_VERTICAL, np.int8))])
     assert (label == 4).sum() == len(rail) and not result.is_wall[label == 4].any()
     assert share_wall(result, label, 0, orient_out) == 1.0
+
+
+def test_walls_without_their_storey_are_found_on_vertical_runs():
+    # the storey stage found no storey here: the walls still run from the floor to the ceiling, the cabinet
+    # and the locker against them stop short of it
+    cabinet = shell((0.2, 1.0, 0.05), (0.65, 2.2, 1.15), skip=("-x", "-z"))
+    locker = shell((7.3, 2.0, 0.05), (7.8, 3.2, 1.95), skip=("+x", "-z"))
+    walls = room_walls()
+    for index, part in ((0, cabinet), (1, locker)):
+        cells, orient = walls[index]
+        box_j = (part[0][:, 1].min(), part[0][:, 1].max())
+        box_k = part[0][:, 2].max()
+        hidden = (cells[:, 1] >= box_j[0]) & (cells[:, 1] <= box_j[1]) & (cells[:, 2] <= box_k) & (
+            np.abs(cells[:, 0] - part[0][:, 0].min()) <= 1 if index == 0 else
+            np.abs(cells[:, 0] - part[0][:, 0].max()) <= 1)
+        walls[index] = (cells[~hidden], orient[~hidden])
+    result, ijk, orient, label = run(walls + [cabinet, locker], storeys=())
+    assert share_wall(result, label, 2, orient) == 1.0 and share_wall(result, label, 3, orient) == 1.0
+    # without a storey the wall over a piece of furniture misses its floor end: only the free stretches
+    free = (label <= 1) & (label >= 0) & ((ijk[:, 1] < 18) | (ijk[:, 1] > 66))
+    assert free.sum() > 1000 and result.is_wall[free].mean() > 0.99
+    assert not result.is_wall[label >= 4].any()
+    assert not result.is_wall[label == -1].any()
