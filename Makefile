@@ -14,7 +14,7 @@ TEST_APT_PACKAGES := chromium fonts-dejavu-core
 # bench/api.py loads the API with wrk (a C load generator: a Python client would take the server's cores).
 BENCH_APT_PACKAGES := wrk
 
-.PHONY: system-packages venv db test demo bench lint clean distclean
+.PHONY: system-packages venv db test test-fast demo bench lint clean distclean
 
 system-packages:
 	@missing=""; \
@@ -41,6 +41,11 @@ venv: system-packages $(VENV)/.installed
 db: venv
 	@if [ -z "$$DATABASE_URL" ]; then $(PY) -m app.db.embedded start >/dev/null; fi
 	$(PY) -m app.db.migrate
+
+# the edit loop: unit, property and doctests, no database, no simulated scans, nothing marked slow
+test-fast: venv
+	$(VENV)/bin/pytest -q -x -m "not slow and not db" --ignore-glob='tests/test_sim_*' \
+	  --ignore=tests/test_real_captures.py --ignore=tests/test_generalization_smoke.py
 
 test: db
 	@$(MAKE) --no-print-directory system-packages EXTRA_APT_PACKAGES="$(TEST_APT_PACKAGES)"

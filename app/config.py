@@ -34,6 +34,11 @@ class IngestConfig:
     """Wall-clock limit of the sandboxed LAZ decoder process. [Units: s] [Limit: > 0]"""
 
 
+#: the octree leaf sizes octonav accepts [m]: below 5 mm a leaf is finer than any scanner's noise, above 1 m
+#: a door is a single leaf; the API's upload schema states the same limits
+LEAF_SIZE_LIMITS_M = (0.005, 1.0)
+
+
 @dataclass(frozen=True)
 class OctreeConfig:
     """The linear octree of full and empty space."""
@@ -348,12 +353,40 @@ def _require(condition: bool, message: str) -> None:
         raise InvalidConfig(message)
 
 
+def _within(group: str, section: object, limits: dict[str, tuple[float, float]]) -> None:
+    """Every named field of ``section`` is a finite number within its closed ``(low, high)`` limits."""
+    for name, (low, high) in limits.items():
+        value = getattr(section, name)
+        _require(
+            isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+            and low <= value <= high,
+            f"{group}.{name} must be a number within {low:g} .. {high:g}, got {value!r}",
+        )
+
+
+def _check_align_normals_walls(cfg: PipelineConfig) -> None:
+    """The documented limits of the align, normals and walls sections."""
+    a, n, w = cfg.align, cfg.normals, cfg.walls
+    _within("align", a, {"voxel_size_m": (0.01, 5.0), "max_normal_z": (0.0, 1.0), "bin_deg": (0.01, 10.0),
+                         "peak_window_deg": (0.0, 45.0), "max_points": (1, 1e12)})
+    _within("normals", n, {"horizontal_tolerance_deg": (0.0, 90.0), "vertical_tolerance_deg": (0.0, 90.0),
+                           "min_points": (1, 1e9)})
+    lengths = ("max_wall_thickness_m", "min_wall_length_m", "ceiling_contact_m", "max_opening_m",
+               "min_wall_height_m", "max_run_gap_m", "wall_end_tolerance_m", "line_distance_m",
+               "max_pillar_side_m", "obstacle_offset_m", "max_hidden_top_m")
+    _within("walls", w, dict.fromkeys(lengths, (0.0, 100.0)))
+    shares = ("min_height_fraction", "min_column_cover", "min_run_cover")
+    _within("walls", w, dict.fromkeys(shares, (0.0, 1.0)))
+    _within("walls", w, {"hough_angle_tolerance_deg": (0.0, 45.0)})
+
+
 def validate_config(cfg: PipelineConfig) -> None:
     """Check every documented limit; raise :class:`InvalidConfig` with the offending field."""
     o, i = cfg.octree, cfg.ingest
     _require(
-        math.isfinite(o.leaf_size_m) and 0.005 <= o.leaf_size_m <= 1.0,
-        f"octree.leaf_size_m must be within 0.005..1 m, got {o.leaf_size_m}",
+        math.isfinite(o.leaf_size_m) and LEAF_SIZE_LIMITS_M[0] <= o.leaf_size_m <= LEAF_SIZE_LIMITS_M[1],
+        f"octree.leaf_size_m must be within {LEAF_SIZE_LIMITS_M[0]}..{LEAF_SIZE_LIMITS_M[1]:g} m, "
+        f"got {o.leaf_size_m}",
     )
     _require(o.min_points_per_leaf >= 1, "octree.min_points_per_leaf must be >= 1")
     _require(
@@ -381,6 +414,7 @@ def validate_config(cfg: PipelineConfig) -> None:
     )
     _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
     check_stair_config(cfg.stairs)
+    _check_align_normals_walls(cfg)
 
 
 def check_stair_config(cfg: StairConfig) -> None:

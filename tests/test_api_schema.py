@@ -116,3 +116,12 @@ def test_the_schema_documents_every_endpoint(base_url: str) -> None:
     upload = schema["paths"]["/v1/buildings"]["post"]
     assert {"413", "415", "422", "401"} <= set(upload["responses"])
     assert upload["requestBody"]["content"]["multipart/form-data"]["schema"]["required"] == ["file"]
+
+
+def test_the_upload_schema_states_the_configs_leaf_size_limits(base_url: str) -> None:
+    from app.config import LEAF_SIZE_LIMITS_M
+
+    schema = httpx.get(f"{base_url}/openapi.json").json()
+    form = schema["paths"]["/v1/buildings"]["post"]["requestBody"]["content"]["multipart/form-data"]["schema"]
+    leaf = form["properties"]["leaf_size_m"]
+    assert (leaf["minimum"], leaf["maximum"]) == LEAF_SIZE_LIMITS_M and "exclusiveMinimum" not in leaf

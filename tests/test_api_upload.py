@@ -154,6 +154,11 @@ def test_hostile_files_are_415_or_422_with_the_reason(
         ({"config": '{"octree": {"colour": 1}}'}, "colour"),
         ({"config": '{"ingest": {"laz_time_limit_s": 1e9}}'}, "server"),
         ({"name": ""}, "name"),
+        ({"leaf_size_m": "0.004"}, "leaf_size_m"),
+        # every section is checked when the job is submitted, not first in the worker
+        ({"config": '{"walls": {"min_column_cover": 1.5}}'}, "walls.min_column_cover"),
+        ({"config": '{"normals": {"vertical_tolerance_deg": 120}}'}, "normals.vertical_tolerance_deg"),
+        ({"config": '{"align": {"voxel_size_m": 0}}'}, "align.voxel_size_m"),
     ],
 )
 def test_bad_parameters_are_422(http: httpx.Client, tmp_path: Path, data: dict, fragment: str) -> None:
@@ -203,3 +208,4 @@ def test_only_failed_jobs_can_be_retried(
         for wrong in (str(row_id(database_url, job_id)), "job_1", job_id.upper(), "job_%00"):
             assert other.get(f"/v1/jobs/{wrong}").json() == foreign.json(), wrong
             assert http.get(f"/v1/jobs/{wrong}").json() == foreign.json(), wrong
+

@@ -29,7 +29,7 @@ from app.api.errors import error_responses
 from app.api.schemas import JobAccepted
 from app.api.settings import ApiSettings
 from app.api.validation import clean_text, finite_number, json_field, metadata_text
-from app.config import IngestConfig, PipelineConfig
+from app.config import LEAF_SIZE_LIMITS_M, IngestConfig, PipelineConfig
 from app.errors import InvalidConfig, InvalidPointCloud, PayloadTooLarge
 from app.io.header import validate_header
 from app.io.las import read_xyz_checked
@@ -49,7 +49,12 @@ UPLOAD_FORM = {
         "file": {"type": "string", "format": "binary", "description": "the LAS or LAZ point cloud"},
         "trajectory": {"type": "string", "format": "binary", "description": "optional scanner trajectory"},
         "name": {"type": "string", "maxLength": MAX_NAME_CHARS, "description": "building name"},
-        "leaf_size_m": {"type": "number", "exclusiveMinimum": 0, "description": "octree leaf size [m]"},
+        "leaf_size_m": {
+            "type": "number",
+            "minimum": LEAF_SIZE_LIMITS_M[0],
+            "maximum": LEAF_SIZE_LIMITS_M[1],
+            "description": "finest octree leaf size [m]; a sparse scan gets coarser leaves (octree.adaptive)",
+        },
         "config": {
             "type": "string",
             "description": 'JSON object of pipeline parameters by stage, e.g. {"storeys": {...}} '
