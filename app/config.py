@@ -107,7 +107,8 @@ class StoreyConfig:
     max_slab_thickness_m: float = 0.6
     """Floor/ceiling peak pairs closer than this are one slab. [Units: m] [Limit: > 0]"""
     min_storey_height_m: float = 2.0
-    """Smallest floor-to-floor distance of two real storeys. [Units: m] [Limit: > 0]"""
+    """Smallest floor-to-floor distance of two storeys over the same footprint (a split level or a dais
+    beside a floor may be closer). [Units: m] [Limit: > 0]"""
     trajectory_height_min_m: float = 1.2
     """Scanner height above its floor, lower bound. [Units: m] [Limit: > 0]"""
     trajectory_height_max_m: float = 1.8
@@ -116,8 +117,25 @@ class StoreyConfig:
     """Free height above a floor cell for it to count as walkable area. [Units: m] [Limit: > 0]"""
     min_floor_area_m2: float = 4.0
     """Walkable area a peak needs to be a floor; smaller ones are tables or landings. [Units: m^2]"""
-    min_storey_area_fraction: float = 0.25
-    """A floor with less area than this fraction of the largest floor is a landing. [Units: -]"""
+    min_storey_area_fraction: float = 0.0
+    """A floor with less area than this fraction of the largest floor is a landing; 0 (the default) lets
+    mezzanines, daises and split levels of any size above ``min_floor_area_m2`` be storeys, since the
+    footprint rule (``max_storey_overlap``) already rejects tables and slab undersides. [Units: -]
+    [Limit: 0 .. 1]"""
+    max_storey_overlap: float = 0.5
+    """Two floor levels less than ``min_storey_height_m`` apart are one storey (the better walked or larger
+    one) when more than this share of either's footprint lies over the other's: a table top, a counter or a
+    slab underside lies over its floor, a dais or the other half of a split level beside it. [Units: -]
+    [Limit: 0 .. 1]"""
+    min_partial_storey_area_m2: float = 7.5
+    """Walkable area a level needs to be a storey of its own beside another storey less than
+    ``min_storey_height_m`` away (a dais, a mezzanine, a split level): the smallest habitable room
+    (Bouwbesluit 2012, verblijfsruimte 7.5 m^2); the treads of a flight, a seat row or a counter are smaller.
+    [Units: m^2] [Limit: >= 0]"""
+    min_partial_walk_share: float = 0.25
+    """With a trajectory, such a partial storey needs at least this share of the trajectory samples per m^2
+    of the storey beside it: the scanner walks a dais or a mezzanine as it walks the floor, while a dropped
+    ceiling or a slab face only catches the samples of a flight passing through. [Units: -] [Limit: 0 .. 1]"""
     floor_tolerance_m: float = 0.1
     """Largest half-width of the z band of leaves that make up one floor or ceiling level (noise spreads a
     surface over a few leaf rows). [Units: m] [Limit: > 0]"""

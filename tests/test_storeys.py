@@ -88,7 +88,8 @@ def test_two_slabs_make_two_storeys(with_trajectory):
     # walking surface at the top of the floor leaves: cell row k spans k*0.1 .. (k+1)*0.1
     assert [s.floor_z_m for s in result.storeys] == pytest.approx([0.05, 3.05], abs=LEAF_M / 2)
     assert [s.ceiling_z_m for s in result.storeys] == pytest.approx([2.75, 5.75], abs=LEAF_M / 2)
-    assert result.storeys[0].area_m2 == pytest.approx(8.0 * 6.0, rel=0.1)
+    # measured on 2 x 2-leaf columns: the ring of columns holding a wall leaf has no headroom
+    assert result.storeys[0].area_m2 == pytest.approx(7.6 * 5.6, rel=0.05)
     # floor cells under a wall's column are wall feet: the wall blocks the space above them
     inner = (ijk[:, 0] > 0) & (ijk[:, 1] > 0) & (ijk[:, 0] < SIZE[0] - 1) & (ijk[:, 1] < SIZE[1] - 1)
     assert np.array_equal(result.is_floor[inner], (kind == "floor")[inner])

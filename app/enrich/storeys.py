@@ -27,9 +27,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.signal import find_peaks
 
 from app.config import StoreyConfig
@@ -93,6 +95,7 @@ class _Level:
     z_m: float
     walkable_m2: float
     ceiling_m2: float
+    below_only_m2: float
     votes: int
 
 
@@ -103,9 +106,10 @@ class _LevelJudge:
                  trajectory_local: np.ndarray | None, cfg: StoreyConfig) -> None:
         leaf = frame.leaf_size_m
         self.fine = VerticalIndex(ijk)
-        column_cells = max(1, round(cfg.column_size_m / leaf))
+        column_cells = max(2, round(cfg.column_size_m / leaf))
         self.coarse = VerticalIndex(ijk, column_cells)
         self.column_m2 = (column_cells * leaf) ** 2
+        self.leaf_m2 = leaf**2
         self.surface = orientation != ORIENT_VERTICAL
         self.counts = np.bincount(self.fine.kb, minlength=self.fine.nk)
         self.surface_counts = np.bincount(self.fine.kb[self.surface], minlength=self.fine.nk)
@@ -113,8 +117,12 @@ class _LevelJudge:
         self.top_z = float(self.bin_z[-1] + 0.5 * leaf)
         self.skip_rows = max(1, round(cfg.floor_tolerance_m / leaf))
         self.headroom_rows = int(np.ceil(cfg.min_headroom_m / leaf))
+        self.slab_rows = int(np.ceil(cfg.max_slab_thickness_m / leaf))
         self.clearance_rows = int(np.ceil(cfg.surface_clearance_m / leaf))
+        self.max_overlap = cfg.max_storey_overlap
         self.votes = np.zeros(self.fine.nk, np.int64)
+        self.footprints: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        """Peak row -> sorted coarse column ids of the level's walkable area and of all its surface leaves."""
         if trajectory_local is not None:
             self.votes = _trajectory_votes(self.coarse, np.asarray(trajectory_local, np.float64), frame,
                                            self.bin_z, cfg)
@@ -133,15 +141,66 @@ class _LevelJudge:
         return [self._level(*band) for band in sorted(bands)]
 
     def _level(self, peak: int, lo: int, hi: int) -> _Level:
-        leaves, up, down = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
-        walkable = np.unique(self.coarse.col[leaves[up >= self.headroom_rows]]).size
-        ceiling_like = np.unique(self.coarse.col[leaves[down >= self.headroom_rows]]).size
+        # free above on single-leaf columns (between furniture legs), and on 2 x 2-leaf columns for a slab's
+        # thickness: a sparse scan leaves a fifth of the single leaves of a floor empty, and a slab underside
+        # seen through such a hole would have free headroom above it
+        leaves, up, down = self.fine.band_gaps(lo, hi, self.surface, self.skip_rows)
+        _, coarse_up, _ = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
+        walk = (up >= self.headroom_rows) & (coarse_up >= self.slab_rows)
+        walkable_cols = np.unique(self.coarse.col[leaves[walk]])
+        self.footprints[peak] = (walkable_cols, np.unique(self.coarse.col[leaves]))
+        seen_below = leaves[down >= self.headroom_rows]
+        ceiling_m2 = np.unique(self.fine.col[seen_below]).size * self.leaf_m2
+        # a thin slab seen from both sides in one band is free above and below; only columns free below
+        # and not above are seen from below alone
+        below_only_m2 = np.setdiff1d(self.coarse.col[seen_below], walkable_cols).size * self.column_m2
         # centroid of the band: under symmetric noise the surface itself, to a fraction of a leaf
         weights = self.surface_counts[lo : hi + 1]
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
-        area_m2 = self.column_m2
-        return _Level(peak, lo, hi, float(z_m), walkable * area_m2, ceiling_like * area_m2, votes)
+        return _Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
+                      below_only_m2, votes)
+
+    def share_votes(self, levels: list[_Level]) -> list[_Level]:
+        """``levels`` with each row's trajectory votes given to the nearest peak whose reach (band, one row
+        below, two above: the surface noise a scanner sees first) holds the row, so the bands of a slab's
+        top and underside, a leaf apart, do not both count the votes of the floor."""
+        if not levels:
+            return levels
+        rows = np.arange(self.fine.nk)
+        distance = np.stack([np.where((rows >= lv.lo - 1) & (rows <= lv.hi + 2), np.abs(rows - lv.peak), np.inf)
+                             for lv in levels])
+        owner = np.argmin(distance, axis=0)
+        reached = np.isfinite(distance.min(axis=0))
+        votes = np.bincount(owner[reached], weights=self.votes[reached], minlength=len(levels))
+        return [dataclasses.replace(lv, votes=int(v)) for lv, v in zip(levels, votes, strict=True)]
+
+    def free_area_m2(self, level: _Level, others: list[_Level]) -> float:
+        """Walkable area of ``level`` in its connected regions (8-connected coarse columns) of which at most
+        ``max_storey_overlap`` lies within one column of a surface leaf of any of ``others``.
+
+        A floor is scanned round the legs of a table or a sofa on it, and the top and underside of a slab
+        lie over each other; nothing is scanned under a dais, and a split level's other half lies beside it.
+        """
+        mine = self.footprints[level.peak][0]
+        if mine.size == 0 or not others:
+            return level.walkable_m2
+        shape = (int(self.coarse.shape[0]), int(self.coarse.shape[1]))
+        walkable = np.zeros(shape[0] * shape[1], bool)
+        walkable[mine] = True
+        beneath = np.zeros_like(walkable)
+        for other in others:
+            beneath[self.footprints[other.peak][1]] = True
+        beneath = ndimage.binary_dilation(beneath.reshape(shape), np.ones((3, 3), bool)).ravel()
+        # a sparse scan leaves single columns of a floor without a surface leaf: closed before measuring
+        walkable = ndimage.binary_closing(walkable.reshape(shape), np.ones((3, 3), bool))
+        regions, n = ndimage.label(walkable, np.ones((3, 3), bool))
+        regions = regions.ravel()
+        size = np.bincount(regions, minlength=n + 1)
+        over = np.bincount(regions, weights=beneath, minlength=n + 1)
+        free = over <= self.max_overlap * size
+        free[0] = False
+        return float(size[free].sum() * self.column_m2)
 
     def floor_leaves(self, lv: _Level, clear_rows: int) -> np.ndarray:
         """Leaves of ``lv`` whose own column is free for ``clear_rows`` above the band (or empty above)."""
@@ -195,23 +254,31 @@ def detect_storeys(
     judge = _LevelJudge(ijk, orientation, frame, trajectory_local, cfg)
     use_votes = trajectory_local is not None
     threshold = float(np.percentile(judge.counts[judge.counts > 0], cfg.peak_percentile))
+    # levels: peaks of all leaves above the percentile, and peaks of the non-wall leaves that stand out by a
+    # landing's area (a coarse leaf gives so few z bins that the percentile may exceed the lowest floor)
+    surface_peaks = _peaks(judge.surface_counts, 0.0, prominence=cfg.min_landing_area_m2 / frame.leaf_size_m**2)
     levels = judge.levels(judge.counts, _peaks(judge.counts, threshold))
-    # a level with more free space below than above is seen from below: a ceiling, whatever the votes of
-    # stair treads next to it say (a platform open on both sides may be a floor)
-    floors = [lv for lv in levels if 0 < lv.walkable_m2 >= lv.ceiling_m2 and (
+    extra = [lv for lv in judge.levels(judge.surface_counts, surface_peaks)
+             if not any(o.lo <= lv.peak <= o.hi or lv.lo <= o.peak <= lv.hi for o in levels)]
+    voted = judge.share_votes(sorted(levels + extra, key=lambda lv: lv.z_m))
+    # a level with more space free below (and not above) than free above is seen from below: a ceiling,
+    # whatever the votes of stair treads next to it say (a platform open on both sides may be a floor)
+    seen_from_above = [lv for lv in voted if 0 < lv.walkable_m2 >= lv.below_only_m2]
+    floors = [lv for lv in seen_from_above if (
         lv.votes >= cfg.min_trajectory_points if use_votes else lv.walkable_m2 >= cfg.min_floor_area_m2)]
-    storey_levels = _storey_levels(floors, cfg)
+    storey_levels = _storey_levels(floors, judge, use_votes, cfg)
     storey_z = [lv.z_m for lv in storey_levels]
-    taken = {row for lv in levels for row in range(lv.lo, lv.hi + 1)}
+    taken = {row for lv in voted for row in range(lv.lo, lv.hi + 1)}
     flat_peaks = _peaks(judge.surface_counts, cfg.min_landing_area_m2 / frame.leaf_size_m**2)
     flat_peaks = flat_peaks[[_between_storeys(judge.bin_z[p], storey_z, cfg) for p in flat_peaks.tolist()]]
     flat = judge.levels(judge.surface_counts, flat_peaks)
-    candidates = [lv for lv in floors if lv not in storey_levels] + [
+    candidates = [lv for lv in seen_from_above if lv not in storey_levels] + [
         lv for lv in flat if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
     landing_levels = sorted({lv for lv in candidates if _between_storeys(lv.z_m, storey_z, cfg)
                              and lv.walkable_m2 >= cfg.min_landing_area_m2
                              and (lv.votes >= cfg.min_trajectory_points or not use_votes)},
                             key=lambda lv: lv.z_m)
+    taken = {row for lv in levels for row in range(lv.lo, lv.hi + 1)}
     floor_set = set(storey_levels) | set(landing_levels)
     # The dropped ceilings of a few rooms can stay under the all-leaf threshold of a many-storey building
     # (its floors and slab undersides fill more than the top 5 % of the bins), so surface-leaf peaks that
@@ -252,19 +319,32 @@ def _peaks(counts: np.ndarray, height: float, prominence: float | None = None) -
     return peaks - 1
 
 
-def _storey_levels(floors: list[_Level], cfg: StoreyConfig) -> list[_Level]:
-    """Bottom-up floors that start a storey: large enough and far enough above the previous storey."""
+def _storey_levels(floors: list[_Level], judge: _LevelJudge, use_votes: bool, cfg: StoreyConfig) -> list[_Level]:
+    """Floors that start a storey, bottom-up: large enough, and not over (or under) the footprint of a
+    better floor less than ``min_storey_height_m`` away.
+
+    A table top, a counter or a slab underside lies over another floor's footprint within a storey height;
+    a dais, a mezzanine or the other half of a split level lies beside it. Floors are taken best first: most
+    trajectory votes (what the scanner walked on), else most walkable area.
+    """
     if not floors:
         return []
     largest = max(lv.walkable_m2 for lv in floors)
+    order = sorted(floors, key=lambda lv: (lv.votes if use_votes else 0, lv.walkable_m2), reverse=True)
     chosen: list[_Level] = []
-    for lv in sorted(floors, key=lambda lv: lv.z_m):
-        if lv.walkable_m2 < cfg.min_storey_area_fraction * largest:
+    for lv in order:
+        near = [other for other in chosen if abs(lv.z_m - other.z_m) < cfg.min_storey_height_m]
+        area_m2 = judge.free_area_m2(lv, near)
+        if area_m2 < max(cfg.min_floor_area_m2, cfg.min_storey_area_fraction * largest):
             continue
-        if chosen and lv.z_m - chosen[-1].z_m < cfg.min_storey_height_m:
-            continue
+        if near:  # a partial storey: a room of its own, walked like the floor beside it
+            if area_m2 < cfg.min_partial_storey_area_m2:
+                continue
+            walk_density = min(other.votes / max(other.walkable_m2, 1e-9) for other in near)
+            if use_votes and lv.votes < cfg.min_partial_walk_share * walk_density * area_m2:
+                continue
         chosen.append(lv)
-    return chosen
+    return sorted(chosen, key=lambda lv: lv.z_m)
 
 
 def _between_storeys(z_m: float, storey_z: list[float], cfg: StoreyConfig) -> bool:
