@@ -246,6 +246,18 @@ class GraphConfig:
     support_fraction: float = 0.5
     """Share of the window's columns that must hold surface leaves for a cell without any to be standable;
     above 4/9, so a clean edge does not grow into the void beside it. [Units: -] [Limit: 0 .. 1]"""
+    hole_window_m: float = 1.0
+    """Side of the window in which a hole of a floor must be surrounded by scanned floor to be closed where
+    the space above it is seen free (a grazed floor far from the scanner's path). [Units: m]
+    [Limit: >= leaf size]"""
+    hole_min_share: float = 0.15
+    """Share of that window's columns that must hold floor leaves: a floor grazed at a coarse leaf still
+    shows a point in a third of its cells, the clutter around a dais or a mezzanine hardly any at that
+    layer's height. [Units: -] [Limit: 0 .. 1]"""
+    slab_thickness_m: float = 0.6
+    """A slab underside at most this far below a floor shows that a hole in the floor lies on the slab; a
+    column that sees a surface further down and no slab is a void (stairwell, atrium). [Units: m]
+    [Limit: > 0]"""
     body_bottom_m: float = 0.1
     """Occupied space lower than this above the surface (sills, cables, scan noise) is stepped over, not an
     obstacle. [Units: m] [Limit: >= 0]"""

@@ -56,6 +56,8 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
             "surface_band_m, max_step_m and clearance_cap_m must be > 0",
         ),
         (0 <= cfg.support_fraction <= 1, "support_fraction must be within 0 .. 1"),
+        (0 <= cfg.hole_min_share <= 1 and cfg.slab_thickness_m > 0, "need 0 <= hole_min_share <= 1 and "
+         "slab_thickness_m > 0"),
         (
             0 <= cfg.body_bottom_m < cfg.min_headroom_m
             and cfg.body_bottom_m < cfg.body_top_m <= cfg.headroom_cap_m,
@@ -66,8 +68,8 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
             "cut_multiple must be a power of two >= 1",
         ),
         (
-            cfg.max_node_size_m >= leaf_size_m and cfg.support_window_m >= leaf_size_m,
-            "max_node_size_m and support_window_m must be at least the leaf size",
+            cfg.max_node_size_m >= leaf_size_m and min(cfg.support_window_m, cfg.hole_window_m) >= leaf_size_m,
+            "max_node_size_m, support_window_m and hole_window_m must be at least the leaf size",
         ),
         (
             min(

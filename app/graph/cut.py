@@ -16,7 +16,7 @@ import numpy as np
 
 from app.config import GraphConfig
 from app.graph.types import NODE_FLOOR
-from app.graph.walkable import Layer, LeafColumns, measure_layer
+from app.graph.walkable import HoleRule, Layer, LeafColumns, measure_layer
 from app.octree.morton import decode
 from app.octree.types import EmptyLeaves, OctreeFrame
 
@@ -139,6 +139,13 @@ def floor_layer(
     hi = -(-(ij.max(axis=0).astype(np.int64) + 1) // block_cells) * block_cells
     shape = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))
     window = max(1, round(cfg.support_window_m / columns.frame.leaf_size_m))
+    hole_window = max(1, round(cfg.hole_window_m / columns.frame.leaf_size_m))
+    holes = HoleRule(
+        min_headroom_m=cfg.min_headroom_m,
+        slab_thickness_m=cfg.slab_thickness_m,
+        window_cells=hole_window + 1 - hole_window % 2,
+        min_share=cfg.hole_min_share,
+    )
     return measure_layer(
         columns,
         kind=NODE_FLOOR,
@@ -153,4 +160,5 @@ def floor_layer(
         support_window_cells=window + 1 - window % 2,
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
+        holes=holes,
     )

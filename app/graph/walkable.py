@@ -144,6 +144,58 @@ def tolerate_holes(
     return supported | (neighbours >= 6 - 1e-4)
 
 
+def seen_free_holes(
+    has_surface: np.ndarray,
+    supported: np.ndarray,
+    free_above: np.ndarray,
+    roofed: np.ndarray,
+    slab_below: np.ndarray,
+    seen_below: np.ndarray,
+    *,
+    window_cells: int,
+    min_share: float,
+) -> np.ndarray:
+    """Cells of a floor's holes to count as floor: the space above is seen free, under a roof, no void below.
+
+    A sparse scan grazes a floor far from the scanner's path: at a coarse leaf a third of its cells may hold
+    a point, too few for the support window of :func:`tolerate_holes`. A cell without a floor leaf is taken as
+    floor where (1) nothing occupies its column from the body's lowest height up to the headroom needed
+    (``free_above``: a wall, a cupboard or a table is never bridged), (2) something lies above it at all
+    (``roofed``: inside the building, not the unscanned ground beside it), (3) no void lies under it: either
+    a slab underside is seen within the slab's thickness below it or in a neighbouring column
+    (``slab_below``), or nothing is seen below at all (a ground floor); a column that sees a surface far
+    below and no slab is a stairwell or an atrium's edge, and (4) at least ``min_share`` of the
+    ``window_cells`` window holds floor leaves, so the hole lies within this floor's scanned surface, not
+    beside it (a dais layer stays off the hall floor around it).
+
+    Parameters
+    ----------
+    has_surface, supported, free_above, roofed, slab_below, seen_below : (nx, ny) bool
+    window_cells : int
+        Odd window side [cells].
+    min_share : float
+        Required share of surface cells in the window.
+
+    Returns
+    -------
+    (nx, ny) bool
+        ``supported`` with the holes that pass added.
+
+    Examples
+    --------
+    >>> floor = np.zeros((7, 7), bool); floor[::2, ::2] = True     # a quarter of the cells scanned
+    >>> ones = np.ones((7, 7), bool)
+    >>> filled = seen_free_holes(floor, floor, ones, ones, ~ones, ~ones, window_cells=5, min_share=0.2)
+    >>> bool(filled[3, 3]), bool(seen_free_holes(floor, floor, ones, ones, ~ones, ones, window_cells=5,
+    ...                                           min_share=0.2)[3, 3])
+    (True, False)
+    """
+    share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
+    slab_near = ndimage.maximum_filter(slab_below, size=3, mode="constant")
+    no_void = slab_near | ~seen_below
+    return supported | (free_above & roofed & no_void & (share >= min_share - 1e-6))
+
+
 def fill_obstacle_holes(headroom_m: np.ndarray) -> np.ndarray:
     """Headroom lowered to the third highest of each 3 x 3 neighbourhood where that is lower.
 
@@ -177,6 +229,56 @@ def drop_pockets(standable: np.ndarray, *, min_cells: int) -> np.ndarray:
     return sizes[labels] >= min_cells
 
 
+@dataclass(frozen=True)
+class HoleRule:
+    """How :func:`seen_free_holes` closes a floor's holes."""
+
+    min_headroom_m: float
+    """Free height above a hole needed to count it as floor [m]."""
+    slab_thickness_m: float
+    """A slab underside this far below the floor (or less) shows that the hole lies on a slab [m]."""
+    window_cells: int
+    """Odd side of the window whose surface share must reach ``min_share`` [cells]."""
+    min_share: float
+    """Share of the window's cells with floor leaves [-]."""
+
+
+def _close_seen_free(
+    columns: LeafColumns,
+    supported: np.ndarray,
+    has_surface: np.ndarray,
+    headroom_m: np.ndarray,
+    surface: np.ndarray,
+    origin_cell: tuple[int, int],
+    own: np.ndarray,
+    rule: HoleRule,
+    band_m: float,
+) -> np.ndarray:
+    """:func:`seen_free_holes` with the columns above and below a flat layer looked up in the leaves."""
+    nx, ny = own.shape
+    floor_z = float(surface.reshape(-1)[0])
+    leaf = columns.frame.leaf_size_m
+    top = columns.frame.origin[2] + (2**columns.frame.depth + 1) * leaf
+
+    def occupied(z_lo: float, z_hi: float) -> tuple[np.ndarray, np.ndarray]:
+        idx = columns.select(origin_cell, (nx, ny), z_lo, z_hi)
+        ij = columns.full.ijk[idx, :2]
+        return (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1]), idx
+
+    roofed = np.zeros(nx * ny, bool)
+    roofed[occupied(floor_z + rule.min_headroom_m, top)[0]] = True
+    below, idx = occupied(columns.frame.origin[2] - leaf, floor_z - band_m - 1e-6)
+    seen_below = np.zeros(nx * ny, bool)
+    seen_below[below] = True
+    slab = np.zeros(nx * ny, bool)
+    slab[below[columns.centre_z_m(idx) >= floor_z - rule.slab_thickness_m]] = True
+    return seen_free_holes(
+        has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
+        slab.reshape(nx, ny), seen_below.reshape(nx, ny), window_cells=rule.window_cells,
+        min_share=rule.min_share,
+    )
+
+
 def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     """``values`` with every unknown cell taken from the nearest known one (unchanged if none is known)."""
     if known.all() or not known.any():
@@ -201,6 +303,7 @@ def measure_layer(
     support_fraction: float,
     blocked_below_m: float = 0.0,
     known_surface: np.ndarray | None = None,
+    holes: HoleRule | None = None,
 ) -> Layer:
     """Surface, support and headroom of every cell of one layer's window.
 
@@ -231,6 +334,8 @@ def measure_layer(
         Cells known to be walking surface whatever the scan density (a stair footprint measured by the stair
         stage): supported even where sparse points leave a hole beside a riser, whose window sees the
         tread below outside the band.
+    holes : HoleRule, optional
+        Close the floor's holes whose space above is seen free (:func:`seen_free_holes`); flat layers only.
 
     Returns
     -------
@@ -292,6 +397,9 @@ def measure_layer(
     )
     if known_surface is not None:
         supported |= known_surface & own
+    if holes is not None:
+        supported = _close_seen_free(columns, supported, has_surface, headroom.reshape(nx, ny), surface,
+                                     origin_cell, own, holes, band_m) & own
     headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
     return Layer(
         kind=kind,
