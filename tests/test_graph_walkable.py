@@ -144,3 +144,58 @@ def test_columns_under_a_wall_do_not_count_against_the_sparse_floor_of_a_door_op
     aware = tolerate_holes(has_surface, window_cells=9, fraction=0.5, blocked=wall)
     assert not plain[10:14, 8:32].all()  # the door would shrink at its jambs
     assert aware[10:14, 8:32].all()
+
+
+def _sparse_floor(z_m: float, x: tuple[float, float], y: tuple[float, float], keep: float, seed: int):
+    """Floor boxes of single cells, ``keep`` of them scanned (a floor grazed far from the scanner)."""
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(round(x[0] / LEAF_M), round(x[1] / LEAF_M)),
+                       np.arange(round(y[0] / LEAF_M), round(y[1] / LEAF_M)), indexing="ij")
+    cells = np.column_stack([i.ravel(), j.ravel()])[rng.random(i.size) < keep]
+    return [((a * LEAF_M + 0.01, b * LEAF_M + 0.01, z_m - 0.01), (a * LEAF_M + 0.04, b * LEAF_M + 0.04, z_m),
+             LeafClass.FLOOR) for a, b in cells]
+
+
+def test_holes_of_a_sparse_floor_close_under_a_roof_but_not_across_a_wall_or_beyond_the_roof():
+    boxes = _sparse_floor(0.0, (0, 4), (0, 3), 0.3, seed=1) + [
+        ((0, 0, 2.6), (3, 3, 2.65), LeafClass.CEILING),  # x > 3 m lies outside, under no roof
+        ((1.5, 0, 0.0), (1.6, 1.5, 2.6), LeafClass.WALL),
+    ]
+    octree, leaf_class = scene(boxes, depth=7)
+    layer = floor_layer(
+        leaf_columns(octree.frame, octree.full, leaf_class), storey=0, floor_z_m=0.0, block_cells=32, cfg=CFG
+    )
+    assert layer is not None
+
+    def cells(x0, x1, y0, y1):
+        lo = np.floor((np.array([x0, y0]) - octree.frame.origin[:2]) / LEAF_M).astype(int) - layer.origin_cell
+        hi = np.floor((np.array([x1, y1]) - octree.frame.origin[:2]) / LEAF_M).astype(int) - layer.origin_cell
+        return layer.standable(CFG.min_headroom_m)[lo[0] : hi[0], lo[1] : hi[1]]
+
+    assert cells(0.2, 1.4, 0.2, 2.8).mean() > 0.95 and cells(1.7, 2.8, 0.2, 2.8).mean() > 0.95
+    assert not cells(1.52, 1.58, 0.1, 1.4).any()  # the wall
+    assert cells(3.2, 3.9, 0.2, 2.8).mean() < 0.6  # no roof: only the window rule's support
+
+
+def test_a_void_in_an_upper_floor_stays_open_while_its_scan_holes_close():
+    upper = [b for b in _sparse_floor(3.0, (0, 3), (0, 3), 0.6, seed=2)
+             if not (1.0 <= b[0][0] < 2.0 and 1.0 <= b[0][1] < 2.0)]
+    slab = [((x0, y0, 2.75), (x1, y1, 2.8), LeafClass.CEILING)
+            for x0, y0, x1, y1 in ((0, 0, 3, 1), (0, 2, 3, 3), (0, 1, 1, 2), (2, 1, 3, 2))]
+    boxes = [((0, 0, -0.05), (3, 3, 0.0), LeafClass.FLOOR), *slab, *upper,
+             ((0, 0, 5.6), (3, 3, 5.65), LeafClass.CEILING)]
+    octree, leaf_class = scene(boxes, depth=8)
+    layer = floor_layer(
+        leaf_columns(octree.frame, octree.full, leaf_class), storey=1, floor_z_m=3.0, block_cells=32, cfg=CFG
+    )
+    assert layer is not None
+    standable = layer.standable(CFG.min_headroom_m)
+
+    def at(x, y):
+        ij = np.floor((np.array([x, y]) - octree.frame.origin[:2]) / LEAF_M).astype(int) - layer.origin_cell
+        return standable[ij[0], ij[1]]
+
+    # the stairwell, where the floor below is seen through it and no slab; its edge has floor leaves enough
+    # in the window to be closed otherwise
+    assert not at(1.5, 1.5) and not at(1.1, 1.5) and not at(1.5, 1.9)
+    assert np.mean([at(x, y) for x in (0.3, 0.6, 2.4, 2.7) for y in (0.3, 0.6, 2.4, 2.7)]) > 0.95
