@@ -12,7 +12,7 @@ from app.config import GraphConfig
 from app.constants import LeafClass
 from app.graph.clearance import clearance_m, passage_middles
 from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
-from app.graph.walkable import drop_pockets, fill_obstacle_holes, leaf_columns, tolerate_holes
+from app.graph.walkable import drop_pockets, drop_specks, fill_obstacle_holes, leaf_columns, tolerate_holes
 
 CFG = GraphConfig()
 
@@ -174,7 +174,8 @@ def test_holes_of_a_sparse_floor_close_under_a_roof_but_not_across_a_wall_or_bey
 
     assert cells(0.2, 1.4, 0.2, 2.8).mean() > 0.95 and cells(1.7, 2.8, 0.2, 2.8).mean() > 0.95
     assert not cells(1.52, 1.58, 0.1, 1.4).any()  # the wall
-    assert cells(3.2, 3.9, 0.2, 2.8).mean() < 0.6  # no roof: only the window rule's support
+    # no roof within half the hole window (0.5 m): only the window rule's support
+    assert cells(3.55, 3.95, 0.2, 2.8).mean() < 0.6
 
 
 def test_a_void_in_an_upper_floor_stays_open_while_its_scan_holes_close():
@@ -199,3 +200,15 @@ def test_a_void_in_an_upper_floor_stays_open_while_its_scan_holes_close():
     # in the window to be closed otherwise
     assert not at(1.5, 1.5) and not at(1.1, 1.5) and not at(1.5, 1.9)
     assert np.mean([at(x, y) for x in (0.3, 0.6, 2.4, 2.7) for y in (0.3, 0.6, 2.4, 2.7)]) > 0.95
+
+
+def test_a_single_blocked_leaf_in_the_open_is_dropped_but_not_beside_a_wall():
+    head = np.full((8, 8), 2.5, np.float32)
+    head[3, 3] = 0.2  # stray points in the open
+    head[:, 6] = 0.0  # a wall
+    head[4, 5] = 0.2  # the same beside the wall
+    supported = np.ones((8, 8), bool)
+    supported[5, 2] = False  # a hole in the scan amid open floor
+    got_head, got_supported = drop_specks(head, supported, CFG.min_headroom_m)
+    assert got_head[3, 3] == 2.5 and got_supported[5, 2]
+    assert got_head[4, 5] == np.float32(0.2) and (got_head[:, 6] == 0).all()

@@ -161,7 +161,8 @@ def seen_free_holes(
     a point, too few for the support window of :func:`tolerate_holes`. A cell without a floor leaf is taken as
     floor where (1) nothing occupies its column from the body's lowest height up to the headroom needed
     (``free_above``: a wall, a cupboard or a table is never bridged), (2) something lies above it at all
-    (``roofed``: inside the building, not the unscanned ground beside it), (3) no void lies under it: either
+    in its column or anywhere in the window (``roofed``: inside the building, not the unscanned ground beside
+    it; a roof scanned from far below is sparse too), (3) no void lies under it: either
     a slab underside is seen within the slab's thickness below it or in a neighbouring column
     (``slab_below``), or nothing is seen below at all (a ground floor); a column that sees a surface far
     below and no slab is a stairwell or an atrium's edge, and (4) at least ``min_share`` of the
@@ -185,15 +186,49 @@ def seen_free_holes(
     --------
     >>> floor = np.zeros((7, 7), bool); floor[::2, ::2] = True     # a quarter of the cells scanned
     >>> ones = np.ones((7, 7), bool)
-    >>> filled = seen_free_holes(floor, floor, ones, ones, ~ones, ~ones, window_cells=5, min_share=0.2)
+    >>> filled = seen_free_holes(floor, floor, ones, ones, ~ones, ~ones, window_cells=5, min_share=0.15)
     >>> bool(filled[3, 3]), bool(seen_free_holes(floor, floor, ones, ones, ~ones, ones, window_cells=5,
-    ...                                           min_share=0.2)[3, 3])
+    ...                                           min_share=0.15)[3, 3])
     (True, False)
     """
     share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
     slab_near = ndimage.maximum_filter(slab_below, size=3, mode="constant")
+    roofed = ndimage.maximum_filter(roofed, size=window_cells, mode="constant")
     no_void = slab_near | ~seen_below
     return supported | (free_above & roofed & no_void & (share >= min_share - 1e-6))
+
+
+def drop_specks(
+    headroom_m: np.ndarray, supported: np.ndarray, min_headroom_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Single cells that block a floor amid open floor, taken as open floor with their neighbours' headroom.
+
+    A cell with less than ``min_headroom_m`` (or no support) whose eight neighbours are all supported with
+    at least that much is one leaf of stray points in the open (a mixed pixel between a wall and the room
+    behind, a ghost of a moving person): no piece of furniture or building stands on a single leaf with
+    free floor all round it at the leaf sizes octonav uses (5-16 cm).
+
+    Returns
+    -------
+    headroom_m : (nx, ny) float32
+        The specks get the least headroom of their neighbours.
+    supported : (nx, ny) bool
+        The specks are supported.
+
+    Examples
+    --------
+    >>> head = np.full((5, 5), 2.5, np.float32); head[2, 2] = 0.3
+    >>> h, s = drop_specks(head, np.ones((5, 5), bool), 1.0)
+    >>> float(h[2, 2]), bool(s[2, 2])
+    (2.5, True)
+    """
+    open_floor = supported & (headroom_m >= min_headroom_m)
+    neighbours = ndimage.uniform_filter(open_floor.astype(np.float32), size=3, mode="constant") * 9
+    speck = ~open_floor & (neighbours >= 8 - 1e-4)
+    if not speck.any():
+        return headroom_m, supported
+    least = ndimage.minimum_filter(np.where(open_floor, headroom_m, np.inf), size=3, mode="constant")
+    return (np.where(speck, least, headroom_m).astype(np.float32), supported | speck)
 
 
 def fill_obstacle_holes(headroom_m: np.ndarray) -> np.ndarray:
@@ -401,6 +436,8 @@ def measure_layer(
         supported = _close_seen_free(columns, supported, has_surface, headroom.reshape(nx, ny), surface,
                                      origin_cell, own, holes, band_m) & own
     headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
+    if holes is not None:
+        headroom, supported = drop_specks(headroom, supported & own, holes.min_headroom_m)
     return Layer(
         kind=kind,
         storey=storey,
