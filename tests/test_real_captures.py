@@ -53,7 +53,6 @@ def test_laser_room_is_one_storey_at_the_annotated_heights(processed) -> None:
     assert score.warnings == ()
 
 
-@pytest.mark.xfail(strict=True, reason="walls of a real laser scan still come out largely as obstacle")
 def test_laser_room_walls_are_wall(processed) -> None:
     _, score = processed["laser_room_pcl1"]
     assert min(score.wall_fraction.values()) >= MIN_CLASS_FRACTION, score.wall_fraction
@@ -68,7 +67,6 @@ def test_ceiling_only_capture_says_no_walkable_floor(processed, name: str) -> No
     assert len(warning_lines) == 1 and "no walkable floor was found" in warning_lines[0]
 
 
-@pytest.mark.xfail(strict=True, reason="without a floor no storey is found, so the ceiling is not labelled")
 @pytest.mark.parametrize("name", IPADS)
 def test_ceiling_only_capture_labels_its_ceiling(processed, name: str) -> None:
     _, score = processed[name]

@@ -96,6 +96,7 @@ class _Level:
     walkable_m2: float
     ceiling_m2: float
     below_only_m2: float
+    nothing_below_m2: float
     votes: int
 
 
@@ -151,6 +152,7 @@ class _LevelJudge:
         self.footprints[peak] = (walkable_cols, np.unique(self.coarse.col[leaves]))
         seen_below = leaves[down >= self.headroom_rows]
         ceiling_m2 = np.unique(self.fine.col[seen_below]).size * self.leaf_m2
+        nothing_below_m2 = np.unique(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
         # a thin slab seen from both sides in one band is free above and below; only columns free below
         # and not above are seen from below alone
         below_only_m2 = np.setdiff1d(self.coarse.col[seen_below], walkable_cols).size * self.column_m2
@@ -159,7 +161,7 @@ class _LevelJudge:
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
         return _Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
-                      below_only_m2, votes)
+                      below_only_m2, nothing_below_m2, votes)
 
     def share_votes(self, levels: list[_Level]) -> list[_Level]:
         """``levels`` with each row's trajectory votes given to the nearest peak whose reach (band, one row
@@ -288,8 +290,10 @@ def detect_storeys(
     dropped_peaks = _peaks(judge.surface_counts, 0.0, prominence=min_prominence)
     dropped = [lv for lv in judge.levels(judge.surface_counts, dropped_peaks)
                if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
-    ceilings = [lv for lv in levels + dropped
-                if lv not in floor_set and lv.ceiling_m2 >= cfg.min_ceiling_area_m2]
+    # with no floor in the scan (a capture aimed at the ceiling), a surface with nothing under it is seen
+    # from below; in a scan with a floor, that is the floor itself or furniture on its holes
+    ceilings = [lv for lv in levels + dropped if lv not in floor_set and (
+        lv.ceiling_m2 + (0.0 if storey_levels else lv.nothing_below_m2) >= cfg.min_ceiling_area_m2)]
 
     is_floor = np.zeros(ijk.shape[0], bool)
     for lv in storey_levels:
