@@ -153,9 +153,9 @@ class StoreyConfig:
     must also stand out by this much (as leaves, peak prominence) to be a dropped-ceiling candidate.
     [Units: m^2] [Limit: > 0]"""
     column_size_m: float = 0.1
-    """xy size of the columns in which headroom above a level and the surface a trajectory sample walked on
-    are looked up; two leaves or more, so sparse scans with about one point per leaf still show the surface
-    above. [Units: m] [Limit: >= leaf size]"""
+    """xy size of the columns in which the surface a trajectory sample walked on, a level's walkable
+    footprint and the slab just above a level are looked up; never less than two leaves, so sparse scans
+    with about one point per leaf still show the surface above. [Units: m] [Limit: > 0]"""
     surface_clearance_m: float = 0.25
     """Free space a floor leaf needs above it (a ceiling leaf below it); wall feet, furniture legs and the
     first riser have none. [Units: m] [Limit: > 0]"""

@@ -12,7 +12,8 @@ from app.config import GraphConfig
 from app.constants import LeafClass
 from app.graph.clearance import clearance_m, passage_middles
 from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
-from app.graph.walkable import drop_pockets, drop_specks, fill_obstacle_holes, leaf_columns, tolerate_holes
+from app.graph.holes import drop_specks
+from app.graph.walkable import drop_pockets, fill_obstacle_holes, leaf_columns, tolerate_holes
 
 CFG = GraphConfig()
 

@@ -68,7 +68,8 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
             "cut_multiple must be a power of two >= 1",
         ),
         (
-            cfg.max_node_size_m >= leaf_size_m and min(cfg.support_window_m, cfg.hole_window_m) >= leaf_size_m,
+            cfg.max_node_size_m >= leaf_size_m
+            and min(cfg.support_window_m, cfg.hole_window_m) >= leaf_size_m,
             "max_node_size_m, support_window_m and hole_window_m must be at least the leaf size",
         ),
         (

@@ -7,6 +7,8 @@ a landing. Per cell:
 * the surface: floor or stair leaves within a band around the height the layer expects there (the storey
   floor; a flight's pitch line). Scans have holes, so a cell is *supported* when enough of the columns in a
   small window around it hold surface leaves (a fraction below one half keeps a clean edge where it is);
+  on a storey floor, holes whose space above is seen free under a roof and over a slab, and single blocked
+  leaves amid open floor, are floor too (:mod:`app.graph.holes`);
 * the headroom: from the surface up to the bottom of the lowest occupied leaf above ``body_bottom_m``
   (anything: wall, table top, lintel, the soffit of a flight overhead), capped. This is the same test as the
   thesis's walk over the leaves above a cut leaf, done for all columns at once on the full leaves; empty
@@ -22,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from app.constants import LeafClass
+from app.graph.holes import HoleRule, drop_specks, seen_free_holes
 from app.octree.types import FullLeaves, OctreeFrame
 
 
@@ -144,93 +147,6 @@ def tolerate_holes(
     return supported | (neighbours >= 6 - 1e-4)
 
 
-def seen_free_holes(
-    has_surface: np.ndarray,
-    supported: np.ndarray,
-    free_above: np.ndarray,
-    roofed: np.ndarray,
-    slab_below: np.ndarray,
-    seen_below: np.ndarray,
-    *,
-    window_cells: int,
-    min_share: float,
-) -> np.ndarray:
-    """Cells of a floor's holes to count as floor: the space above is seen free, under a roof, no void below.
-
-    A sparse scan grazes a floor far from the scanner's path: at a coarse leaf a third of its cells may hold
-    a point, too few for the support window of :func:`tolerate_holes`. A cell without a floor leaf is taken as
-    floor where (1) nothing occupies its column from the body's lowest height up to the headroom needed
-    (``free_above``: a wall, a cupboard or a table is never bridged), (2) something lies above it at all
-    in its column or anywhere in the window (``roofed``: inside the building, not the unscanned ground beside
-    it; a roof scanned from far below is sparse too), (3) no void lies under it: either
-    a slab underside is seen within the slab's thickness below it or in a neighbouring column
-    (``slab_below``), or nothing is seen below at all (a ground floor); a column that sees a surface far
-    below and no slab is a stairwell or an atrium's edge, and (4) at least ``min_share`` of the
-    ``window_cells`` window holds floor leaves, so the hole lies within this floor's scanned surface, not
-    beside it (a dais layer stays off the hall floor around it).
-
-    Parameters
-    ----------
-    has_surface, supported, free_above, roofed, slab_below, seen_below : (nx, ny) bool
-    window_cells : int
-        Odd window side [cells].
-    min_share : float
-        Required share of surface cells in the window.
-
-    Returns
-    -------
-    (nx, ny) bool
-        ``supported`` with the holes that pass added.
-
-    Examples
-    --------
-    >>> floor = np.zeros((7, 7), bool); floor[::2, ::2] = True     # a quarter of the cells scanned
-    >>> ones = np.ones((7, 7), bool)
-    >>> filled = seen_free_holes(floor, floor, ones, ones, ~ones, ~ones, window_cells=5, min_share=0.15)
-    >>> bool(filled[3, 3]), bool(seen_free_holes(floor, floor, ones, ones, ~ones, ones, window_cells=5,
-    ...                                           min_share=0.15)[3, 3])
-    (True, False)
-    """
-    share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
-    slab_near = ndimage.maximum_filter(slab_below, size=3, mode="constant")
-    roofed = ndimage.maximum_filter(roofed, size=window_cells, mode="constant")
-    no_void = slab_near | ~seen_below
-    return supported | (free_above & roofed & no_void & (share >= min_share - 1e-6))
-
-
-def drop_specks(
-    headroom_m: np.ndarray, supported: np.ndarray, min_headroom_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Single cells that block a floor amid open floor, taken as open floor with their neighbours' headroom.
-
-    A cell with less than ``min_headroom_m`` (or no support) whose eight neighbours are all supported with
-    at least that much is one leaf of stray points in the open (a mixed pixel between a wall and the room
-    behind, a ghost of a moving person): no piece of furniture or building stands on a single leaf with
-    free floor all round it at the leaf sizes octonav uses (5-16 cm).
-
-    Returns
-    -------
-    headroom_m : (nx, ny) float32
-        The specks get the least headroom of their neighbours.
-    supported : (nx, ny) bool
-        The specks are supported.
-
-    Examples
-    --------
-    >>> head = np.full((5, 5), 2.5, np.float32); head[2, 2] = 0.3
-    >>> h, s = drop_specks(head, np.ones((5, 5), bool), 1.0)
-    >>> float(h[2, 2]), bool(s[2, 2])
-    (2.5, True)
-    """
-    open_floor = supported & (headroom_m >= min_headroom_m)
-    neighbours = ndimage.uniform_filter(open_floor.astype(np.float32), size=3, mode="constant") * 9
-    speck = ~open_floor & (neighbours >= 8 - 1e-4)
-    if not speck.any():
-        return headroom_m, supported
-    least = ndimage.minimum_filter(np.where(open_floor, headroom_m, np.inf), size=3, mode="constant")
-    return (np.where(speck, least, headroom_m).astype(np.float32), supported | speck)
-
-
 def fill_obstacle_holes(headroom_m: np.ndarray) -> np.ndarray:
     """Headroom lowered to the third highest of each 3 x 3 neighbourhood where that is lower.
 
@@ -262,20 +178,6 @@ def drop_pockets(standable: np.ndarray, *, min_cells: int) -> np.ndarray:
     sizes = np.bincount(labels.ravel())
     sizes[0] = 0
     return sizes[labels] >= min_cells
-
-
-@dataclass(frozen=True)
-class HoleRule:
-    """How :func:`seen_free_holes` closes a floor's holes."""
-
-    min_headroom_m: float
-    """Free height above a hole needed to count it as floor [m]."""
-    slab_thickness_m: float
-    """A slab underside this far below the floor (or less) shows that the hole lies on a slab [m]."""
-    window_cells: int
-    """Odd side of the window whose surface share must reach ``min_share`` [cells]."""
-    min_share: float
-    """Share of the window's cells with floor leaves [-]."""
 
 
 def _close_seen_free(
