@@ -265,3 +265,24 @@ def test_synthetic_building_storeys_floors_and_ceilings():
             truth, hit = scan.truth_class == code, predicted[point_leaf]
             f1 = 2 * np.sum(truth & hit) / (np.sum(truth) + np.sum(hit))
             assert f1 > 0.95
+
+
+@pytest.mark.parametrize("with_trajectory", [False, True])
+def test_a_dais_beside_the_floor_is_a_storey_of_its_own_a_table_over_it_is_not(with_trajectory):
+    # a 3 m x 4 m dais 0.3 m up in one end of storey 0: solid, so no floor is scanned under it; a 3 m x 2 m
+    # table top at 0.75 m stands over the scanned floor
+    building = Building().storeys([0, 30]).plate(3, 50, 10, 80, 50, kind="dais")
+    building.plate(7, 10, 20, 40, 40, kind="table")
+    ijk, orientation, kind = building.arrays()
+    keep = ~((kind == "floor") & (ijk[:, 2] == 0) & (ijk[:, 0] >= 50) & (ijk[:, 1] >= 10) & (ijk[:, 1] < 50))
+    trajectory = None
+    if with_trajectory:
+        x = np.linspace(5.3, 7.7, 25)
+        on_dais = np.column_stack([x, np.full_like(x, 3.0), np.full_like(x, 0.35 + 1.5)])
+        trajectory = np.concatenate([walk([0, 30]), on_dais])
+    result = detect_storeys(ijk[keep], orientation[keep], frame=FRAME, trajectory_local=trajectory,
+                            cfg=StoreyConfig())
+    assert [(s.number, s.landing) for s in result.storeys] == [(0, False), (1, False), (2, False)]
+    assert [s.floor_z_m for s in result.storeys] == pytest.approx([0.05, 0.35, 3.05], abs=LEAF_M / 2)
+    assert result.is_floor[kind[keep] == "dais"].mean() > 0.9
+    assert not result.is_floor[kind[keep] == "table"].any()

@@ -216,7 +216,9 @@ def _storey_levels(floors: list[Level], judge: LevelJudge, use_votes: bool, cfg:
         area_m2 = judge.free_area_m2(lv, near)
         if area_m2 < max(cfg.min_floor_area_m2, cfg.min_storey_area_fraction * largest):
             continue
-        if near:  # a partial storey: a room of its own, walked like the floor beside it
+        # the smaller of two levels less than a storey height apart is the partial one: a room of its own,
+        # walked like the floor beside it
+        if near and area_m2 < max(other.walkable_m2 for other in near):
             if area_m2 < cfg.min_partial_storey_area_m2:
                 continue
             walk_density = min(other.votes / max(other.walkable_m2, 1e-9) for other in near)
