@@ -112,7 +112,8 @@ class StoreyConfig:
     max_slab_thickness_m: float = 0.6
     """Floor/ceiling peak pairs closer than this are one slab. [Units: m] [Limit: > 0]"""
     min_storey_height_m: float = 2.0
-    """Smallest floor-to-floor distance of two real storeys. [Units: m] [Limit: > 0]"""
+    """Smallest floor-to-floor distance of two storeys over the same footprint (a split level or a dais
+    beside a floor may be closer). [Units: m] [Limit: > 0]"""
     trajectory_height_min_m: float = 1.2
     """Scanner height above its floor, lower bound. [Units: m] [Limit: > 0]"""
     trajectory_height_max_m: float = 1.8
@@ -121,8 +122,25 @@ class StoreyConfig:
     """Free height above a floor cell for it to count as walkable area. [Units: m] [Limit: > 0]"""
     min_floor_area_m2: float = 4.0
     """Walkable area a peak needs to be a floor; smaller ones are tables or landings. [Units: m^2]"""
-    min_storey_area_fraction: float = 0.25
-    """A floor with less area than this fraction of the largest floor is a landing. [Units: -]"""
+    min_storey_area_fraction: float = 0.0
+    """A floor with less area than this fraction of the largest floor is a landing; 0 (the default) lets
+    mezzanines, daises and split levels of any size above ``min_floor_area_m2`` be storeys, since the
+    footprint rule (``max_storey_overlap``) already rejects tables and slab undersides. [Units: -]
+    [Limit: 0 .. 1]"""
+    max_storey_overlap: float = 0.5
+    """Two floor levels less than ``min_storey_height_m`` apart are one storey (the better walked or larger
+    one) when more than this share of either's footprint lies over the other's: a table top, a counter or a
+    slab underside lies over its floor, a dais or the other half of a split level beside it. [Units: -]
+    [Limit: 0 .. 1]"""
+    min_partial_storey_area_m2: float = 7.5
+    """Walkable area a level needs to be a storey of its own beside another storey less than
+    ``min_storey_height_m`` away (a dais, a mezzanine, a split level): the smallest habitable room
+    (Bouwbesluit 2012, verblijfsruimte 7.5 m^2); the treads of a flight, a seat row or a counter are smaller.
+    [Units: m^2] [Limit: >= 0]"""
+    min_partial_walk_share: float = 0.25
+    """With a trajectory, such a partial storey needs at least this share of the trajectory samples per m^2
+    of the storey beside it: the scanner walks a dais or a mezzanine as it walks the floor, while a dropped
+    ceiling or a slab face only catches the samples of a flight passing through. [Units: -] [Limit: 0 .. 1]"""
     floor_tolerance_m: float = 0.1
     """Largest half-width of the z band of leaves that make up one floor or ceiling level (noise spreads a
     surface over a few leaf rows). [Units: m] [Limit: > 0]"""
@@ -140,9 +158,9 @@ class StoreyConfig:
     must also stand out by this much (as leaves, peak prominence) to be a dropped-ceiling candidate.
     [Units: m^2] [Limit: > 0]"""
     column_size_m: float = 0.1
-    """xy size of the columns in which headroom above a level and the surface a trajectory sample walked on
-    are looked up; two leaves or more, so sparse scans with about one point per leaf still show the surface
-    above. [Units: m] [Limit: >= leaf size]"""
+    """xy size of the columns in which the surface a trajectory sample walked on, a level's walkable
+    footprint and the slab just above a level are looked up; never less than two leaves, so sparse scans
+    with about one point per leaf still show the surface above. [Units: m] [Limit: > 0]"""
     surface_clearance_m: float = 0.25
     """Free space a floor leaf needs above it (a ceiling leaf below it); wall feet, furniture legs and the
     first riser have none. [Units: m] [Limit: > 0]"""
@@ -259,6 +277,18 @@ class GraphConfig:
     support_fraction: float = 0.5
     """Share of the window's columns that must hold surface leaves for a cell without any to be standable;
     above 4/9, so a clean edge does not grow into the void beside it. [Units: -] [Limit: 0 .. 1]"""
+    hole_window_m: float = 1.0
+    """Side of the window in which a hole of a floor must be surrounded by scanned floor to be closed where
+    the space above it is seen free (a grazed floor far from the scanner's path). [Units: m]
+    [Limit: >= leaf size]"""
+    hole_min_share: float = 0.15
+    """Share of that window's columns that must hold floor leaves: a floor grazed at a coarse leaf still
+    shows a point in a third of its cells, the clutter around a dais or a mezzanine hardly any at that
+    layer's height. [Units: -] [Limit: 0 .. 1]"""
+    slab_thickness_m: float = 0.6
+    """A slab underside at most this far below a floor shows that a hole in the floor lies on the slab; a
+    column that sees a surface further down and no slab is a void (stairwell, atrium). [Units: m]
+    [Limit: > 0]"""
     body_bottom_m: float = 0.1
     """Occupied space lower than this above the surface (sills, cables, scan noise) is stepped over, not an
     obstacle. [Units: m] [Limit: >= 0]"""

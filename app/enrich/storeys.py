@@ -2,23 +2,30 @@
 
 1. Histogram of full leaves per deepest-level z row (leaf-size bins), one empty bin padded at both ends so
    the lowest floor and the top ceiling count as peaks; ``scipy.signal.find_peaks`` above a percentile of
-   the non-empty bins gives the horizontal levels of the building.
-2. Each level is judged by its non-wall leaves per xy column (``column_size_m``): *walkable* where no
-   occupied leaf lies within ``min_headroom_m`` above it but something (a ceiling) lies above at all;
-   *ceiling-like* where the mirror image holds below it. Slab undersides, roofs and dropped ceilings have
-   occupied space (or nothing) right above them, so they never become walkable area.
-3. Floors: with a trajectory, levels the scanner was carried ``trajectory_height_min_m ..
-   trajectory_height_max_m`` above (the next surface below each trajectory sample is what it walked on);
-   without one, levels with ``min_floor_area_m2`` of walkable area. Bottom-up, a floor at least
-   ``min_storey_height_m`` above the previous storey with at least ``min_storey_area_fraction`` of the
-   largest floor area starts a storey; table tops fail the height rule and dropped ceilings the headroom.
-4. Landings are too small to rise above the all-leaf threshold (walls add a constant background to every
-   bin), so they are searched in the histogram of non-wall leaves between storeys; they keep the number of
-   the storey below.
+   the non-empty bins gives the horizontal levels of the building. A coarse leaf gives so few bins that the
+   percentile may exceed the lowest floor, so peaks of the non-wall histogram that stand out by a landing's
+   area (``min_landing_area_m2``) are levels too.
+2. Each level is judged by its non-wall leaves (:class:`app.enrich.levels.LevelJudge`): *walkable* where no
+   occupied leaf lies within ``min_headroom_m`` above it (and none in its 2 x 2-leaf column within a slab's
+   thickness, so a slab underside seen through a hole in the floor above is not walkable) but something
+   lies above at all; *ceiling-like* where the mirror image holds below it. Trajectory votes (samples at
+   scanner height above the level) go to the nearest level, so a slab's top and underside do not share them.
+3. Floors: levels seen from above (more walkable area than area free below only); with a trajectory,
+   levels the scanner was carried ``trajectory_height_min_m .. trajectory_height_max_m`` above, without one,
+   levels with ``min_floor_area_m2`` of walkable area. Best walked (or largest) first, a floor is a storey
+   with the walkable area of its connected regions that do not lie over a better floor less than
+   ``min_storey_height_m`` away (``max_storey_overlap``): table tops, counters and slab undersides lie over
+   their floor, a dais, a mezzanine or the other half of a split level beside it. Such a partial storey needs
+   ``min_partial_storey_area_m2`` and, with a trajectory, ``min_partial_walk_share`` of the walk density of
+   the floor beside it.
+4. Landings: the other levels seen from above between storeys, ``min_landing_height_m`` clear of both, with
+   ``min_landing_area_m2`` (and trajectory votes, if there is a trajectory); they keep the number of the
+   storey below.
 5. Ceilings: levels with ``min_ceiling_area_m2`` of ceiling-like area that are not floors. Levels of the
    non-wall histogram that stand out from their surroundings (peak prominence) by ``min_ceiling_area_m2`` are
    candidates too: in a building of many storeys the floors and slab undersides alone fill more than the top
-   5 % of the bins, and the dropped ceilings of a few rooms stay under the all-leaf threshold.
+   5 % of the bins, and the dropped ceilings of a few rooms stay under the all-leaf threshold. In a scan
+   with no floor (a capture aimed at the ceiling) a surface with nothing under it counts as seen from below.
 6. Labels: a leaf of a floor (ceiling) level is floor (ceiling) where its own column is free for
    ``surface_clearance_m`` above (below) it, which leaves out wall feet, furniture legs and the first riser.
    Orientation is not required there: on sparse, noisy scans a third of the floor leaves get tilted normals.
@@ -33,9 +40,8 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from app.config import StoreyConfig
-from app.enrich.columns import VerticalIndex, level_band
-from app.enrich.normals import ORIENT_VERTICAL
-from app.errors import InvalidPointCloud, InvalidTrajectory
+from app.enrich.levels import Level, LevelJudge
+from app.errors import InvalidPointCloud
 from app.octree.types import OctreeFrame
 
 
@@ -83,77 +89,6 @@ class StoreyResult:
     histogram: ZHistogram
 
 
-@dataclass(frozen=True)
-class _Level:
-    """A candidate horizontal level: a band of z rows and what its leaves say about it."""
-
-    peak: int
-    lo: int
-    hi: int
-    z_m: float
-    walkable_m2: float
-    ceiling_m2: float
-    votes: int
-
-
-class _LevelJudge:
-    """Measures candidate levels of one building: areas on coarse columns, surface z, trajectory votes."""
-
-    def __init__(self, ijk: np.ndarray, orientation: np.ndarray, frame: OctreeFrame,
-                 trajectory_local: np.ndarray | None, cfg: StoreyConfig) -> None:
-        leaf = frame.leaf_size_m
-        self.fine = VerticalIndex(ijk)
-        column_cells = max(1, round(cfg.column_size_m / leaf))
-        self.coarse = VerticalIndex(ijk, column_cells)
-        self.column_m2 = (column_cells * leaf) ** 2
-        self.surface = orientation != ORIENT_VERTICAL
-        self.counts = np.bincount(self.fine.kb, minlength=self.fine.nk)
-        self.surface_counts = np.bincount(self.fine.kb[self.surface], minlength=self.fine.nk)
-        self.bin_z = frame.origin[2] + (self.fine.k0 + 0.5 + np.arange(self.fine.nk)) * leaf
-        self.top_z = float(self.bin_z[-1] + 0.5 * leaf)
-        self.skip_rows = max(1, round(cfg.floor_tolerance_m / leaf))
-        self.headroom_rows = int(np.ceil(cfg.min_headroom_m / leaf))
-        self.clearance_rows = int(np.ceil(cfg.surface_clearance_m / leaf))
-        self.votes = np.zeros(self.fine.nk, np.int64)
-        if trajectory_local is not None:
-            self.votes = _trajectory_votes(self.coarse, np.asarray(trajectory_local, np.float64), frame,
-                                           self.bin_z, cfg)
-            if not self.votes.any():
-                low, high = cfg.trajectory_height_min_m, cfg.trajectory_height_max_m
-                raise InvalidTrajectory(
-                    f"no trajectory sample lies {low}..{high} m above a scanned surface; check that the "
-                    "trajectory is in the point cloud's coordinate system, or process without it")
-
-    def levels(self, counts: np.ndarray, peaks: np.ndarray) -> list[_Level]:
-        """The levels of ``peaks`` in ``counts``; a lower peak inside a taller one's band is dropped."""
-        bands: list[tuple[int, int, int]] = []
-        for peak in sorted(peaks.tolist(), key=lambda p: -counts[p]):
-            if not any(lo <= peak <= hi for _, lo, hi in bands):
-                bands.append((peak, *level_band(counts, peak, self.skip_rows)))
-        return [self._level(*band) for band in sorted(bands)]
-
-    def _level(self, peak: int, lo: int, hi: int) -> _Level:
-        leaves, up, down = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
-        walkable = np.unique(self.coarse.col[leaves[up >= self.headroom_rows]]).size
-        ceiling_like = np.unique(self.coarse.col[leaves[down >= self.headroom_rows]]).size
-        # centroid of the band: under symmetric noise the surface itself, to a fraction of a leaf
-        weights = self.surface_counts[lo : hi + 1]
-        z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
-        votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
-        area_m2 = self.column_m2
-        return _Level(peak, lo, hi, float(z_m), walkable * area_m2, ceiling_like * area_m2, votes)
-
-    def floor_leaves(self, lv: _Level, clear_rows: int) -> np.ndarray:
-        """Leaves of ``lv`` whose own column is free for ``clear_rows`` above the band (or empty above)."""
-        leaves, up, _ = self.fine.band_gaps(lv.lo, lv.hi, np.ones_like(self.surface), self.skip_rows)
-        return leaves[(up >= clear_rows) | (up < 0)]
-
-    def ceiling_leaves(self, lv: _Level) -> np.ndarray:
-        """Leaves of ``lv`` whose own column is free for the surface clearance below the band."""
-        leaves, _, down = self.fine.band_gaps(lv.lo, lv.hi, np.ones_like(self.surface), self.skip_rows)
-        return leaves[(down >= self.clearance_rows) | (down < 0)]
-
-
 def detect_storeys(
     ijk: np.ndarray,
     orientation: np.ndarray,
@@ -192,26 +127,35 @@ def detect_storeys(
     if ijk.ndim != 2 or ijk.shape[1] != 3 or ijk.shape[0] == 0 or orientation.shape != (ijk.shape[0],):
         raise InvalidPointCloud(f"need (n, 3) leaf cells with n >= 1 and (n,) orientations, got {ijk.shape} "
                                 f"and {orientation.shape}")
-    judge = _LevelJudge(ijk, orientation, frame, trajectory_local, cfg)
+    judge = LevelJudge(ijk, orientation, frame, trajectory_local, cfg)
     use_votes = trajectory_local is not None
     threshold = float(np.percentile(judge.counts[judge.counts > 0], cfg.peak_percentile))
+    # levels: peaks of all leaves above the percentile, and peaks of the non-wall leaves that stand out by a
+    # landing's area (a coarse leaf gives so few z bins that the percentile may exceed the lowest floor)
+    landing_leaves = cfg.min_landing_area_m2 / frame.leaf_size_m**2
+    surface_peaks = _peaks(judge.surface_counts, 0.0, prominence=landing_leaves)
     levels = judge.levels(judge.counts, _peaks(judge.counts, threshold))
-    # a level with more free space below than above is seen from below: a ceiling, whatever the votes of
-    # stair treads next to it say (a platform open on both sides may be a floor)
-    floors = [lv for lv in levels if 0 < lv.walkable_m2 >= lv.ceiling_m2 and (
+    extra = [lv for lv in judge.levels(judge.surface_counts, surface_peaks)
+             if not any(o.lo <= lv.peak <= o.hi or lv.lo <= o.peak <= lv.hi for o in levels)]
+    voted = judge.share_votes(sorted(levels + extra, key=lambda lv: lv.z_m))
+    # a level with more space free below (and not above) than free above is seen from below: a ceiling,
+    # whatever the votes of stair treads next to it say (a platform open on both sides may be a floor)
+    seen_from_above = [lv for lv in voted if 0 < lv.walkable_m2 >= lv.below_only_m2]
+    floors = [lv for lv in seen_from_above if (
         lv.votes >= cfg.min_trajectory_points if use_votes else lv.walkable_m2 >= cfg.min_floor_area_m2)]
-    storey_levels = _storey_levels(floors, cfg)
+    storey_levels = _storey_levels(floors, judge, use_votes, cfg)
     storey_z = [lv.z_m for lv in storey_levels]
-    taken = {row for lv in levels for row in range(lv.lo, lv.hi + 1)}
+    taken = {row for lv in voted for row in range(lv.lo, lv.hi + 1)}
     flat_peaks = _peaks(judge.surface_counts, cfg.min_landing_area_m2 / frame.leaf_size_m**2)
     flat_peaks = flat_peaks[[_between_storeys(judge.bin_z[p], storey_z, cfg) for p in flat_peaks.tolist()]]
     flat = judge.levels(judge.surface_counts, flat_peaks)
-    candidates = [lv for lv in floors if lv not in storey_levels] + [
+    candidates = [lv for lv in seen_from_above if lv not in storey_levels] + [
         lv for lv in flat if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
     landing_levels = sorted({lv for lv in candidates if _between_storeys(lv.z_m, storey_z, cfg)
                              and lv.walkable_m2 >= cfg.min_landing_area_m2
                              and (lv.votes >= cfg.min_trajectory_points or not use_votes)},
                             key=lambda lv: lv.z_m)
+    taken = {row for lv in levels for row in range(lv.lo, lv.hi + 1)}
     floor_set = set(storey_levels) | set(landing_levels)
     # The dropped ceilings of a few rooms can stay under the all-leaf threshold of a many-storey building
     # (its floors and slab undersides fill more than the top 5 % of the bins), so surface-leaf peaks that
@@ -221,8 +165,10 @@ def detect_storeys(
     dropped_peaks = _peaks(judge.surface_counts, 0.0, prominence=min_prominence)
     dropped = [lv for lv in judge.levels(judge.surface_counts, dropped_peaks)
                if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
-    ceilings = [lv for lv in levels + dropped
-                if lv not in floor_set and lv.ceiling_m2 >= cfg.min_ceiling_area_m2]
+    # with no floor in the scan (a capture aimed at the ceiling), a surface with nothing under it is seen
+    # from below; in a scan with a floor, that is the floor itself or furniture on its holes
+    ceilings = [lv for lv in levels + dropped if lv not in floor_set and (
+        lv.ceiling_m2 + (0.0 if storey_levels else lv.nothing_below_m2) >= cfg.min_ceiling_area_m2)]
 
     is_floor = np.zeros(ijk.shape[0], bool)
     for lv in storey_levels:
@@ -252,19 +198,34 @@ def _peaks(counts: np.ndarray, height: float, prominence: float | None = None) -
     return peaks - 1
 
 
-def _storey_levels(floors: list[_Level], cfg: StoreyConfig) -> list[_Level]:
-    """Bottom-up floors that start a storey: large enough and far enough above the previous storey."""
+def _storey_levels(floors: list[Level], judge: LevelJudge, use_votes: bool, cfg: StoreyConfig) -> list[Level]:
+    """Floors that start a storey, bottom-up: large enough, and not over (or under) the footprint of a
+    better floor less than ``min_storey_height_m`` away.
+
+    A table top, a counter or a slab underside lies over another floor's footprint within a storey height;
+    a dais, a mezzanine or the other half of a split level lies beside it. Floors are taken best first: most
+    trajectory votes (what the scanner walked on), else most walkable area.
+    """
     if not floors:
         return []
     largest = max(lv.walkable_m2 for lv in floors)
-    chosen: list[_Level] = []
-    for lv in sorted(floors, key=lambda lv: lv.z_m):
-        if lv.walkable_m2 < cfg.min_storey_area_fraction * largest:
+    order = sorted(floors, key=lambda lv: (lv.votes if use_votes else 0, lv.walkable_m2), reverse=True)
+    chosen: list[Level] = []
+    for lv in order:
+        near = [other for other in chosen if abs(lv.z_m - other.z_m) < cfg.min_storey_height_m]
+        area_m2 = judge.free_area_m2(lv, near)
+        if area_m2 < max(cfg.min_floor_area_m2, cfg.min_storey_area_fraction * largest):
             continue
-        if chosen and lv.z_m - chosen[-1].z_m < cfg.min_storey_height_m:
-            continue
+        # the smaller of two levels less than a storey height apart is the partial one: a room of its own,
+        # walked like the floor beside it
+        if near and area_m2 < max(other.walkable_m2 for other in near):
+            if area_m2 < cfg.min_partial_storey_area_m2:
+                continue
+            walk_density = min(other.votes / max(other.walkable_m2, 1e-9) for other in near)
+            if use_votes and lv.votes < cfg.min_partial_walk_share * walk_density * area_m2:
+                continue
         chosen.append(lv)
-    return chosen
+    return sorted(chosen, key=lambda lv: lv.z_m)
 
 
 def _between_storeys(z_m: float, storey_z: list[float], cfg: StoreyConfig) -> bool:
@@ -274,7 +235,7 @@ def _between_storeys(z_m: float, storey_z: list[float], cfg: StoreyConfig) -> bo
 
 
 def _storey_records(
-    storeys: list[_Level], landings: list[_Level], ceilings: list[_Level], top_z: float, cfg: StoreyConfig
+    storeys: list[Level], landings: list[Level], ceilings: list[Level], top_z: float, cfg: StoreyConfig
 ) -> tuple[Storey, ...]:
     ceiling_z = sorted(lv.z_m for lv in ceilings)
     storey_z = [lv.z_m for lv in storeys]
@@ -288,7 +249,7 @@ def _storey_records(
 
 
 def _leaf_storey(
-    kb: np.ndarray, is_ceiling: np.ndarray, storeys: list[_Level], ceilings: list[_Level], cfg: StoreyConfig
+    kb: np.ndarray, is_ceiling: np.ndarray, storeys: list[Level], ceilings: list[Level], cfg: StoreyConfig
 ) -> np.ndarray:
     """Storey of each leaf: from the storey's slab bottom (ceiling just below its floor) to the next one's.
 
@@ -306,18 +267,6 @@ def _leaf_storey(
     floor_rows = np.array([lv.lo for lv in storeys])
     leaf_storey[is_ceiling] = np.searchsorted(floor_rows, kb[is_ceiling], side="right") - 1
     return leaf_storey
-
-
-def _trajectory_votes(
-    index: VerticalIndex, trajectory: np.ndarray, frame: OctreeFrame, bin_z: np.ndarray, cfg: StoreyConfig
-) -> np.ndarray:
-    """(nk,) int64: trajectory samples whose next surface below lies at scanner height below them."""
-    cells = np.floor((trajectory - frame.origin) / frame.leaf_size_m).astype(np.int64)
-    surface = index.surface_below(cells)
-    found = surface >= 0
-    height_m = trajectory[found, 2] - bin_z[surface[found]]
-    ok = (height_m >= cfg.trajectory_height_min_m) & (height_m <= cfg.trajectory_height_max_m)
-    return np.bincount(surface[found][ok], minlength=index.nk)
 
 
 def slab_leaves(ijk: np.ndarray, storeys: tuple[Storey, ...], *, frame: OctreeFrame,

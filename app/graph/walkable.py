@@ -7,6 +7,8 @@ a landing. Per cell:
 * the surface: floor or stair leaves within a band around the height the layer expects there (the storey
   floor; a flight's pitch line). Scans have holes, so a cell is *supported* when enough of the columns in a
   small window around it hold surface leaves (a fraction below one half keeps a clean edge where it is);
+  on a storey floor, holes whose space above is seen free under a roof and over a slab, and single blocked
+  leaves amid open floor, are floor too (:mod:`app.graph.holes`);
 * the headroom: from the surface up to the bottom of the lowest occupied leaf above ``body_bottom_m``
   (anything: wall, table top, lintel, the soffit of a flight overhead), capped. This is the same test as the
   thesis's walk over the leaves above a cut leaf, done for all columns at once on the full leaves; empty
@@ -22,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from app.constants import LeafClass
+from app.graph.holes import HoleRule, drop_specks, seen_free_holes
 from app.octree.types import FullLeaves, OctreeFrame
 
 
@@ -177,6 +180,42 @@ def drop_pockets(standable: np.ndarray, *, min_cells: int) -> np.ndarray:
     return sizes[labels] >= min_cells
 
 
+def _close_seen_free(
+    columns: LeafColumns,
+    supported: np.ndarray,
+    has_surface: np.ndarray,
+    headroom_m: np.ndarray,
+    surface: np.ndarray,
+    origin_cell: tuple[int, int],
+    own: np.ndarray,
+    rule: HoleRule,
+    band_m: float,
+) -> np.ndarray:
+    """:func:`seen_free_holes` with the columns above and below a flat layer looked up in the leaves."""
+    nx, ny = own.shape
+    floor_z = float(surface.reshape(-1)[0])
+    leaf = columns.frame.leaf_size_m
+    top = columns.frame.origin[2] + (2**columns.frame.depth + 1) * leaf
+
+    def occupied(z_lo: float, z_hi: float) -> tuple[np.ndarray, np.ndarray]:
+        idx = columns.select(origin_cell, (nx, ny), z_lo, z_hi)
+        ij = columns.full.ijk[idx, :2]
+        return (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1]), idx
+
+    roofed = np.zeros(nx * ny, bool)
+    roofed[occupied(floor_z + rule.min_headroom_m, top)[0]] = True
+    below, idx = occupied(columns.frame.origin[2] - leaf, floor_z - band_m - 1e-6)
+    seen_below = np.zeros(nx * ny, bool)
+    seen_below[below] = True
+    slab = np.zeros(nx * ny, bool)
+    slab[below[columns.centre_z_m(idx) >= floor_z - rule.slab_thickness_m]] = True
+    return seen_free_holes(
+        has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
+        slab.reshape(nx, ny), seen_below.reshape(nx, ny), window_cells=rule.window_cells,
+        min_share=rule.min_share,
+    )
+
+
 def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     """``values`` with every unknown cell taken from the nearest known one (unchanged if none is known)."""
     if known.all() or not known.any():
@@ -201,6 +240,7 @@ def measure_layer(
     support_fraction: float,
     blocked_below_m: float = 0.0,
     known_surface: np.ndarray | None = None,
+    holes: HoleRule | None = None,
 ) -> Layer:
     """Surface, support and headroom of every cell of one layer's window.
 
@@ -231,6 +271,8 @@ def measure_layer(
         Cells known to be walking surface whatever the scan density (a stair footprint measured by the stair
         stage): supported even where sparse points leave a hole beside a riser, whose window sees the
         tread below outside the band.
+    holes : HoleRule, optional
+        Close the floor's holes whose space above is seen free (:func:`seen_free_holes`); flat layers only.
 
     Returns
     -------
@@ -292,7 +334,12 @@ def measure_layer(
     )
     if known_surface is not None:
         supported |= known_surface & own
+    if holes is not None:
+        supported = _close_seen_free(columns, supported, has_surface, headroom.reshape(nx, ny), surface,
+                                     origin_cell, own, holes, band_m) & own
     headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
+    if holes is not None:
+        headroom, supported = drop_specks(headroom, supported & own, holes.min_headroom_m)
     return Layer(
         kind=kind,
         storey=storey,
