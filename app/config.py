@@ -410,6 +410,49 @@ def _check_align_normals_walls(cfg: PipelineConfig) -> None:
     _within("walls", w, {"hough_angle_tolerance_deg": (0.0, 45.0)})
 
 
+def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
+    """Raise :class:`InvalidConfig` for a graph field outside its documented limit (``leaf_size_m``: the
+    coarsest leaf the graph may be built on)."""
+    checks = [
+        (
+            cfg.surface_band_m > 0 and cfg.max_step_m > 0 and cfg.clearance_cap_m > 0,
+            "surface_band_m, max_step_m and clearance_cap_m must be > 0",
+        ),
+        (0 <= cfg.support_fraction <= 1, "support_fraction must be within 0 .. 1"),
+        (0 <= cfg.hole_min_share <= 1 and cfg.slab_thickness_m > 0, "need 0 <= hole_min_share <= 1 and "
+         "slab_thickness_m > 0"),
+        (
+            0 <= cfg.body_bottom_m < cfg.min_headroom_m
+            and cfg.body_bottom_m < cfg.body_top_m <= cfg.headroom_cap_m,
+            "need 0 <= body_bottom_m < min_headroom_m and body_bottom_m < body_top_m <= headroom_cap_m",
+        ),
+        (
+            cfg.cut_multiple >= 1 and cfg.cut_multiple & (cfg.cut_multiple - 1) == 0,
+            "cut_multiple must be a power of two >= 1",
+        ),
+        (
+            cfg.max_node_size_m >= leaf_size_m
+            and min(cfg.support_window_m, cfg.hole_window_m) >= leaf_size_m,
+            "max_node_size_m, support_window_m and hole_window_m must be at least the leaf size",
+        ),
+        (
+            min(
+                cfg.clearance_tolerance_m,
+                cfg.headroom_tolerance_m,
+                cfg.join_height_m,
+                cfg.stair_margin_m,
+                cfg.stair_end_tolerance_m,
+                cfg.min_actor_half_width_m,
+            )
+            >= 0,
+            "tolerances and margins must be >= 0",
+        ),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise InvalidConfig(f"graph.{message}")
+
+
 def validate_config(cfg: PipelineConfig) -> None:
     """Check every documented limit; raise :class:`InvalidConfig` with the offending field."""
     o, i = cfg.octree, cfg.ingest
@@ -445,6 +488,9 @@ def validate_config(cfg: PipelineConfig) -> None:
     _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
     check_stair_config(cfg.stairs)
     _check_align_normals_walls(cfg)
+    # the graph is built on the leaf the scan's density picks, at most the coarsest adaptive leaf
+    coarsest = max(o.leaf_size_m, o.max_leaf_size_m) if o.adaptive else o.leaf_size_m
+    check_graph_config(cfg.graph, coarsest)
 
 
 def check_stair_config(cfg: StairConfig) -> None:

@@ -159,6 +159,7 @@ def test_hostile_files_are_415_or_422_with_the_reason(
         ({"config": '{"walls": {"min_column_cover": 1.5}}'}, "walls.min_column_cover"),
         ({"config": '{"normals": {"vertical_tolerance_deg": 120}}'}, "normals.vertical_tolerance_deg"),
         ({"config": '{"align": {"voxel_size_m": 0}}'}, "align.voxel_size_m"),
+        ({"config": '{"graph": {"support_fraction": 2}}'}, "graph.support_fraction"),
     ],
 )
 def test_bad_parameters_are_422(http: httpx.Client, tmp_path: Path, data: dict, fragment: str) -> None:

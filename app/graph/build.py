@@ -16,8 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from app.config import GraphConfig
-from app.errors import InvalidConfig
+from app.config import GraphConfig, check_graph_config
 from app.graph.clearance import layer_clearances
 from app.graph.cover import floor_nodes
 from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
@@ -46,48 +45,6 @@ class StoreyLike(Protocol):
 
     @property
     def landing(self) -> bool: ...
-
-
-def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
-    """Raise :class:`InvalidConfig` for a field outside its documented limit."""
-    checks = [
-        (
-            cfg.surface_band_m > 0 and cfg.max_step_m > 0 and cfg.clearance_cap_m > 0,
-            "surface_band_m, max_step_m and clearance_cap_m must be > 0",
-        ),
-        (0 <= cfg.support_fraction <= 1, "support_fraction must be within 0 .. 1"),
-        (0 <= cfg.hole_min_share <= 1 and cfg.slab_thickness_m > 0, "need 0 <= hole_min_share <= 1 and "
-         "slab_thickness_m > 0"),
-        (
-            0 <= cfg.body_bottom_m < cfg.min_headroom_m
-            and cfg.body_bottom_m < cfg.body_top_m <= cfg.headroom_cap_m,
-            "need 0 <= body_bottom_m < min_headroom_m and body_bottom_m < body_top_m <= headroom_cap_m",
-        ),
-        (
-            cfg.cut_multiple >= 1 and cfg.cut_multiple & (cfg.cut_multiple - 1) == 0,
-            "cut_multiple must be a power of two >= 1",
-        ),
-        (
-            cfg.max_node_size_m >= leaf_size_m
-            and min(cfg.support_window_m, cfg.hole_window_m) >= leaf_size_m,
-            "max_node_size_m, support_window_m and hole_window_m must be at least the leaf size",
-        ),
-        (
-            min(
-                cfg.clearance_tolerance_m,
-                cfg.headroom_tolerance_m,
-                cfg.join_height_m,
-                cfg.stair_margin_m,
-                cfg.stair_end_tolerance_m,
-                cfg.min_actor_half_width_m,
-            )
-            >= 0,
-            "tolerances and margins must be >= 0",
-        ),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise InvalidConfig(f"graph.{message}")
 
 
 def _layers(

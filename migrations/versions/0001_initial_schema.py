@@ -17,7 +17,8 @@ down_revision: str | None = None
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-#: this revision's own SQL (functions and views as they were at 0001); never edited: a change is a new revision
+#: this revision's own SQL (functions and views as they were at 0001); never edited: a change is a new
+#: revision
 SQL_DIR = Path(__file__).resolve().parents[1] / "sql" / revision
 
 SCHEMA_DDL = """

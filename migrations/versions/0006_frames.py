@@ -1,4 +1,5 @@
-"""Analysts' views in one frame: every geometry in input coordinates and, once georeferenced, in the world CRS.
+"""Analysts' views in one frame: every geometry in input coordinates and, once georeferenced, in the world
+CRS.
 
 Runs its own frozen ``migrations/sql/0006/*.sql``: the functions ``octonav.local_to_input`` and
 ``octonav.input_to_world``; ``v_leaves_labelled`` and ``v_stairs`` gain ``*_input`` / ``*_world`` columns at
