@@ -212,7 +212,23 @@ class StairConfig:
     """Leaves down to this far below the pitch line through the nosings are the flight's structure (risers,
     strings, waist). [Units: m] [Limit: >= 0]"""
     max_landing_area_m2: float = 12.0
-    """Largest flat platform at a flight end taken as its landing. [Units: m^2] [Limit: > 0]"""
+    """Largest flat platform of a staircase taken as its landing; larger flat areas are levels (floors,
+    mezzanines, ramps) that staircases join. [Units: m^2] [Limit: > 0]"""
+    min_riser_m: float = 0.13
+    """Smallest riser: a staircase joins two levels at least ``min_steps`` of them apart (lower than any
+    building code's riser, so a shallow step still counts). [Units: m] [Limit: > 0, < max_riser_m]"""
+    level_tolerance_m: float = 0.06
+    """A walking surface this close to a storey floor is that floor, not a tread (under half the smallest
+    riser, above the leaf's mean-height noise). [Units: m] [Limit: > 0, < min_riser_m / 2]"""
+    flat_tolerance_m: float = 0.06
+    """Largest height difference of neighbouring cells of one tread or landing; a larger one is a riser
+    (half the smallest riser: a leaf across a nosing holds half of each step). [Units: m] [Limit: > 0]"""
+    clear_above_m: float = 0.5
+    """Empty space a walking surface has straight above it (the soffit of a flight has its steps within
+    this, a tread the headroom of the stair; handrails are higher). [Units: m] [Limit: > 0]"""
+    min_riser_length_m: float = 1.0
+    """Least total length of riser edges of a staircase (two internal risers of the narrowest flight,
+    partly seen): a slope without risers (a ramp) or a lone box is no stair. [Units: m] [Limit: >= 0]"""
 
 
 @dataclass(frozen=True)
@@ -377,6 +393,10 @@ def check_stair_config(cfg: StairConfig) -> None:
             "dimension_tolerance_m, surface_margin_m and depth_below_nosing_m must be >= 0",
         ),
         (cfg.max_landing_area_m2 > 0, "max_landing_area_m2 must be > 0"),
+        (0 < cfg.min_riser_m < cfg.max_riser_m, "need 0 < min_riser_m < max_riser_m"),
+        (0 < cfg.level_tolerance_m < cfg.min_riser_m / 2, "need 0 < level_tolerance_m < min_riser_m / 2"),
+        (cfg.flat_tolerance_m > 0 and cfg.clear_above_m > 0, "flat_tolerance_m and clear_above_m must be > 0"),
+        (cfg.min_riser_length_m >= 0, "min_riser_length_m must be >= 0"),
     ]
     for ok, message in checks:
         if not ok:

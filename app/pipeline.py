@@ -166,6 +166,8 @@ def enrich(
             leaf_size_m=frame.leaf_size_m,
             origin_m=frame.origin,
             cfg=config.stairs,
+            mean_z_m=full.sum_xyz[:, 2] / full.counts,
+            floor=storey_result.is_floor,
         )
     with ctx.stage("obstacles"):
         # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle

@@ -28,17 +28,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from app.config import StairConfig, check_stair_config
 from app.constants import NO_STOREY
-from app.enrich.normals import ORIENT_HORIZONTAL
-from app.enrich.stair_filters import (
-    DIRECTIONS,
-    column_tops,
-)
-from app.enrich.stair_flight import FlightFit, accept_region
-from app.enrich.stair_landings import LandingFit, find_landings
-from app.enrich.stair_regions import band_grids
+from app.enrich.stair_treads import Levels, Staircase, find_staircases, open_above
 from app.enrich.storeys import Storey
 
 
@@ -93,19 +87,21 @@ class StairResult:
 
 def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
                   storeys: tuple[Storey, ...], available: np.ndarray, *, leaf_size_m: float,
-                  origin_m: np.ndarray, cfg: StairConfig) -> StairResult:
-    """Find the stair flights (any of the four ascent directions, with or without risers) and landings.
+                  origin_m: np.ndarray, cfg: StairConfig, mean_z_m: np.ndarray | None = None,
+                  floor: np.ndarray | None = None) -> StairResult:
+    """Find the staircases (any heading and turn, with or without risers) and label their leaves.
 
     Parameters
     ----------
     ijk : (n, 3) int32
-        Deepest-level cell coordinates of the full leaves (Manhattan-aligned local frame, z up).
+        Deepest-level cell coordinates of the full leaves (local frame, z up).
     orientation : (n,) int8
-        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`).
+        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`); vertical leaves
+        are never walking surfaces.
     leaf_storey : (n,) int16
         Storey number of each leaf, ``NO_STOREY`` outside every storey (those leaves are ignored).
     storeys : tuple of Storey
-        Bottom-up; real storeys bound the bands, landings only give flight ends a storey number.
+        Bottom-up; real storeys bound the bands, every storey gives flight ends a storey number.
     available : (n,) bool
         Leaves not yet labelled floor, ceiling or wall.
     leaf_size_m : float
@@ -113,6 +109,11 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     origin_m : (3,) float
         Local-frame coordinates of the minimum corner of cell (0, 0, 0) [m].
     cfg : StairConfig
+    mean_z_m : (n,) float, optional
+        Mean point height of each leaf (local frame) [m], finer than the leaf; the leaf centre without.
+    floor : (n,) bool, optional
+        Leaves the storey stage labelled floor: walking surfaces too (the foot and head of a flight, a
+        landing taken for a floor); without it only available leaves are.
 
     Returns
     -------
@@ -134,48 +135,84 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     origin = np.asarray(origin_m, dtype=np.float64).reshape(3)
     is_stair = np.zeros(n, dtype=bool)
     in_storey = leaf_storey != NO_STOREY
-    pick = np.asarray(available, dtype=bool) & in_storey
+    free = np.asarray(available, dtype=bool)
+    walkable = free | (np.asarray(floor, dtype=bool) if floor is not None else False)
+    pick = walkable & in_storey
     if not pick.any():
         return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
-    # contiguous columns: reductions and gathers along axis 0 of an (n, 3) int32 array are much slower
     cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
     lo = np.array([int(c[in_storey].min()) for c in cols[:2]], dtype=np.int64)
     shape = (int(cols[0][in_storey].max() - lo[0] + 1), int(cols[1][in_storey].max() - lo[1] + 1))
     grid_origin = origin[:2] + lo * leaf_size_m
-    z_m = origin[2] + (cols[2] + 0.5) * leaf_size_m
+    centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
+    z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
+    clear = max(1, math.ceil(cfg.clear_above_m / leaf_size_m))
+    surface = open_above(ijk, pick, clear)
+    flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
+    tol = cfg.level_tolerance_m
+    max_step = cfg.max_riser_m + cfg.dimension_tolerance_m
     flights: list[StairFlight] = []
     landings: list[StairLanding] = []
     responses: dict[int, dict[str, np.ndarray]] = {}
+    size = shape[0] * shape[1]
     for number, z_lo, z_hi in _bands(storeys, float(z_m[pick].min()), float(z_m[pick].max())):
-        # every leaf of the band: occupancy decides column tops, and a landing the storey stage took for a
-        # floor is claimed back; flights are looked for among the available leaves only
-        band = np.flatnonzero(in_storey & (z_m >= z_lo - leaf_size_m) & (z_m < z_hi + leaf_size_m))
-        band_ij = np.column_stack([cols[0][band] - lo[0], cols[1][band] - lo[1]]).astype(np.int64)
-        top = column_tops(band_ij, z_m[band], shape)
-        upward = (orientation[band] == ORIENT_HORIZONTAL) | top
-        free = np.asarray(available, dtype=bool)[band]
-        if not free.any():
-            continue
-        z_band = z_m[band]
-        grids = band_grids(band_ij, z_band, orientation[band], free, top, z_lo, shape, leaf_size_m, cfg)
-        band_flights: list[FlightFit] = []
-        for direction, window, region in grids.pop("candidates"):
-            found = accept_region(region, window, grids["height"], direction, band_ij, z_band, upward, free,
-                                  storeys, number, leaf_size_m=leaf_size_m, cfg=cfg)
-            if found is not None and not _overlaps(found.cells, [f.cells for f in band_flights]):
-                band_flights.append(found)
-        band_landings = find_landings(band_flights, shape, band_ij, z_band, upward, free,
-                                      leaf_size_m=leaf_size_m, cfg=cfg)
-        first = len(flights)
-        for f in band_flights:
-            is_stair[band[f.leaves]] = True
-            flights.append(_flight_record(f, grid_origin, leaf_size_m))
-        for land in band_landings:
-            is_stair[band[land.leaves]] = True
-            landings.append(_landing_record(land, grid_origin, leaf_size_m, number, first))
-        responses[number] = {k: v for k, v in grids.items() if k != "height"}
+        inner = surface & (z_m > z_lo + tol) & (z_m < z_hi - tol)
+        height = np.full(size, np.inf)
+        np.minimum.at(height, flat_idx[inner], z_m[inner])
+        height[~np.isfinite(height)] = np.nan
+        levels = Levels(floor_m=_level_grid(surface & (np.abs(z_m - z_lo) <= tol), flat_idx, z_m, size, shape),
+                        top_m=_level_grid(surface & (np.abs(z_m - z_hi) <= tol), flat_idx, z_m, size, shape))
+        found, labels = find_staircases(
+            height.reshape(shape), levels, leaf_size_m=leaf_size_m, max_step_m=max_step,
+            flat_tolerance_m=cfg.flat_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
+            max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2,
+            min_riser_length_m=cfg.min_riser_length_m)
+        responses[number] = {"height": height.reshape(shape), "regions": labels, "floor": levels.floor_m,
+                             "top": levels.top_m}
+        band = np.flatnonzero(in_storey & (z_m >= z_lo - tol) & (z_m < z_hi + tol))
+        for stair in found:
+            leaves = _staircase_leaves(stair, height.reshape(shape), band, flat_idx, z_m, free, (z_lo, z_hi),
+                                       shape, cfg)
+            is_stair[leaves] = True
+            flights.append(_flight_record(stair, height.reshape(shape), grid_origin, leaf_size_m, storeys,
+                                          number, leaves.size))
     return StairResult(is_stair, tuple(flights), tuple(landings), responses,
                        (float(grid_origin[0]), float(grid_origin[1])))
+
+
+def _level_grid(mask: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray, size: int,
+                shape: tuple[int, int]) -> np.ndarray:
+    """Mean height per column of the leaves in ``mask``; NaN where none."""
+    count = np.bincount(flat_idx[mask], minlength=size)
+    total = np.bincount(flat_idx[mask], weights=z_m[mask], minlength=size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan).reshape(shape)
+
+
+def _staircase_leaves(stair: Staircase, height_m: np.ndarray, band: np.ndarray, flat_idx: np.ndarray,
+                      z_m: np.ndarray, free: np.ndarray, ends_z: tuple[float, float],
+                      shape: tuple[int, int], cfg: StairConfig) -> np.ndarray:
+    """Leaves of a staircase: from its walking surface down through its structure, not the floors it joins.
+
+    In its own columns every leaf from ``surface_margin_m`` above the tread down to ``depth_below_nosing_m``
+    below it is stair (risers, strings, soffit; also what an earlier stage took for wall, floor or ceiling);
+    in the ring of columns round it (end risers, side faces) only leaves no stage claimed. Leaves at the
+    height of the two floors it joins are floor.
+    """
+    cells = stair.cells
+    top = np.where(cells, height_m + cfg.surface_margin_m, -np.inf)
+    bottom = np.where(cells, height_m - cfg.depth_below_nosing_m, np.inf)
+    ring_top = ndimage.grey_dilation(top, size=(3, 3), mode="constant", cval=-np.inf)
+    ring_bottom = -ndimage.grey_dilation(-bottom, size=(3, 3), mode="constant", cval=-np.inf)
+    own = cells.ravel()
+    top_all = np.where(own, top.ravel(), ring_top.ravel())
+    bottom_all = np.where(own, bottom.ravel(), ring_bottom.ravel())
+    f = flat_idx[band]
+    z = z_m[band]
+    tol = cfg.level_tolerance_m
+    ok = ((z <= top_all[f]) & (z >= bottom_all[f]) & (np.abs(z - ends_z[0]) > tol)
+          & (np.abs(z - ends_z[1]) > tol) & (own[f] | free[band]))
+    return band[ok]
 
 
 def _bands(storeys: tuple[Storey, ...], z_min: float, z_max: float) -> list[tuple[int, float, float]]:
@@ -187,34 +224,43 @@ def _bands(storeys: tuple[Storey, ...], z_min: float, z_max: float) -> list[tupl
     return [(int(s.number), float(s.floor_z_m), float(top)) for s, top in zip(real, tops, strict=True)]
 
 
-def _overlaps(cells: tuple[int, int, int, int], others: list[tuple[int, int, int, int]]) -> bool:
-    """Whether a cell box (i0, i1, j0, j1) covers more than half of a smaller already accepted one."""
-    for o in others:
-        inter = (max(0, min(cells[1], o[1]) - max(cells[0], o[0]))
-                 * max(0, min(cells[3], o[3]) - max(cells[2], o[2])))
-        smaller = min((cells[1] - cells[0]) * (cells[3] - cells[2]), (o[1] - o[0]) * (o[3] - o[2]))
-        if inter > 0.5 * smaller:
-            return True
-    return False
+def _flight_record(stair: Staircase, height_m: np.ndarray, grid_origin_m: np.ndarray, leaf_size_m: float,
+                   storeys: tuple[Storey, ...], band_storey: int, n_leaves: int) -> StairFlight:
+    """The record of a staircase: bounding box, end heights and storeys, main ascent direction, steps.
+
+    The direction is that of the steepest axis of the least-squares plane through its treads; the tread is
+    the going along the walking line, estimated as the cells' area over width and risers.
+    """
+    ci, cj = np.nonzero(stair.cells)
+    z = height_m[ci, cj]
+    design = np.column_stack([np.ones_like(z), ci, cj]).astype(np.float64)
+    coef = np.linalg.lstsq(design, z, rcond=None)[0]
+    axis = 0 if abs(coef[1]) >= abs(coef[2]) else 1
+    sign = "+" if coef[1 + axis] >= 0 else "-"
+    direction = sign + ("x" if axis == 0 else "y")
+    run_cells = (ci if axis == 0 else cj)
+    across_cells = (cj if axis == 0 else ci)
+    width = float(np.ptp(across_cells) + 1) * leaf_size_m
+    area = ci.size * leaf_size_m**2
+    tread = area / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
+    box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
+    del run_cells
+    bottom = _snap(stair.bottom_z_m, stair.riser_m, storeys, band_storey)
+    top = _snap(stair.top_z_m, stair.riser_m, storeys, band_storey)
+    return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
+                       top_z_m=stair.top_z_m, bottom_storey=bottom, top_storey=top, direction=direction,
+                       riser_m=stair.riser_m, tread_m=tread, width_m=width,
+                       pitch_deg=math.degrees(math.atan2(stair.riser_m, tread)), n_leaves=int(n_leaves),
+                       n_risers=stair.n_risers)
 
 
-def _flight_record(f: FlightFit, grid_origin_m: np.ndarray, leaf_size_m: float) -> StairFlight:
-    axis, _ = DIRECTIONS[f.direction]
-    i0, i1, j0, j1 = f.cells
-    return StairFlight(footprint_m=_box_m(f.cells, grid_origin_m, leaf_size_m), bottom_z_m=f.bottom[0],
-                       top_z_m=f.top[0], bottom_storey=f.bottom[1], top_storey=f.top[1],
-                       direction=f.direction,
-                       riser_m=f.riser_m, tread_m=f.tread_m,
-                       width_m=(j1 - j0 if axis == 0 else i1 - i0) * leaf_size_m,
-                       pitch_deg=math.degrees(math.atan2(f.riser_m, f.tread_m)), n_leaves=int(f.leaves.size),
-                       n_risers=f.n_risers)
-
-
-def _landing_record(land: LandingFit, grid_origin_m: np.ndarray, leaf_size_m: float, storey: int,
-                    first_flight: int) -> StairLanding:
-    return StairLanding(footprint_m=_box_m(land.cells, grid_origin_m, leaf_size_m), z_m=land.z_m,
-                        storey=storey, flights=tuple(first_flight + f for f in land.flights),
-                        n_leaves=int(land.leaves.size))
+def _snap(z: float, riser_m: float, storeys: tuple[Storey, ...], band_storey: int) -> int:
+    """Number of the storey whose floor lies within a riser of ``z``, else the band's storey."""
+    if storeys:
+        nearest = min(storeys, key=lambda s: abs(s.floor_z_m - z))
+        if abs(nearest.floor_z_m - z) <= riser_m:
+            return int(nearest.number)
+    return band_storey
 
 
 def _box_m(cells: tuple[int, int, int, int], grid_origin_m: np.ndarray,
