@@ -1,13 +1,12 @@
 """Stair evidence from the sequence of treads: walking surfaces between two levels that rise in risers.
 
-A tread is the top of what stands in its column with open space above it. In every storey band the lowest
-such surface above the floor gives a height map (the leaves' mean point height, finer than the leaf). Cells
-whose neighbours differ in height by at most a riser are joined; flat expanses larger than a landing are
-levels (floors, mezzanines, ramps), everything else is a candidate staircase: a connected set of treads and
-small landings. A staircase is accepted where it joins two levels a flight's rise apart and rises in steps
-(riser edges between its cells), whatever its heading or turn: straight, dog-leg, L, U, winders, spirals.
-
-All grids are indexed ``[i, j]`` (axis 0 = x, axis 1 = y) in deepest-level cells of the band.
+A walking surface is a leaf with open space straight above it (a tread, a landing, a floor, a table top);
+its height is the mean height of its points, finer than the leaf. Surfaces in nearby columns whose heights
+differ by at most a riser are joined, in 3D, so stacked flights and storeys the storey stage missed stay
+apart. Flat expanses larger than a landing, and those at a storey's floor, are levels (floors, mezzanines,
+ramps); everything else is a candidate staircase: a connected set of treads and small landings. It is
+accepted where it rises at least ``min_steps`` risers from a level it joins, in steps (riser edges between
+its surfaces), whatever its heading or turn: straight, dog-leg, L, U, winders, spirals.
 """
 
 from __future__ import annotations
@@ -15,13 +14,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-#: offsets to the cells within two of a cell (each unordered pair once): a sparse scan leaves about every
-#: other cell of a tread without a surface leaf, so cells one apart still belong to one surface
+#: surfaces up to this many cells apart in plan are neighbours: a sparse scan leaves about every other
+#: cell of a tread without a surface leaf, so cells one apart still belong to one surface
 REACH = 2
+#: plan offsets of neighbours, each unordered pair of columns once
 PAIR_OFFSETS: tuple[tuple[int, int], ...] = tuple(
     (di, dj) for di in range(0, REACH + 1) for dj in range(-REACH, REACH + 1) if di > 0 or dj > 0)
 
@@ -55,46 +54,71 @@ def open_above(ijk: np.ndarray, candidates: np.ndarray, clear_cells: int) -> np.
     rel = ijk - lo
     key = (rel[:, 0] * span[1] + rel[:, 1]) * nz + rel[:, 2]
     occupied = np.sort(key)
-    out = np.asarray(candidates, dtype=bool).copy()
-    idx = np.flatnonzero(out)
+    idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
     for d in range(1, clear_cells + 1):
         q = key[idx] + d
         pos = np.minimum(np.searchsorted(occupied, q), occupied.size - 1)
-        hit = occupied[pos] == q
-        idx = idx[~hit]
-    out[:] = False
+        idx = idx[occupied[pos] != q]
+    out = np.zeros(ijk.shape[0], dtype=bool)
     out[idx] = True
     return out
 
 
-def cell_pairs(height_m: np.ndarray, max_step_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cells within ``REACH`` of each other that both have a height and differ by at most ``max_step_m``.
+def surface_pairs(ijk: np.ndarray, z_m: np.ndarray, *, max_step_m: float,
+                  leaf_size_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs of surfaces within ``REACH`` columns of each other whose heights differ by at most a step.
+
+    Parameters
+    ----------
+    ijk : (m, 3) integer array
+        Cells of the surface leaves (at most one per cell).
+    z_m : (m,) float array
+        Their heights [m].
+    max_step_m : float
+        Largest height difference of a pair [m].
+    leaf_size_m : float
 
     Returns
     -------
     a, b : (p,) int64 arrays
-        Flat indices of the two cells of each pair.
+        Indices of the two surfaces of each pair.
     dz : (p,) float64 array
-        ``height[b] - height[a]`` [m].
+        ``z[b] - z[a]`` [m].
+
+    Examples
+    --------
+    >>> ijk = np.array([[0, 0, 0], [1, 0, 1], [5, 0, 0]])
+    >>> a, b, dz = surface_pairs(ijk, np.array([0.0, 0.2, 0.0]), max_step_m=0.25, leaf_size_m=0.15)
+    >>> a.tolist(), b.tolist(), np.round(dz, 2).tolist()
+    ([0], [1], [0.2])
     """
-    nx, ny = height_m.shape
-    flat = np.arange(nx * ny).reshape(nx, ny)
+    ijk = np.asarray(ijk, dtype=np.int64)
+    if ijk.shape[0] == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, np.zeros(0)
+    k_reach = int(np.ceil(max_step_m / leaf_size_m)) + 1
+    lo = ijk.min(axis=0) - np.array([0, REACH, k_reach])
+    span = ijk.max(axis=0) - lo + 1 + np.array([REACH, REACH, k_reach])
+    rel = ijk - lo
+    key = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
+    order = np.argsort(key)
+    sorted_key = key[order]
     a_all, b_all = [], []
     for di, dj in PAIR_OFFSETS:
-        i0, i1 = 0, nx - di
-        j0, j1 = max(0, -dj), ny - max(0, dj)
-        a_all.append(flat[i0:i1, j0:j1].ravel())
-        b_all.append(flat[i0 + di:i1 + di, j0 + dj:j1 + dj].ravel())
+        for dk in range(-k_reach, k_reach + 1):
+            q = key + (di * span[1] + dj) * span[2] + dk
+            pos = np.minimum(np.searchsorted(sorted_key, q), sorted_key.size - 1)
+            hit = np.flatnonzero(sorted_key[pos] == q)
+            a_all.append(hit)
+            b_all.append(order[pos[hit]])
     a, b = np.concatenate(a_all), np.concatenate(b_all)
-    h = height_m.ravel()
-    with np.errstate(invalid="ignore"):
-        dz = h[b] - h[a]
-        ok = np.abs(dz) <= max_step_m
+    dz = z_m[b] - z_m[a]
+    ok = np.abs(dz) <= max_step_m
     return a[ok], b[ok], dz[ok]
 
 
-def components(n_cells: int, a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Connected-component label of every cell over the pairs ``(a, b)``; -1 for cells not in ``keep``.
+def components(n: int, a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Connected-component label of every node over the pairs ``(a, b)``; -1 for nodes not in ``keep``.
 
     Examples
     --------
@@ -102,152 +126,126 @@ def components(n_cells: int, a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> 
     [0, 0, 1, -1]
     """
     use = keep[a] & keep[b]
-    graph = coo_matrix((np.ones(int(use.sum()), np.int8), (a[use], b[use])), shape=(n_cells, n_cells))
+    graph = coo_matrix((np.ones(int(use.sum()), np.int8), (a[use], b[use])), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
-    out = np.full(n_cells, -1, dtype=np.int64)
-    cells = np.flatnonzero(keep)
-    _, dense = np.unique(labels[cells], return_inverse=True)
-    out[cells] = dense
+    out = np.full(n, -1, dtype=np.int64)
+    nodes = np.flatnonzero(keep)
+    if nodes.size:
+        _, dense = np.unique(labels[nodes], return_inverse=True)
+        out[nodes] = dense
     return out
 
 
 @dataclass(frozen=True)
 class Staircase:
-    """One accepted staircase of a band, in band-grid terms."""
+    """One accepted staircase: its surfaces and the levels it joins."""
 
-    cells: np.ndarray
-    """(nx, ny) bool: the cells of its treads and landings."""
+    nodes: np.ndarray
+    """Indices into the surfaces of its treads and landings."""
     bottom_z_m: float
     top_z_m: float
     riser_m: float
     n_risers: int
-    flat: np.ndarray
-    """(nx, ny) bool: its flat cells of landings larger than a tread."""
 
 
-@dataclass(frozen=True)
-class Levels:
-    """Height grids of the levels a staircase may join in one band (NaN where a level has no surface)."""
-
-    floor_m: np.ndarray
-    """Band floor surface per column."""
-    top_m: np.ndarray
-    """Surface at the next floor per column."""
-
-
-def find_staircases(height_m: np.ndarray, levels: Levels, *, leaf_size_m: float, max_step_m: float,
-                    flat_tolerance_m: float, min_riser_m: float, min_steps: int,
-                    max_landing_cells: float, min_riser_length_m: float) -> tuple[list[Staircase], np.ndarray]:
-    """Staircases of one band from its height map.
+def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, leaf_size_m: float,
+                    max_step_m: float, flat_tolerance_m: float, level_tolerance_m: float,
+                    min_riser_m: float, min_steps: int, max_landing_cells: float,
+                    min_riser_length_m: float) -> tuple[list[Staircase], np.ndarray]:
+    """Staircases among the walking surfaces.
 
     Parameters
     ----------
-    height_m : (nx, ny) float array
-        Lowest walking surface above the band floor per column [m], NaN without.
-    levels : Levels
-        The band floor and the next floor.
+    ijk : (m, 3) integer array
+        Cells of the walking surfaces.
+    z_m : (m,) float array
+        Their heights [m].
+    floor_z_m : (s,) float array
+        Floor heights of the real storeys: a flat area there is a level, however small [m].
     leaf_size_m : float
         Cell edge [m].
     max_step_m : float
-        Largest height difference of neighbouring cells on one walking surface (the largest riser) [m].
+        Largest height difference of neighbouring surfaces of one walking surface (the largest riser) [m].
     flat_tolerance_m : float
-        Largest height difference of neighbouring cells of one tread or landing [m].
+        Largest height difference of neighbouring surfaces of one tread or landing [m].
+    level_tolerance_m : float
+        A flat area this close to a storey floor is that floor [m].
     min_riser_m : float
-        Smallest riser [m]; a staircase joins levels at least ``min_steps`` of them apart.
+        Smallest riser [m]; a staircase rises at least ``min_steps`` of them.
     min_steps : int
         Fewest risers of a staircase.
     max_landing_cells : float
         Flat areas of more cells are levels (floors, mezzanines, ramps), not landings.
     min_riser_length_m : float
-        Least total length of riser edges between a staircase's cells and onto its levels [m].
+        Least total length of riser edges of a staircase, onto its levels included [m].
 
     Returns
     -------
     staircases : list of Staircase
-    labels : (nx, ny) int32
-        Candidate label per cell (0 none), for inspection.
+    level : (m,) bool
+        Surfaces that are levels.
     """
-    shape = height_m.shape
-    n = shape[0] * shape[1]
-    h = height_m.ravel()
-    known = np.isfinite(h)
-    a, b, dz = cell_pairs(height_m, max_step_m)
-    # flat cells: every joined neighbour within the flat tolerance, and at least two of them
+    m = z_m.shape[0]
+    a, b, dz = surface_pairs(ijk, z_m, max_step_m=max_step_m, leaf_size_m=leaf_size_m)
     steep = np.abs(dz) > flat_tolerance_m
-    bad = np.bincount(a[steep], minlength=n) + np.bincount(b[steep], minlength=n)
-    degree = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    flat = known & (bad == 0) & (degree >= 2)
+    bad = np.bincount(a[steep], minlength=m) + np.bincount(b[steep], minlength=m)
+    degree = np.bincount(a, minlength=m) + np.bincount(b, minlength=m)
+    flat = (bad == 0) & (degree >= 2)
     gentle = ~steep
-    flat_label = components(n, a[gentle], b[gentle], flat)
-    flat_size = np.bincount(flat_label[flat_label >= 0])
-    level_cell = np.zeros(n, dtype=bool)
-    big = np.flatnonzero(flat_size > max_landing_cells)
-    if big.size:
-        level_cell = np.isin(flat_label, big)
-        # the rim of a level (a cell with one neighbour off it) belongs to it where it is at its height
-        grown = ndimage.binary_dilation(level_cell.reshape(shape)).ravel() & known & ~level_cell
-        near = np.zeros(n)
-        on_level = level_cell[a] & grown[b] & ~steep
-        np.add.at(near, b[on_level], 1)
-        on_level = level_cell[b] & grown[a] & ~steep
-        np.add.at(near, a[on_level], 1)
-        level_cell |= near > 0
-    stair_cell = known & ~level_cell
-    label = components(n, a, b, stair_cell)
+    flat_label = components(m, a[gentle], b[gentle], flat)
+    n_flat = int(flat_label.max()) + 1
+    size = np.bincount(flat_label[flat_label >= 0], minlength=n_flat)
+    median_z = np.full(n_flat, np.nan)
+    if n_flat:
+        order = np.lexsort((z_m, flat_label))
+        order = order[flat_label[order] >= 0]
+        starts = np.searchsorted(flat_label[order], np.arange(n_flat))
+        median_z = z_m[order[starts + size // 2]]
+    at_floor = (np.abs(median_z[:, None] - np.asarray(floor_z_m, dtype=np.float64)[None, :])
+                <= level_tolerance_m).any(axis=1) if len(floor_z_m) else np.zeros(n_flat, bool)
+    is_level = (size > max_landing_cells) | (at_floor & (size >= 2 * min_steps))
+    level = (flat_label >= 0) & is_level[np.maximum(flat_label, 0)]
+    # the rim of a level (a surface with a neighbour off it) belongs to it where it is at its height
+    rim = np.zeros(m, dtype=bool)
+    rim[b[level[a] & gentle]] = True
+    rim[a[level[b] & gentle]] = True
+    level |= rim
+    stair = ~level
+    label = components(m, a, b, stair)
     n_comp = int(label.max()) + 1
-    labels_out = (label + 1).reshape(shape).astype(np.int32)
     if n_comp == 0:
-        return [], labels_out
-    # heights of every level per cell: the band floor, the next floor, the large flat areas
-    level_h = [levels.floor_m.ravel(), levels.top_m.ravel(), np.where(level_cell, h, np.nan)]
+        return [], level
     lo = np.full(n_comp, np.inf)
     hi = np.full(n_comp, -np.inf)
     riser_edges = np.zeros(n_comp)
-    inside = (label[a] >= 0) & (label[a] == label[b])
-    jump = inside & steep
-    np.add.at(riser_edges, label[a[jump]], 1)
-    jumps_dz = np.abs(dz[jump])
-    jumps_comp = label[a[jump]]
-    # touches: a staircase cell next to (or above) a level cell within a riser of it
-    nx, ny = shape
-    flat_idx = np.arange(n).reshape(shape)
-    for di in range(-REACH, REACH + 1):
-        for dj in range(-REACH, REACH + 1):
-            src = flat_idx[max(0, -di):nx - max(0, di), max(0, -dj):ny - max(0, dj)].ravel()
-            dst = flat_idx[max(0, di):nx + min(0, di), max(0, dj):ny + min(0, dj)].ravel()
-            comp = label[src]
-            use = comp >= 0
-            src, dst, comp = src[use], dst[use], comp[use]
-            for lh in level_h:
-                with np.errstate(invalid="ignore"):
-                    d = h[src] - lh[dst]
-                    touch = np.abs(d) <= max_step_m
-                z = lh[dst][touch]
-                np.minimum.at(lo, comp[touch], z)
-                np.maximum.at(hi, comp[touch], z)
-                edge = touch & (np.abs(d) > flat_tolerance_m) & ((di, dj) != (0, 0))
-                np.add.at(riser_edges, comp[edge], 1)
-    size = np.bincount(label[label >= 0], minlength=n_comp)
-    mine_cells = label >= 0
+    inside = stair[a] & stair[b]
+    np.add.at(riser_edges, label[a[inside & steep]], 1)
+    for s, t in ((a, b), (b, a)):  # a staircase surface next to a level within a step of it
+        touch = stair[s] & level[t]
+        np.minimum.at(lo, label[s[touch]], z_m[t[touch]])
+        np.maximum.at(hi, label[s[touch]], z_m[t[touch]])
+        np.add.at(riser_edges, label[s[touch & steep]], 1)
+    mine = label >= 0
     z_min = np.full(n_comp, np.inf)
     z_max = np.full(n_comp, -np.inf)
-    np.minimum.at(z_min, label[mine_cells], h[mine_cells])
-    np.maximum.at(z_max, label[mine_cells], h[mine_cells])
+    np.minimum.at(z_min, label[mine], z_m[mine])
+    np.maximum.at(z_max, label[mine], z_m[mine])
+    count = np.bincount(label[mine], minlength=n_comp)
     touched = np.isfinite(lo)
     # a staircase seen in part (a gap at a winder's corner, an end beyond the scan) still rises from the
     # level it joins through its own treads
     lo = np.where(touched, np.minimum(lo, z_min), np.inf)
     hi = np.where(touched, np.maximum(hi, z_max), -np.inf)
     rise = hi - lo
-    ok = (np.isfinite(rise) & (rise >= min_steps * min_riser_m - flat_tolerance_m)
-          & (riser_edges * leaf_size_m >= min_riser_length_m) & (size >= min_steps))
+    ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m)
+          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= min_steps))
+    jump_dz = np.abs(dz[inside & steep])
+    jump_comp = label[a[inside & steep]]
     out: list[Staircase] = []
-    flat_grid = flat.reshape(shape)
     for c in np.flatnonzero(ok):
-        mine = jumps_dz[jumps_comp == c]
-        step = float(np.median(mine[mine >= min_riser_m * 0.75])) if (mine >= min_riser_m * 0.75).any() else 0.0
+        steps = jump_dz[(jump_comp == c) & (jump_dz >= 0.75 * min_riser_m)]
+        step = float(np.median(steps)) if steps.size else 0.0
         n_risers = max(int(round(rise[c] / step)) if step > 0 else min_steps, min_steps)
-        cells = (label == c).reshape(shape)
-        out.append(Staircase(cells=cells, bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),
-                             riser_m=float(rise[c] / n_risers), n_risers=n_risers, flat=cells & flat_grid))
-    return out, labels_out
+        out.append(Staircase(nodes=np.flatnonzero(label == c), bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),
+                             riser_m=float(rise[c] / n_risers), n_risers=n_risers))
+    return out, level

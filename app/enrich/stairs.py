@@ -32,7 +32,7 @@ from scipy import ndimage
 
 from app.config import StairConfig, check_stair_config
 from app.constants import NO_STOREY
-from app.enrich.stair_treads import Levels, Staircase, find_staircases, open_above
+from app.enrich.stair_treads import Staircase, find_staircases, open_above
 from app.enrich.storeys import Storey
 
 
@@ -147,108 +147,92 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
     z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
     clear = max(1, math.ceil(cfg.clear_above_m / leaf_size_m))
-    surface = open_above(ijk, pick, clear)
+    surface = np.flatnonzero(open_above(ijk, pick, clear))
+    real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
+    found, level = find_staircases(
+        ijk[surface], z_m[surface], real_floors, leaf_size_m=leaf_size_m,
+        max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
+        level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
+        max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m)
     flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
-    tol = cfg.level_tolerance_m
-    max_step = cfg.max_riser_m + cfg.dimension_tolerance_m
     flights: list[StairFlight] = []
-    landings: list[StairLanding] = []
-    responses: dict[int, dict[str, np.ndarray]] = {}
     size = shape[0] * shape[1]
-    for number, z_lo, z_hi in _bands(storeys, float(z_m[pick].min()), float(z_m[pick].max())):
-        inner = surface & (z_m > z_lo + tol) & (z_m < z_hi - tol)
-        height = np.full(size, np.inf)
-        np.minimum.at(height, flat_idx[inner], z_m[inner])
-        height[~np.isfinite(height)] = np.nan
-        levels = Levels(floor_m=_level_grid(surface & (np.abs(z_m - z_lo) <= tol), flat_idx, z_m, size, shape),
-                        top_m=_level_grid(surface & (np.abs(z_m - z_hi) <= tol), flat_idx, z_m, size, shape))
-        found, labels = find_staircases(
-            height.reshape(shape), levels, leaf_size_m=leaf_size_m, max_step_m=max_step,
-            flat_tolerance_m=cfg.flat_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
-            max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2,
-            min_riser_length_m=cfg.min_riser_length_m)
-        responses[number] = {"height": height.reshape(shape), "regions": labels, "floor": levels.floor_m,
-                             "top": levels.top_m}
-        band = np.flatnonzero(in_storey & (z_m >= z_lo - tol) & (z_m < z_hi + tol))
-        for stair in found:
-            leaves = _staircase_leaves(stair, height.reshape(shape), band, flat_idx, z_m, free, (z_lo, z_hi),
-                                       shape, cfg)
-            is_stair[leaves] = True
-            flights.append(_flight_record(stair, height.reshape(shape), grid_origin, leaf_size_m, storeys,
-                                          number, leaves.size))
-    return StairResult(is_stair, tuple(flights), tuple(landings), responses,
-                       (float(grid_origin[0]), float(grid_origin[1])))
+    labels = np.zeros(size, dtype=np.int32)
+    for index, stair in enumerate(found):
+        nodes = surface[stair.nodes]
+        labels[flat_idx[nodes]] = index + 1
+        leaves = _staircase_leaves(flat_idx[nodes], z_m[nodes], flat_idx, z_m, in_storey, free,
+                                   (stair.bottom_z_m, stair.top_z_m), shape, cfg)
+        is_stair[leaves] = True
+        flights.append(_flight_record(stair, cols[0][nodes] - lo[0], cols[1][nodes] - lo[1], z_m[nodes],
+                                      grid_origin, leaf_size_m, storeys, int(leaves.size)))
+    height = np.full(size, np.nan)
+    top = surface[~level]
+    np.fmax.at(height, flat_idx[top], z_m[top])
+    responses = {0: {"height": height.reshape(shape), "regions": labels.reshape(shape)}}
+    return StairResult(is_stair, tuple(flights), (), responses, (float(grid_origin[0]), float(grid_origin[1])))
 
 
-def _level_grid(mask: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray, size: int,
-                shape: tuple[int, int]) -> np.ndarray:
-    """Mean height per column of the leaves in ``mask``; NaN where none."""
-    count = np.bincount(flat_idx[mask], minlength=size)
-    total = np.bincount(flat_idx[mask], weights=z_m[mask], minlength=size)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(count > 0, total / np.maximum(count, 1), np.nan).reshape(shape)
-
-
-def _staircase_leaves(stair: Staircase, height_m: np.ndarray, band: np.ndarray, flat_idx: np.ndarray,
-                      z_m: np.ndarray, free: np.ndarray, ends_z: tuple[float, float],
+def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray,
+                      in_storey: np.ndarray, free: np.ndarray, ends_z: tuple[float, float],
                       shape: tuple[int, int], cfg: StairConfig) -> np.ndarray:
-    """Leaves of a staircase: from its walking surface down through its structure, not the floors it joins.
+    """Leaves of a staircase: from its walking surfaces down through its structure, not the levels it joins.
 
-    In its own columns every leaf from ``surface_margin_m`` above the tread down to ``depth_below_nosing_m``
-    below it is stair (risers, strings, soffit; also what an earlier stage took for wall, floor or ceiling);
-    in the ring of columns round it (end risers, side faces) only leaves no stage claimed. Leaves at the
-    height of the two floors it joins are floor.
+    In the columns of its surfaces every leaf from ``surface_margin_m`` above a surface down to
+    ``depth_below_nosing_m`` below it is stair (risers, strings, soffit; also what an earlier stage took for
+    wall, floor or ceiling); in the ring of columns round them (end risers, side faces) only leaves no stage
+    claimed. Leaves at the height of the two levels it joins are not stair. Where a staircase passes over
+    itself (a spiral's last turn), the lowest and highest surface of a column both count.
     """
-    cells = stair.cells
-    top = np.where(cells, height_m + cfg.surface_margin_m, -np.inf)
-    bottom = np.where(cells, height_m - cfg.depth_below_nosing_m, np.inf)
-    ring_top = ndimage.grey_dilation(top, size=(3, 3), mode="constant", cval=-np.inf)
-    ring_bottom = -ndimage.grey_dilation(-bottom, size=(3, 3), mode="constant", cval=-np.inf)
-    own = cells.ravel()
-    top_all = np.where(own, top.ravel(), ring_top.ravel())
-    bottom_all = np.where(own, bottom.ravel(), ring_bottom.ravel())
-    f = flat_idx[band]
-    z = z_m[band]
+    ii, jj = np.divmod(node_cell, shape[1])
+    i0, j0 = int(ii.min()) - 1, int(jj.min()) - 1
+    box = (int(ii.max()) - i0 + 2, int(jj.max()) - j0 + 2)
+    local = (ii - i0) * box[1] + (jj - j0)
+    low = np.full(box[0] * box[1], np.inf)
+    high = np.full(box[0] * box[1], -np.inf)
+    np.minimum.at(low, local, node_z)
+    np.maximum.at(high, local, node_z)
+    own = np.isfinite(low).reshape(box)
+    low, high = low.reshape(box), high.reshape(box)
+    ring_low = -ndimage.grey_dilation(np.where(own, -low, -np.inf), size=(3, 3), mode="constant", cval=-np.inf)
+    ring_high = ndimage.grey_dilation(np.where(own, high, -np.inf), size=(3, 3), mode="constant",
+                                      cval=-np.inf)
+    ring = ~own & np.isfinite(ring_low)
+    low, high = np.where(own, low, ring_low).ravel(), np.where(own, high, ring_high).ravel()
+    li, lj = np.divmod(flat_idx, shape[1])
+    li, lj = li - i0, lj - j0
+    inside = in_storey & (li >= 0) & (li < box[0]) & (lj >= 0) & (lj < box[1])
+    cand = np.flatnonzero(inside)
+    cell = li[cand] * box[1] + lj[cand]
+    z = z_m[cand]
+    up, down = cfg.surface_margin_m, cfg.depth_below_nosing_m
+    near = (((z <= low[cell] + up) & (z >= low[cell] - down)) | ((z <= high[cell] + up) & (z >= high[cell] - down)))
     tol = cfg.level_tolerance_m
-    ok = ((z <= top_all[f]) & (z >= bottom_all[f]) & (np.abs(z - ends_z[0]) > tol)
-          & (np.abs(z - ends_z[1]) > tol) & (own[f] | free[band]))
-    return band[ok]
+    ok = (near & (np.abs(z - ends_z[0]) > tol) & (np.abs(z - ends_z[1]) > tol)
+          & (own.ravel()[cell] | (ring.ravel()[cell] & free[cand])))
+    return cand[ok]
 
 
-def _bands(storeys: tuple[Storey, ...], z_min: float, z_max: float) -> list[tuple[int, float, float]]:
-    """(storey number, z from, z to) from each real floor to the next (the last to the top of the data)."""
-    real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
-    if not real:
-        return [(NO_STOREY, z_min, z_max)]
-    tops = [s.floor_z_m for s in real[1:]] + [max(z_max, real[-1].floor_z_m)]
-    return [(int(s.number), float(s.floor_z_m), float(top)) for s, top in zip(real, tops, strict=True)]
-
-
-def _flight_record(stair: Staircase, height_m: np.ndarray, grid_origin_m: np.ndarray, leaf_size_m: float,
-                   storeys: tuple[Storey, ...], band_storey: int, n_leaves: int) -> StairFlight:
+def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarray, grid_origin_m: np.ndarray,
+                   leaf_size_m: float, storeys: tuple[Storey, ...], n_leaves: int) -> StairFlight:
     """The record of a staircase: bounding box, end heights and storeys, main ascent direction, steps.
 
-    The direction is that of the steepest axis of the least-squares plane through its treads; the tread is
-    the going along the walking line, estimated as the cells' area over width and risers.
+    The direction is that of the steepest axis of the least-squares plane through its surfaces; the going
+    is its plan area over its width and its treads.
     """
-    ci, cj = np.nonzero(stair.cells)
-    z = height_m[ci, cj]
     design = np.column_stack([np.ones_like(z), ci, cj]).astype(np.float64)
     coef = np.linalg.lstsq(design, z, rcond=None)[0]
     axis = 0 if abs(coef[1]) >= abs(coef[2]) else 1
-    sign = "+" if coef[1 + axis] >= 0 else "-"
-    direction = sign + ("x" if axis == 0 else "y")
-    run_cells = (ci if axis == 0 else cj)
-    across_cells = (cj if axis == 0 else ci)
-    width = float(np.ptp(across_cells) + 1) * leaf_size_m
-    area = ci.size * leaf_size_m**2
-    tread = area / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
+    direction = ("+" if coef[1 + axis] >= 0 else "-") + ("x" if axis == 0 else "y")
+    across = cj if axis == 0 else ci
+    width = float(np.ptp(across) + 1) * leaf_size_m
+    cells = np.unique(ci.astype(np.int64) * (int(cj.max()) + 1) + cj)
+    tread = cells.size * leaf_size_m**2 / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
     box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
-    del run_cells
-    bottom = _snap(stair.bottom_z_m, stair.riser_m, storeys, band_storey)
-    top = _snap(stair.top_z_m, stair.riser_m, storeys, band_storey)
+    fallback = _snap(stair.bottom_z_m, stair.riser_m, storeys, NO_STOREY)
     return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
-                       top_z_m=stair.top_z_m, bottom_storey=bottom, top_storey=top, direction=direction,
+                       top_z_m=stair.top_z_m, bottom_storey=fallback,
+                       top_storey=_snap(stair.top_z_m, stair.riser_m, storeys, fallback), direction=direction,
                        riser_m=stair.riser_m, tread_m=tread, width_m=width,
                        pitch_deg=math.degrees(math.atan2(stair.riser_m, tread)), n_leaves=int(n_leaves),
                        n_risers=stair.n_risers)
@@ -260,6 +244,9 @@ def _snap(z: float, riser_m: float, storeys: tuple[Storey, ...], band_storey: in
         nearest = min(storeys, key=lambda s: abs(s.floor_z_m - z))
         if abs(nearest.floor_z_m - z) <= riser_m:
             return int(nearest.number)
+        below = [s for s in storeys if s.floor_z_m <= z]
+        if below:
+            return int(max(below, key=lambda s: s.floor_z_m).number)
     return band_storey
 
 
