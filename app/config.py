@@ -229,6 +229,11 @@ class StairConfig:
     min_riser_length_m: float = 1.0
     """Least total length of riser edges of a staircase (two internal risers of the narrowest flight,
     partly seen): a slope without risers (a ramp) or a lone box is no stair. [Units: m] [Limit: >= 0]"""
+    min_riser_share: float = 0.5
+    """Least share of whole risers (at least ``min_riser_m`` less the tolerance) among the height changes
+    between neighbouring surfaces of a staircase: steps, not a slope (a sloped ceiling seen from below
+    changes height by a fraction of a riser per leaf; a leaf across a nosing gives a few partial steps).
+    [Units: -] [Limit: 0 .. 1]"""
 
 
 @dataclass(frozen=True)
@@ -397,6 +402,7 @@ def check_stair_config(cfg: StairConfig) -> None:
         (0 < cfg.level_tolerance_m < cfg.min_riser_m / 2, "need 0 < level_tolerance_m < min_riser_m / 2"),
         (cfg.flat_tolerance_m > 0 and cfg.clear_above_m > 0, "flat_tolerance_m and clear_above_m must be > 0"),
         (cfg.min_riser_length_m >= 0, "min_riser_length_m must be >= 0"),
+        (0 <= cfg.min_riser_share <= 1, "min_riser_share must be within 0 .. 1"),
     ]
     for ok, message in checks:
         if not ok:

@@ -3,8 +3,8 @@
 A walking surface is a leaf with open space straight above it (a tread, a landing, a floor, a table top);
 its height is the mean height of its points, finer than the leaf. Surfaces in nearby columns whose heights
 differ by at most a riser are joined, in 3D, so stacked flights and storeys the storey stage missed stay
-apart. Flat expanses larger than a landing, and those at a storey's floor, are levels (floors, mezzanines,
-ramps); everything else is a candidate staircase: a connected set of treads and small landings. It is
+apart. Sheets (surfaces joined without a riser) larger than a landing, and those at a storey's floor, are
+levels (floors, mezzanines, ramps with the floors at their ends); everything else is a candidate staircase: a connected set of treads and small landings. It is
 accepted where it rises at least ``min_steps`` risers from a level it joins, in steps (riser edges between
 its surfaces), whatever its heading or turn: straight, dog-leg, L, U, winders, spirals.
 """
@@ -151,7 +151,8 @@ class Staircase:
 def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, leaf_size_m: float,
                     max_step_m: float, flat_tolerance_m: float, level_tolerance_m: float,
                     min_riser_m: float, min_steps: int, max_landing_cells: float,
-                    min_riser_length_m: float) -> tuple[list[Staircase], np.ndarray]:
+                    min_riser_length_m: float, riser_floor_m: float,
+                    min_riser_share: float) -> tuple[list[Staircase], np.ndarray]:
     """Staircases among the walking surfaces.
 
     Parameters
@@ -167,17 +168,21 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     max_step_m : float
         Largest height difference of neighbouring surfaces of one walking surface (the largest riser) [m].
     flat_tolerance_m : float
-        Largest height difference of neighbouring surfaces of one tread or landing [m].
+        Largest height difference of neighbouring surfaces of one sheet (tread, landing, floor) [m].
     level_tolerance_m : float
-        A flat area this close to a storey floor is that floor [m].
+        A sheet this close to a storey floor (its mean height) is that floor [m].
     min_riser_m : float
         Smallest riser [m]; a staircase rises at least ``min_steps`` of them.
     min_steps : int
         Fewest risers of a staircase.
     max_landing_cells : float
-        Flat areas of more cells are levels (floors, mezzanines, ramps), not landings.
+        Sheets of more surfaces are levels (floors, mezzanines, ramps), not landings.
     min_riser_length_m : float
         Least total length of riser edges of a staircase, onto its levels included [m].
+    riser_floor_m : float
+        A height change between neighbouring surfaces at least this large is a whole riser [m].
+    min_riser_share : float
+        Least share of whole risers among a staircase's height changes between neighbouring surfaces.
 
     Returns
     -------
@@ -188,28 +193,19 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     m = z_m.shape[0]
     a, b, dz = surface_pairs(ijk, z_m, max_step_m=max_step_m, leaf_size_m=leaf_size_m)
     steep = np.abs(dz) > flat_tolerance_m
-    bad = np.bincount(a[steep], minlength=m) + np.bincount(b[steep], minlength=m)
-    degree = np.bincount(a, minlength=m) + np.bincount(b, minlength=m)
-    flat = (bad == 0) & (degree >= 2)
     gentle = ~steep
-    flat_label = components(m, a[gentle], b[gentle], flat)
-    n_flat = int(flat_label.max()) + 1
-    size = np.bincount(flat_label[flat_label >= 0], minlength=n_flat)
-    median_z = np.full(n_flat, np.nan)
-    if n_flat:
-        order = np.lexsort((z_m, flat_label))
-        order = order[flat_label[order] >= 0]
-        starts = np.searchsorted(flat_label[order], np.arange(n_flat))
-        median_z = z_m[order[starts + size // 2]]
-    at_floor = (np.abs(median_z[:, None] - np.asarray(floor_z_m, dtype=np.float64)[None, :])
-                <= level_tolerance_m).any(axis=1) if len(floor_z_m) else np.zeros(n_flat, bool)
+    # sheets: surfaces joined without a riser (a tread, a landing, a floor, a ramp with the floors at its
+    # ends); a sheet larger than a landing, or one at a storey's floor, is a level
+    sheet = components(m, a[gentle], b[gentle], np.ones(m, dtype=bool))
+    n_sheet = int(sheet.max()) + 1
+    size = np.bincount(sheet, minlength=n_sheet)
+    total = np.bincount(sheet, weights=z_m, minlength=n_sheet)
+    mean_z = total / np.maximum(size, 1)
+    floors = np.asarray(floor_z_m, dtype=np.float64)
+    at_floor = ((np.abs(mean_z[:, None] - floors[None, :]) <= level_tolerance_m).any(axis=1)
+                if floors.size else np.zeros(n_sheet, dtype=bool))
     is_level = (size > max_landing_cells) | (at_floor & (size >= 2 * min_steps))
-    level = (flat_label >= 0) & is_level[np.maximum(flat_label, 0)]
-    # the rim of a level (a surface with a neighbour off it) belongs to it where it is at its height
-    rim = np.zeros(m, dtype=bool)
-    rim[b[level[a] & gentle]] = True
-    rim[a[level[b] & gentle]] = True
-    level |= rim
+    level = is_level[sheet]
     stair = ~level
     label = components(m, a, b, stair)
     n_comp = int(label.max()) + 1
@@ -237,13 +233,18 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     lo = np.where(touched, np.minimum(lo, z_min), np.inf)
     hi = np.where(touched, np.maximum(hi, z_max), -np.inf)
     rise = hi - lo
-    ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m)
-          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= min_steps))
+    # steps, not a slope: most height changes between a staircase's surfaces are whole risers (a sloped
+    # ceiling or roof seen as a surface changes height by a fraction of a riser from cell to cell)
     jump_dz = np.abs(dz[inside & steep])
     jump_comp = label[a[inside & steep]]
+    whole = jump_dz >= riser_floor_m
+    share = (np.bincount(jump_comp[whole], minlength=n_comp)
+             / np.maximum(np.bincount(jump_comp, minlength=n_comp), 1))
+    ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m) & (share >= min_riser_share)
+          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= min_steps))
     out: list[Staircase] = []
     for c in np.flatnonzero(ok):
-        steps = jump_dz[(jump_comp == c) & (jump_dz >= 0.75 * min_riser_m)]
+        steps = jump_dz[(jump_comp == c) & whole]
         step = float(np.median(steps)) if steps.size else 0.0
         n_risers = max(int(round(rise[c] / step)) if step > 0 else min_steps, min_steps)
         out.append(Staircase(nodes=np.flatnonzero(label == c), bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),

@@ -153,7 +153,8 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         ijk[surface], z_m[surface], real_floors, leaf_size_m=leaf_size_m,
         max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
         level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
-        max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m)
+        max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m,
+        riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share)
     flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
     flights: list[StairFlight] = []
     size = shape[0] * shape[1]
