@@ -152,7 +152,8 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
                     max_step_m: float, flat_tolerance_m: float, level_tolerance_m: float,
                     min_riser_m: float, min_steps: int, max_landing_cells: float,
                     min_riser_length_m: float, riser_floor_m: float,
-                    min_riser_share: float) -> tuple[list[Staircase], np.ndarray]:
+                    min_riser_share: float, min_surfaces: float = 0.0,
+                    fixed_level: np.ndarray | None = None) -> tuple[list[Staircase], np.ndarray]:
     """Staircases among the walking surfaces.
 
     Parameters
@@ -183,6 +184,10 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
         A height change between neighbouring surfaces at least this large is a whole riser [m].
     min_riser_share : float
         Least share of whole risers among a staircase's height changes between neighbouring surfaces.
+    min_surfaces : float
+        Fewest surfaces of a staircase (its smallest treads, half seen).
+    fixed_level : (m,) bool array, optional
+        Surfaces that are levels whatever their sheet (floors an earlier stage found).
 
     Returns
     -------
@@ -206,6 +211,8 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
                 if floors.size else np.zeros(n_sheet, dtype=bool))
     is_level = (size > max_landing_cells) | (at_floor & (size >= 2 * min_steps))
     level = is_level[sheet]
+    if fixed_level is not None:
+        level |= fixed_level
     stair = ~level
     label = components(m, a, b, stair)
     n_comp = int(label.max()) + 1
@@ -241,7 +248,7 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     share = (np.bincount(jump_comp[whole], minlength=n_comp)
              / np.maximum(np.bincount(jump_comp, minlength=n_comp), 1))
     ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m) & (share >= min_riser_share)
-          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= min_steps))
+          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= max(min_surfaces, min_steps)))
     out: list[Staircase] = []
     for c in np.flatnonzero(ok):
         steps = jump_dz[(jump_comp == c) & whole]

@@ -36,6 +36,10 @@ from app.enrich.stair_treads import Staircase, find_staircases, open_above
 from app.enrich.storeys import Storey
 
 
+#: share of a tread's leaves that hold a surface in the sparsest scan (about one cell in two)
+FILL = 0.5
+
+
 @dataclass(frozen=True)
 class StairFlight:
     """One straight flight; lengths in metres in the local frame."""
@@ -136,7 +140,8 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     is_stair = np.zeros(n, dtype=bool)
     in_storey = leaf_storey != NO_STOREY
     free = np.asarray(available, dtype=bool)
-    walkable = free | (np.asarray(floor, dtype=bool) if floor is not None else False)
+    floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
+    walkable = free | floor_leaves
     pick = walkable & in_storey
     if not pick.any():
         return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
@@ -154,7 +159,9 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
         level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
         max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m,
-        riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share)
+        riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share,
+        min_surfaces=FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m / leaf_size_m**2,
+    )
     flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
     flights: list[StairFlight] = []
     size = shape[0] * shape[1]
