@@ -25,7 +25,7 @@ an earlier stage took for floor or ceiling are claimed back.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -59,6 +59,9 @@ class StairFlight:
     pitch_deg: float
     n_leaves: int
     n_risers: int
+    surface_z_m: np.ndarray | None = field(default=None, compare=False, repr=False)
+    """(i1 - i0, j1 - j0) float32 over the footprint's cells: height of its walking surface (treads and
+    landings; the highest where it passes over itself), NaN where none was seen; the graph follows it."""
 
 
 @dataclass(frozen=True)
@@ -237,13 +240,16 @@ def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarr
     cells = np.unique(ci.astype(np.int64) * (int(cj.max()) + 1) + cj)
     tread = cells.size * leaf_size_m**2 / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
     box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
+    grid = np.full((box[1] - box[0], box[3] - box[2]), -np.inf, dtype=np.float32)
+    np.maximum.at(grid, (ci - box[0], cj - box[2]), z.astype(np.float32))
+    grid[~np.isfinite(grid)] = np.nan
     fallback = _snap(stair.bottom_z_m, stair.riser_m, storeys, NO_STOREY)
     return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
                        top_z_m=stair.top_z_m, bottom_storey=fallback,
                        top_storey=_snap(stair.top_z_m, stair.riser_m, storeys, fallback), direction=direction,
                        riser_m=stair.riser_m, tread_m=tread, width_m=width,
                        pitch_deg=math.degrees(math.atan2(stair.riser_m, tread)), n_leaves=int(n_leaves),
-                       n_risers=stair.n_risers)
+                       n_risers=stair.n_risers, surface_z_m=grid)
 
 
 def _snap(z: float, riser_m: float, storeys: tuple[Storey, ...], band_storey: int) -> int:

@@ -1,7 +1,12 @@
-"""Layers of stair flights and landings (thesis 3.3.2, in any of the four ascent directions).
+"""Layers of stair flights and landings (thesis 3.3.2): measured staircases of any shape, straight flights.
 
-The thesis floats a leaf-resolution graph "close above the average step height"; here each flight's
-surface is found per xy cell among the stair and floor leaves near its pitch line (the straight line from
+A staircase the stair stage measured cell by cell (``surface_z_m``: treads and landings of any heading or
+turn) gets a layer that follows that surface: each cell expects the height of the nearest measured tread,
+and its nodes reach ``stair_end_tolerance_m`` beyond the measured cells so that its ends meet the floors.
+
+A flight without that measurement is straight along one of the four axis directions. The thesis floats a
+leaf-resolution graph "close above the average step height"; here each such flight's surface is found per
+xy cell among the stair and floor leaves near its pitch line (the straight line from
 the bottom floor at the first riser to the top floor at the last riser), so risers, open treads and landings
 all give the height a foot stands at. A flight's cells reach ``stair_end_tolerance_m`` beyond its detected
 ends so that a footprint a leaf short still meets the floors; its clearance window reaches ``stair_margin_m``
@@ -15,6 +20,7 @@ import math
 from typing import Protocol
 
 import numpy as np
+from scipy import ndimage
 
 from app.config import GraphConfig
 from app.errors import InvalidConfig
@@ -89,6 +95,9 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
     InvalidConfig
         If the flight's direction is not one of ``+x``, ``-x``, ``+y``, ``-y``.
     """
+    surface = getattr(flight, "surface_z_m", None)
+    if surface is not None and np.isfinite(surface).any():
+        return _surface_layer(flight, np.asarray(surface, dtype=np.float32), columns, cfg)
     if flight.direction not in ASCENT:
         raise InvalidConfig(f"stair direction must be one of {sorted(ASCENT)}, got {flight.direction!r}")
     axis, sign = ASCENT[flight.direction]
@@ -133,6 +142,44 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
     past_ends = along_run(beyond)
     surface = np.where(past_ends, layer.ref_z_m, layer.surface_z_m).astype(np.float32)
     return dataclasses.replace(layer, surface_z_m=surface), past_ends.copy()
+
+
+def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafColumns,
+                   cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
+    """The layer of a staircase of any shape (straight at any heading, turning, winding, spiral) that the
+    stair stage measured cell by cell: its nodes lie on the cells within ``stair_end_tolerance_m`` of a
+    measured tread or landing, each cell expecting the height of the nearest measured one; its clearance
+    window reaches ``stair_margin_m`` beyond, where the floors it joins count as open space."""
+    leaf = columns.frame.leaf_size_m
+    box = footprint_cells(flight.footprint_m, columns)
+    margin = math.ceil(cfg.stair_margin_m / leaf)
+    tolerance = max(1, math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9))
+    window = box + np.array([-margin, margin])
+    shape = (int(window[0, 1] - window[0, 0]), int(window[1, 1] - window[1, 0]))
+    measured = np.full(shape, np.nan, dtype=np.float32)
+    sx, sy = min(surface_z_m.shape[0], shape[0] - 2 * margin), min(surface_z_m.shape[1], shape[1] - 2 * margin)
+    measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
+    known = np.isfinite(measured)
+    nearest = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
+    ref = measured[nearest[0], nearest[1]]
+    own = ndimage.binary_dilation(known, iterations=tolerance)
+    layer = measure_layer(
+        columns,
+        kind=NODE_STAIR,
+        storey=int(flight.bottom_storey),
+        origin_cell=(int(window[0, 0]), int(window[1, 0])),
+        own=own,
+        ref_z_m=ref,
+        band_m=abs(flight.riser_m) + cfg.surface_band_m,
+        flat=False,
+        body_bottom_m=cfg.body_bottom_m,
+        headroom_cap_m=cfg.headroom_cap_m,
+        support_window_cells=_support_window(cfg, leaf),
+        support_fraction=cfg.support_fraction,
+        blocked_below_m=cfg.min_headroom_m,
+        known_surface=own,
+    )
+    return layer, ~ndimage.binary_dilation(known)
 
 
 def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
