@@ -220,9 +220,11 @@ class StairConfig:
     level_tolerance_m: float = 0.06
     """A walking surface this close to a storey floor is that floor, not a tread (under half the smallest
     riser, above the leaf's mean-height noise). [Units: m] [Limit: > 0, < min_riser_m / 2]"""
-    flat_tolerance_m: float = 0.06
-    """Largest height difference of neighbouring cells of one tread or landing; a larger one is a riser
-    (half the smallest riser: a leaf across a nosing holds half of each step). [Units: m] [Limit: > 0]"""
+    flat_tolerance_m: float = 0.04
+    """Largest height difference of neighbouring surfaces of one sheet (tread, landing, floor); a larger one
+    is a riser (under a third of the smallest riser, so that a leaf across a nosing, its mean height between
+    two steps, never joins them; well above the leaf mean's noise on a level surface). [Units: m]
+    [Limit: > 0]"""
     clear_above_m: float = 0.5
     """Empty space a walking surface has straight above it (the soffit of a flight has its steps within
     this, a tread the headroom of the stair; handrails are higher). [Units: m] [Limit: > 0]"""

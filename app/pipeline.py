@@ -166,7 +166,7 @@ def enrich(
             leaf_size_m=frame.leaf_size_m,
             origin_m=frame.origin,
             cfg=config.stairs,
-            mean_z_m=full.sum_xyz[:, 2] / full.counts,
+            mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
             floor=storey_result.is_floor,
         )
     with ctx.stage("obstacles"):

@@ -204,13 +204,21 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     sheet = components(m, a[gentle], b[gentle], np.ones(m, dtype=bool))
     n_sheet = int(sheet.max()) + 1
     size = np.bincount(sheet, minlength=n_sheet)
-    total = np.bincount(sheet, weights=z_m, minlength=n_sheet)
-    mean_z = total / np.maximum(size, 1)
+    order = np.lexsort((z_m, sheet))
+    starts = np.concatenate([[0], np.cumsum(size)[:-1]])
+
+    def quantile(q: float) -> np.ndarray:
+        return z_m[order[starts + np.minimum((q * size).astype(np.int64), size - 1)]]
+
+    median_z, spread = quantile(0.5), quantile(0.75) - quantile(0.25)
     floors = np.asarray(floor_z_m, dtype=np.float64)
-    at_floor = ((np.abs(mean_z[:, None] - floors[None, :]) <= level_tolerance_m).any(axis=1)
+    at_floor = ((np.abs(median_z[:, None] - floors[None, :]) <= level_tolerance_m).any(axis=1)
                 if floors.size else np.zeros(n_sheet, dtype=bool))
     is_level = (size > max_landing_cells) | (at_floor & (size >= 2 * min_steps))
-    level = is_level[sheet]
+    # a flat level keeps only the surfaces at its height: the edge of a tread that a leaf across the top
+    # riser joined to the floor stays a tread; a sloped level (a ramp) keeps all of its surfaces
+    flat_sheet = spread <= level_tolerance_m
+    level = is_level[sheet] & (~flat_sheet[sheet] | (np.abs(z_m - median_z[sheet]) <= level_tolerance_m))
     if fixed_level is not None:
         level |= fixed_level
     stair = ~level
@@ -251,9 +259,46 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
           & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= max(min_surfaces, min_steps)))
     out: list[Staircase] = []
     for c in np.flatnonzero(ok):
-        steps = jump_dz[(jump_comp == c) & whole]
-        step = float(np.median(steps)) if steps.size else 0.0
-        n_risers = max(int(round(rise[c] / step)) if step > 0 else min_steps, min_steps)
-        out.append(Staircase(nodes=np.flatnonzero(label == c), bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),
+        nodes = np.flatnonzero(label == c)
+        n_risers = riser_count(z_m[nodes] - lo[c], float(rise[c]), min_riser_m=riser_floor_m,
+                               max_riser_m=max_step_m, min_steps=min_steps)
+        out.append(Staircase(nodes=nodes, bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),
                              riser_m=float(rise[c] / n_risers), n_risers=n_risers))
     return out, level
+
+
+def riser_count(height_m: np.ndarray, rise_m: float, *, min_riser_m: float, max_riser_m: float,
+                min_steps: int) -> int:
+    """Number of risers that puts the tread heights of a staircase best on a regular grid of steps.
+
+    Every count whose riser lies within the limits is tried; the winner has the smallest median distance of
+    the heights (above the bottom level) to a whole number of risers, in risers (a leaf across a nosing
+    lies between two steps, which the median ignores).
+
+    Parameters
+    ----------
+    height_m : (m,) float array
+        Heights of the staircase's surfaces above its bottom level [m].
+    rise_m : float
+        Height from the bottom to the top level [m].
+    min_riser_m, max_riser_m : float
+        Riser limits [m].
+    min_steps : int
+        Fewest risers.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> riser_count(np.array([0.175, 0.35, 0.525, 0.7, 0.875, 1.05]), 1.575, min_riser_m=0.11,
+    ...             max_riser_m=0.23, min_steps=3)
+    9
+    """
+    lo = max(min_steps, int(np.ceil(rise_m / max_riser_m)))
+    hi = max(lo, int(np.floor(rise_m / min_riser_m)))
+    counts = np.arange(lo, hi + 1)
+    steps = height_m[None, :] / (rise_m / counts[:, None])
+    error = np.median(np.abs(steps - np.round(steps)), axis=1)
+    return int(counts[int(np.argmin(error))])

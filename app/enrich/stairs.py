@@ -36,6 +36,8 @@ from app.enrich.stair_treads import Staircase, find_staircases, open_above
 from app.enrich.storeys import Storey
 
 
+#: share of the height variance of a staircase one plane explains when it is a straight flight
+STRAIGHT_FIT = 0.9
 #: share of a tread's leaves that hold a surface in the sparsest scan (about one cell in two)
 FILL = 0.5
 
@@ -238,7 +240,13 @@ def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarr
     across = cj if axis == 0 else ci
     width = float(np.ptp(across) + 1) * leaf_size_m
     cells = np.unique(ci.astype(np.int64) * (int(cj.max()) + 1) + cj)
-    tread = cells.size * leaf_size_m**2 / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
+    residual = z - design @ coef
+    explained = 1.0 - float(residual.var()) / max(float(z.var()), 1e-12)
+    slope = math.hypot(coef[1], coef[2]) / leaf_size_m
+    if explained >= STRAIGHT_FIT and slope > 0:  # one plane: a straight flight, whose pitch gives the going
+        tread = stair.riser_m / slope
+    else:  # turning: the plan area over the width and the treads
+        tread = cells.size * leaf_size_m**2 / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
     box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
     grid = np.full((box[1] - box[0], box[3] - box[2]), -np.inf, dtype=np.float32)
     np.maximum.at(grid, (ci - box[0], cj - box[2]), z.astype(np.float32))
