@@ -176,41 +176,27 @@ class WallConfig:
 
 @dataclass(frozen=True)
 class StairConfig:
-    """Stair flights from matched filters on 2D histograms and a regression of heights."""
+    """Staircases from the sequence of their treads (walking surfaces rising in risers)."""
 
     max_riser_m: float = MAX_RISER_M
-    """Largest riser of a stair (Bouwbesluit 2012). [Units: m] [Limit: > 0]"""
+    """Largest riser of a stair (Bouwbesluit 2012): surfaces up to this (plus the tolerance) apart in height
+    in neighbouring columns are one walking surface. [Units: m] [Limit: > 0]"""
     min_tread_m: float = MIN_TREAD_M
-    """Smallest tread depth of a stair (Bouwbesluit 2012). [Units: m] [Limit: > 0]"""
-    min_pitch_deg: float = 20.0
-    """Flattest accepted flight. [Units: degrees] [Limit: 0 .. 90]"""
-    max_pitch_deg: float = 45.0
-    """Steepest accepted flight. [Units: degrees] [Limit: 0 .. 90]"""
+    """Smallest tread depth of a stair (Bouwbesluit 2012); with ``min_width_m`` and ``min_steps`` it gives the
+    fewest surfaces of a staircase (its smallest treads, half seen in a sparse scan). [Units: m]
+    [Limit: > 0]"""
     min_width_m: float = MIN_STAIR_WIDTH_M
-    """Narrowest accepted flight. [Units: m] [Limit: > 0]"""
-    min_abs_correlation: float = 0.9
-    """Pearson |r| of height against run distance. [Units: -] [Limit: 0 .. 1]"""
-    max_tread_m: float = 0.40
-    """Longest tread the step filters and the step-profile fit look for. [Units: m] [Limit: > min_tread_m]"""
+    """Narrowest flight, for the fewest surfaces of a staircase. [Units: m] [Limit: > 0]"""
     min_steps: int = 3
     """Fewest risers of a flight (Bansal et al.: three make the pattern robust). [Units: -] [Limit: >= 2]"""
-    max_cross_slope_deg: float = 6.0
-    """Largest tilt of a flight across its run direction. [Units: degrees] [Limit: 0 .. 45]"""
-    slope_window_m: float = 0.15
-    """Gaussian sigma of the local plane fit that gives the slope of every cell. [Units: m] [Limit: > 0]"""
-    region_threshold: float = 0.5
-    """Smoothed combined filter response a cell needs to join a candidate region. [Units: -] [Limit: 0..1]"""
-    min_line_fill: float = 0.5
-    """A bounding-box row or column of a region with a smaller share of region cells than this times the
-    fullest one is pruned (Manhattan assumption). [Units: -] [Limit: 0 .. 1]"""
     dimension_tolerance_m: float = 0.02
-    """Slack on the riser, tread and width limits for leaf quantisation and noise. [Units: m] [Limit: >= 0]"""
+    """Slack on the riser limits for the leaf's mean-height noise. [Units: m] [Limit: >= 0]"""
     surface_margin_m: float = 0.08
-    """Leaves up to half a riser plus this above the fitted stair surface are stair; higher ones (railings)
-    are not. [Units: m] [Limit: >= 0]"""
+    """Leaves up to this above a staircase's walking surface are stair (a nosing, a tread's upper face);
+    higher ones (railings) are not. [Units: m] [Limit: >= 0]"""
     depth_below_nosing_m: float = 0.5
-    """Leaves down to this far below the pitch line through the nosings are the flight's structure (risers,
-    strings, waist). [Units: m] [Limit: >= 0]"""
+    """Leaves down to this far below a staircase's walking surface are its structure (risers, strings,
+    soffit). [Units: m] [Limit: >= 0]"""
     max_landing_area_m2: float = 12.0
     """Largest flat platform of a staircase taken as its landing; larger flat areas are levels (floors,
     mezzanines, ramps) that staircases join. [Units: m^2] [Limit: > 0]"""
@@ -384,17 +370,9 @@ def check_stair_config(cfg: StairConfig) -> None:
     """Raise :class:`InvalidConfig` for a field outside its documented limit."""
     checks = [
         (cfg.max_riser_m > 0, "max_riser_m must be > 0"),
-        (0 < cfg.min_tread_m < cfg.max_tread_m, "need 0 < min_tread_m < max_tread_m"),
-        (0 <= cfg.min_pitch_deg < cfg.max_pitch_deg <= 90, "pitch limits must satisfy 0 <= min < max <= 90"),
+        (cfg.min_tread_m > 0, "min_tread_m must be > 0"),
         (cfg.min_width_m > 0, "min_width_m must be > 0"),
-        (0 <= cfg.min_abs_correlation <= 1, "min_abs_correlation must be within 0 .. 1"),
         (cfg.min_steps >= 2, "min_steps must be >= 2"),
-        (0 <= cfg.max_cross_slope_deg <= 45, "max_cross_slope_deg must be within 0 .. 45"),
-        (cfg.slope_window_m > 0, "slope_window_m must be > 0"),
-        (
-            0 <= cfg.region_threshold <= 1 and 0 <= cfg.min_line_fill <= 1,
-            "region_threshold and min_line_fill must be within 0 .. 1",
-        ),
         (
             min(cfg.dimension_tolerance_m, cfg.surface_margin_m, cfg.depth_below_nosing_m) >= 0,
             "dimension_tolerance_m, surface_margin_m and depth_below_nosing_m must be >= 0",
@@ -402,7 +380,7 @@ def check_stair_config(cfg: StairConfig) -> None:
         (cfg.max_landing_area_m2 > 0, "max_landing_area_m2 must be > 0"),
         (0 < cfg.min_riser_m < cfg.max_riser_m, "need 0 < min_riser_m < max_riser_m"),
         (0 < cfg.level_tolerance_m < cfg.min_riser_m / 2, "need 0 < level_tolerance_m < min_riser_m / 2"),
-        (cfg.flat_tolerance_m > 0 and cfg.clear_above_m > 0, "flat_tolerance_m and clear_above_m must be > 0"),
+        (min(cfg.flat_tolerance_m, cfg.clear_above_m) > 0, "flat_tolerance_m and clear_above_m must be > 0"),
         (cfg.min_riser_length_m >= 0, "min_riser_length_m must be >= 0"),
         (0 <= cfg.min_riser_share <= 1, "min_riser_share must be within 0 .. 1"),
     ]

@@ -67,7 +67,7 @@ class Scene:
                     self.add(_rect_h(lo, hi, a0, a0 + width, z_hi - 0.04), STAIR)
 
     def points(self, direction: str, noise_m: float = 0.0, seed: int = 0, heading_deg: float | None = None):
-        """Points with the run along ``direction``, or turned to ``heading_deg`` (counter-clockwise from +x)."""
+        """Points with the run along ``direction``, or turned to ``heading_deg`` (anticlockwise from +x)."""
         pts = np.concatenate([p for p, _ in self.parts])
         labels = np.concatenate([np.full(len(p), lab) for p, lab in self.parts])
         s, a, z = pts.T
@@ -242,7 +242,8 @@ def test_sparse_scan_with_coarse_leaves():
     result = detect_stairs(full.ijk, np.zeros(len(full), np.int8), np.zeros(len(full), np.int16),
                            (FakeStorey(0, 0.0, 2.7), FakeStorey(1, height, 2.7)), leaf_label != FLOOR,
                            leaf_size_m=leaf, origin_m=frame.origin, cfg=StairConfig(),
-                           mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts, floor=leaf_label == FLOOR)
+                           mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
+                           floor=leaf_label == FLOOR)
     assert len(result.flights) == 1 and result.flights[0].n_risers == 14
     stair = leaf_label == STAIR
     assert result.is_stair[stair].mean() >= 0.8

@@ -4,7 +4,8 @@ A walking surface is a leaf with open space straight above it (a tread, a landin
 its height is the mean height of its points, finer than the leaf. Surfaces in nearby columns whose heights
 differ by at most a riser are joined, in 3D, so stacked flights and storeys the storey stage missed stay
 apart. Sheets (surfaces joined without a riser) larger than a landing, and those at a storey's floor, are
-levels (floors, mezzanines, ramps with the floors at their ends); everything else is a candidate staircase: a connected set of treads and small landings. It is
+levels (floors, mezzanines, ramps with the floors at their ends); everything else is a candidate
+staircase: a connected set of treads and small landings. It is
 accepted where it rises at least ``min_steps`` risers from a level it joins, in steps (riser edges between
 its surfaces), whatever its heading or turn: straight, dog-leg, L, U, winders, spirals.
 """

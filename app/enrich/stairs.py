@@ -1,25 +1,21 @@
-"""Stair flights and their landings among the not yet labelled leaves (thesis 3.2.3 and 4.3.3, extended).
+"""Staircases from the sequence of their treads, at any heading and with any turn (thesis 3.2.3, extended).
 
-Per storey band (from one real floor to the next, so a flight is never cut where ``leaf_storey`` changes):
-
-1. 2D histograms (leaf resolution) of upward-facing leaves (horizontal ones and column tops) and of vertical
-   ones, and the height of the lowest upward surface per column.
-2. Matched filters: box-car on the horizontal histogram, alternating rows at tread spacing on the vertical
-   one (``scipy.ndimage.correlate1d``, both axes), and per ascent direction the local slope of the height map
-   (a Gaussian-weighted plane). Open treads have no risers, so the vertical response can raise the combined
-   score but never veto it.
-3. Geometric mean, Gaussian smoothing, ``scipy.ndimage.label`` per direction (a U-turn's two runs ascend in
-   opposite directions and so never merge).
-4. Per region: sparse bounding-box rows and columns pruned, a robust plane; the height profile along the run
-   gives the tread (periodogram) and riser, phase and the extent of the flight (step-function fit), and
-   whether it ends on a floor or on a flat landing; the width is refined across the run; on the footprint,
-   scaled-MAD outliers out, least-squares plane: pitch, cross tilt and Pearson |r|; riser, tread, width and
-   step-count limits.
-5. Landings: flat platforms at flight ends that are not storey floors (or storeys flagged as landings).
-
-Leaves labelled stair are available leaves of a flight or landing footprint near the stair surface (treads,
-risers, nosings, strings) and not those far above it (railings are obstacles); treads and landing surfaces
-an earlier stage took for floor or ceiling are claimed back.
+1. Walking surfaces: leaves no earlier stage labelled wall or ceiling with ``clear_above_m`` of empty cells
+   straight above them, at the mean height of their points (finer than the leaf; a sparse scan's tread of
+   0.25 x 0.9 m still holds a few such leaves at 0.16 m).
+2. :func:`app.enrich.stair_treads.find_staircases`: surfaces within two columns of each other and a riser
+   in height are joined in 3D; sheets joined without a riser that are larger than a landing, or lie at a
+   storey's floor, are levels; the rest falls into candidate staircases (treads and landings), accepted
+   where they rise at least ``min_steps`` risers from a level they join, mostly in whole risers (not a
+   slope). Straight flights at any angle, dog-leg, L, U and three-flight stairs with their landings,
+   winders, spirals and open risers all are such sequences; ramps and sloped ceilings are not.
+3. Leaves: in the columns of a staircase's surfaces everything from just above a surface down through its
+   structure (risers, strings, soffit), whatever an earlier stage called it; in the ring of columns round it
+   only leaves no stage claimed; never those at the height of the levels it joins (railings, higher up,
+   stay obstacles).
+4. Records: bounding box, bottom and top level and their storeys, the axis direction of steepest ascent,
+   riser (the count that puts the tread heights on a regular grid), going, width, and the measured walking
+   surface per cell, which the navigation graph follows.
 """
 
 from __future__ import annotations
@@ -35,7 +31,6 @@ from app.constants import NO_STOREY
 from app.enrich.stair_treads import Staircase, find_staircases, open_above
 from app.enrich.storeys import Storey
 
-
 #: share of the height variance of a staircase one plane explains when it is a straight flight
 STRAIGHT_FIT = 0.9
 #: share of a tread's leaves that hold a surface in the sparsest scan (about one cell in two)
@@ -44,10 +39,11 @@ FILL = 0.5
 
 @dataclass(frozen=True)
 class StairFlight:
-    """One straight flight; lengths in metres in the local frame."""
+    """One staircase (a straight flight or flights with their landings, winders, a spiral); lengths in
+    metres in the local frame."""
 
     footprint_m: tuple[float, float, float, float]
-    """(x0, y0, x1, y1) from the first to the last riser and across the run."""
+    """(x0, y0, x1, y1) bounding box of its treads and landings."""
     bottom_z_m: float
     top_z_m: float
     bottom_storey: int
@@ -88,8 +84,9 @@ class StairResult:
     flights: tuple[StairFlight, ...]
     landings: tuple[StairLanding, ...]
     responses: dict[int, dict[str, np.ndarray]]
-    """Per band (keyed by the storey number of its floor) (nx, ny) grids indexed [i, j]: ``vertical``,
-    ``horizontal``, ``slope`` and ``combined`` responses in [0, 1] and ``regions`` (int32 labels)."""
+    """Evidence under key 0 (empty when no leaf is available): (nx, ny) grids indexed [i, j], ``height``
+    (highest walking surface per column that is no level, NaN without) and ``regions`` (int32: 1 + the
+    index of the staircase whose surface a column holds, 0 none)."""
     grid_origin_m: tuple[float, float]
     """Local-frame (x, y) of the minimum corner of cell [0, 0] of every response grid."""
 
@@ -100,15 +97,19 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
                   floor: np.ndarray | None = None) -> StairResult:
     """Find the staircases (any heading and turn, with or without risers) and label their leaves.
 
+    Landings between flights belong to their staircase (its leaves, its surface); ``StairResult.landings``
+    stays empty.
+
     Parameters
     ----------
     ijk : (n, 3) int32
         Deepest-level cell coordinates of the full leaves (local frame, z up).
     orientation : (n,) int8
-        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`); vertical leaves
-        are never walking surfaces.
+        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`); checked for its
+        shape only (a sparse scan leaves most tread leaves without a reliable normal).
     leaf_storey : (n,) int16
-        Storey number of each leaf, ``NO_STOREY`` outside every storey (those leaves are ignored).
+        Storey number of each leaf, ``NO_STOREY`` outside every storey. Not used to pick surfaces: a
+        staircase in a storey the storey stage missed is found all the same.
     storeys : tuple of Storey
         Bottom-up; real storeys bound the bands, every storey gives flight ends a storey number.
     available : (n,) bool
@@ -143,16 +144,15 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     check_stair_config(cfg)  # stages may be called without a PipelineConfig around them
     origin = np.asarray(origin_m, dtype=np.float64).reshape(3)
     is_stair = np.zeros(n, dtype=bool)
-    in_storey = leaf_storey != NO_STOREY
     free = np.asarray(available, dtype=bool)
     floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
     walkable = free | floor_leaves
-    pick = walkable & in_storey
+    pick = walkable
     if not pick.any():
         return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
     cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
-    lo = np.array([int(c[in_storey].min()) for c in cols[:2]], dtype=np.int64)
-    shape = (int(cols[0][in_storey].max() - lo[0] + 1), int(cols[1][in_storey].max() - lo[1] + 1))
+    lo = np.array([int(c.min()) for c in cols[:2]], dtype=np.int64)
+    shape = (int(cols[0].max() - lo[0] + 1), int(cols[1].max() - lo[1] + 1))
     grid_origin = origin[:2] + lo * leaf_size_m
     centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
     z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
@@ -174,7 +174,7 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     for index, stair in enumerate(found):
         nodes = surface[stair.nodes]
         labels[flat_idx[nodes]] = index + 1
-        leaves = _staircase_leaves(flat_idx[nodes], z_m[nodes], flat_idx, z_m, in_storey, free,
+        leaves = _staircase_leaves(flat_idx[nodes], z_m[nodes], flat_idx, z_m, free,
                                    (stair.bottom_z_m, stair.top_z_m), shape, cfg)
         is_stair[leaves] = True
         flights.append(_flight_record(stair, cols[0][nodes] - lo[0], cols[1][nodes] - lo[1], z_m[nodes],
@@ -183,11 +183,12 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     top = surface[~level]
     np.fmax.at(height, flat_idx[top], z_m[top])
     responses = {0: {"height": height.reshape(shape), "regions": labels.reshape(shape)}}
-    return StairResult(is_stair, tuple(flights), (), responses, (float(grid_origin[0]), float(grid_origin[1])))
+    return StairResult(is_stair, tuple(flights), (), responses,
+                       (float(grid_origin[0]), float(grid_origin[1])))
 
 
 def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray,
-                      in_storey: np.ndarray, free: np.ndarray, ends_z: tuple[float, float],
+                      free: np.ndarray, ends_z: tuple[float, float],
                       shape: tuple[int, int], cfg: StairConfig) -> np.ndarray:
     """Leaves of a staircase: from its walking surfaces down through its structure, not the levels it joins.
 
@@ -207,19 +208,21 @@ def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.nd
     np.maximum.at(high, local, node_z)
     own = np.isfinite(low).reshape(box)
     low, high = low.reshape(box), high.reshape(box)
-    ring_low = -ndimage.grey_dilation(np.where(own, -low, -np.inf), size=(3, 3), mode="constant", cval=-np.inf)
+    ring_low = -ndimage.grey_dilation(np.where(own, -low, -np.inf), size=(3, 3), mode="constant",
+                                      cval=-np.inf)
     ring_high = ndimage.grey_dilation(np.where(own, high, -np.inf), size=(3, 3), mode="constant",
                                       cval=-np.inf)
     ring = ~own & np.isfinite(ring_low)
     low, high = np.where(own, low, ring_low).ravel(), np.where(own, high, ring_high).ravel()
     li, lj = np.divmod(flat_idx, shape[1])
     li, lj = li - i0, lj - j0
-    inside = in_storey & (li >= 0) & (li < box[0]) & (lj >= 0) & (lj < box[1])
+    inside = (li >= 0) & (li < box[0]) & (lj >= 0) & (lj < box[1])
     cand = np.flatnonzero(inside)
     cell = li[cand] * box[1] + lj[cand]
     z = z_m[cand]
     up, down = cfg.surface_margin_m, cfg.depth_below_nosing_m
-    near = (((z <= low[cell] + up) & (z >= low[cell] - down)) | ((z <= high[cell] + up) & (z >= high[cell] - down)))
+    near = (((z <= low[cell] + up) & (z >= low[cell] - down))
+            | ((z <= high[cell] + up) & (z >= high[cell] - down)))
     tol = cfg.level_tolerance_m
     ok = (near & (np.abs(z - ends_z[0]) > tol) & (np.abs(z - ends_z[1]) > tol)
           & (own.ravel()[cell] | (ring.ravel()[cell] & free[cand])))
@@ -230,27 +233,28 @@ def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarr
                    leaf_size_m: float, storeys: tuple[Storey, ...], n_leaves: int) -> StairFlight:
     """The record of a staircase: bounding box, end heights and storeys, main ascent direction, steps.
 
-    The direction is that of the steepest axis of the least-squares plane through its surfaces; the going
-    is its plan area over its width and its treads.
+    The direction is that of the steepest axis of the least-squares plane through its surfaces; the width
+    that of its plan (holes closed); the going follows from the plane's pitch where one plane fits (a
+    straight flight at any heading), else from the plan area over the width and the treads.
     """
     design = np.column_stack([np.ones_like(z), ci, cj]).astype(np.float64)
     coef = np.linalg.lstsq(design, z, rcond=None)[0]
     axis = 0 if abs(coef[1]) >= abs(coef[2]) else 1
     direction = ("+" if coef[1 + axis] >= 0 else "-") + ("x" if axis == 0 else "y")
-    across = cj if axis == 0 else ci
-    width = float(np.ptp(across) + 1) * leaf_size_m
-    cells = np.unique(ci.astype(np.int64) * (int(cj.max()) + 1) + cj)
+    box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
+    grid = np.full((box[1] - box[0], box[3] - box[2]), -np.inf, dtype=np.float32)
+    np.maximum.at(grid, (ci - box[0], cj - box[2]), z.astype(np.float32))
+    grid[~np.isfinite(grid)] = np.nan
+    # the plan with a sparse scan's holes closed; its width is twice the largest distance to its edge
+    plan = ndimage.binary_closing(np.pad(np.isfinite(grid), 2), iterations=2)
+    width = max(2.0 * float(ndimage.distance_transform_edt(plan).max()) - 1.0, 1.0) * leaf_size_m
     residual = z - design @ coef
     explained = 1.0 - float(residual.var()) / max(float(z.var()), 1e-12)
     slope = math.hypot(coef[1], coef[2]) / leaf_size_m
     if explained >= STRAIGHT_FIT and slope > 0:  # one plane: a straight flight, whose pitch gives the going
         tread = stair.riser_m / slope
-    else:  # turning: the plan area over the width and the treads
-        tread = cells.size * leaf_size_m**2 / max(width, leaf_size_m) / max(stair.n_risers - 1, 1)
-    box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
-    grid = np.full((box[1] - box[0], box[3] - box[2]), -np.inf, dtype=np.float32)
-    np.maximum.at(grid, (ci - box[0], cj - box[2]), z.astype(np.float32))
-    grid[~np.isfinite(grid)] = np.nan
+    else:  # turning: the walking length (plan area over width) over the treads
+        tread = float(plan.sum()) * leaf_size_m**2 / width / max(stair.n_risers - 1, 1)
     fallback = _snap(stair.bottom_z_m, stair.riser_m, storeys, NO_STOREY)
     return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
                        top_z_m=stair.top_z_m, bottom_storey=fallback,

@@ -157,7 +157,8 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     window = box + np.array([-margin, margin])
     shape = (int(window[0, 1] - window[0, 0]), int(window[1, 1] - window[1, 0]))
     measured = np.full(shape, np.nan, dtype=np.float32)
-    sx, sy = min(surface_z_m.shape[0], shape[0] - 2 * margin), min(surface_z_m.shape[1], shape[1] - 2 * margin)
+    sx = min(surface_z_m.shape[0], shape[0] - 2 * margin)
+    sy = min(surface_z_m.shape[1], shape[1] - 2 * margin)
     measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
     known = np.isfinite(measured)
     nearest = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)

@@ -56,7 +56,7 @@ def write_plots(out_dir: Path, plots_dir: Path | None = None, *, profile: str = 
     ]
     pending += [(f"walls_storey_{n}", functools.partial(figures.walls, d, n)) for n in real]
     pending += [(f"stairs_storey_{band}", functools.partial(figures.stairs, d, band))
-                for band, grids in sorted(d.enrichment.stairs.responses.items()) if grids["combined"].size]
+                for band, grids in sorted(d.enrichment.stairs.responses.items()) if grids["height"].size]
     if d.graph is not None:
         route = example_route(out_dir, d.graph, profile, route_ends_local)
         pending += [(f"clearance_storey_{n}", functools.partial(figures.clearance, d.graph, n, route))

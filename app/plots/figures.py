@@ -17,7 +17,6 @@ from app.plots.diagnostics import Diagnostics
 from app.routing import Route
 
 ROUTE_COLOUR = "#ff00ff"
-STAIR_RESPONSES = ("horizontal", "vertical", "slope", "combined")
 
 
 def z_histogram(d: Diagnostics) -> Figure:
@@ -88,34 +87,31 @@ def walls(d: Diagnostics, storey: int) -> Figure:
 
 
 def stairs(d: Diagnostics, band: int) -> Figure:
-    """Matched-filter responses, the combined score and the regions of one storey band, with the accepted
-    flights and landings (thesis Figs. 4.10-4.13)."""
+    """Walking surfaces that are no level (their height) and the accepted staircases with their boxes."""
     e = d.enrichment.stairs
     grids = e.responses[band]
     leaf = d.octree.frame.leaf_size_m
-    shape = grids["combined"].shape
+    shape = grids["height"].shape
     x0, y0 = e.grid_origin_m
     extent = (x0, x0 + shape[0] * leaf, y0, y0 + shape[1] * leaf)
-    fig = Figure(figsize=(20, 4.5), layout="constrained")
-    axes = fig.subplots(1, 5, sharex=True, sharey=True)
-    for ax, name in zip(axes, STAIR_RESPONSES, strict=False):
-        shown = ax.imshow(grids[name].T, origin="lower", extent=extent, vmin=0, vmax=1, cmap="viridis")
-        ax.set_title(f"{name} response")
-    fig.colorbar(shown, ax=axes[:4], shrink=0.8)
+    fig = Figure(figsize=(12, 5), layout="constrained")
+    axes = fig.subplots(1, 2, sharex=True, sharey=True)
+    shown = axes[0].imshow(np.ma.masked_invalid(grids["height"]).T, origin="lower", extent=extent,
+                           cmap="viridis", interpolation="nearest")
+    axes[0].set_title("walking surfaces off the levels: height (m)")
+    fig.colorbar(shown, ax=axes[0], shrink=0.8)
     regions = np.ma.masked_equal(grids["regions"], 0)
-    axes[4].imshow(regions.T, origin="lower", extent=extent, cmap="tab20", interpolation="nearest")
-    axes[4].set_title("regions, accepted flights")
-    for flight in (f for f in e.flights if f.bottom_storey == band):
+    axes[1].imshow(regions.T, origin="lower", extent=extent, cmap="tab20", interpolation="nearest")
+    axes[1].set_title("staircases")
+    for flight in e.flights:
         fx0, fy0, fx1, fy1 = flight.footprint_m
-        axes[4].add_patch(Rectangle((fx0, fy0), fx1 - fx0, fy1 - fy0, fill=False, ec="#d62728", lw=2))
-        axes[4].annotate(flight.direction, ((fx0 + fx1) / 2, (fy0 + fy1) / 2), color="#d62728", ha="center")
-    for landing in (la for la in e.landings if la.storey == band):
-        lx0, ly0, lx1, ly1 = landing.footprint_m
-        axes[4].add_patch(Rectangle((lx0, ly0), lx1 - lx0, ly1 - ly0, fill=False, ec="#f2c80f", lw=2))
+        axes[1].add_patch(Rectangle((fx0, fy0), fx1 - fx0, fy1 - fy0, fill=False, ec="#d62728", lw=2))
+        axes[1].annotate(f"{flight.n_risers} x {flight.riser_m:.2f}", ((fx0 + fx1) / 2, (fy0 + fy1) / 2),
+                         color="#d62728", ha="center")
     for ax in axes:
         ax.set_xlabel("x (m)")
     axes[0].set_ylabel("y (m)")
-    fig.suptitle(f"stair evidence, band from storey {band}")
+    fig.suptitle("stair evidence")
     return fig
 
 
