@@ -197,9 +197,10 @@ class StairConfig:
     depth_below_nosing_m: float = 0.5
     """Leaves down to this far below a staircase's walking surface are its structure (risers, strings,
     soffit). [Units: m] [Limit: >= 0]"""
-    max_landing_area_m2: float = 12.0
-    """Largest flat platform of a staircase taken as its landing; larger flat areas are levels (floors,
-    mezzanines, ramps) that staircases join. [Units: m^2] [Limit: > 0]"""
+    max_landing_area_m2: float = 6.0
+    """Largest flat platform of a staircase taken as its landing (as deep as a flight of up to 1.6 m is
+    wide, across two flights and their well); larger flat areas are levels (floors, mezzanines, ramps, the
+    part of a split level a scan saw) that staircases join. [Units: m^2] [Limit: > 0]"""
     min_riser_m: float = 0.13
     """Smallest riser: a staircase joins two levels at least ``min_steps`` of them apart (lower than any
     building code's riser, so a shallow step still counts). [Units: m] [Limit: > 0, < max_riser_m]"""

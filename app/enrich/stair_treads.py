@@ -65,6 +65,39 @@ def open_above(ijk: np.ndarray, candidates: np.ndarray, clear_cells: int) -> np.
     return out
 
 
+def filled_below(ijk: np.ndarray, candidates: np.ndarray, first_cells: int, last_cells: int) -> np.ndarray:
+    """Occupied share of the cells ``first_cells`` .. ``last_cells`` straight below each candidate leaf.
+
+    A leaf of a wall has the wall below it; a tread has its structure, then the open space under the flight
+    or the floor beside it.
+
+    Returns
+    -------
+    (n,) float array, 0 for leaves not in ``candidates``.
+
+    Examples
+    --------
+    >>> ijk = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 2], [0, 0, 3], [1, 0, 3]])
+    >>> filled_below(ijk, np.array([False, False, False, True, True]), 1, 3).tolist()
+    [0.0, 0.0, 0.0, 1.0, 0.0]
+    """
+    ijk = np.asarray(ijk, dtype=np.int64)
+    lo = ijk.min(axis=0) - np.array([0, 0, last_cells])
+    span = ijk.max(axis=0) - lo + 1
+    rel = ijk - lo
+    key = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
+    occupied = np.sort(key)
+    idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
+    hits = np.zeros(idx.size)
+    for d in range(first_cells, last_cells + 1):
+        q = key[idx] - d
+        pos = np.minimum(np.searchsorted(occupied, q), occupied.size - 1)
+        hits += occupied[pos] == q
+    out = np.zeros(ijk.shape[0])
+    out[idx] = hits / max(last_cells - first_cells + 1, 1)
+    return out
+
+
 def surface_pairs(ijk: np.ndarray, z_m: np.ndarray, *, max_step_m: float,
                   leaf_size_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs of surfaces within ``REACH`` columns of each other whose heights differ by at most a step.

@@ -1,8 +1,9 @@
 """Staircases from the sequence of their treads, at any heading and with any turn (thesis 3.2.3, extended).
 
 1. Walking surfaces: leaves no earlier stage labelled wall or ceiling with ``clear_above_m`` of empty cells
-   straight above them, at the mean height of their points (finer than the leaf; a sparse scan's tread of
-   0.25 x 0.9 m still holds a few such leaves at 0.16 m).
+   straight above them (and, if their normal is vertical, no wall below them), at the mean height of their
+   points (finer than the leaf; a sparse scan's tread of 0.25 x 0.9 m still holds a few such leaves at
+   0.16 m).
 2. :func:`app.enrich.stair_treads.find_staircases`: surfaces within two columns of each other and a riser
    in height are joined in 3D; sheets joined without a riser that are larger than a landing, or lie at a
    storey's floor, are levels; the rest falls into candidate staircases (treads and landings), accepted
@@ -28,11 +29,15 @@ from scipy import ndimage
 
 from app.config import StairConfig, check_stair_config
 from app.constants import NO_STOREY
-from app.enrich.stair_treads import Staircase, find_staircases, open_above
+from app.enrich.normals import ORIENT_VERTICAL
+from app.enrich.stair_treads import Staircase, filled_below, find_staircases, open_above
 from app.enrich.storeys import Storey
 
 #: share of the height variance of a staircase one plane explains when it is a straight flight
 STRAIGHT_FIT = 0.9
+#: a leaf with a vertical normal is no walking surface where at least this share of the column from
+#: ``clear_above_m`` to twice that below it is occupied (a wall below a gap in a sparse scan)
+WALL_BELOW = 0.5
 #: share of a tread's leaves that hold a surface in the sparsest scan (about one cell in two)
 FILL = 0.5
 
@@ -105,8 +110,9 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     ijk : (n, 3) int32
         Deepest-level cell coordinates of the full leaves (local frame, z up).
     orientation : (n,) int8
-        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`); checked for its
-        shape only (a sparse scan leaves most tread leaves without a reliable normal).
+        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`): a leaf with a
+        vertical normal is a walking surface only where no wall stands below it (a sparse scan gives many
+        tread leaves no reliable normal, so the normal alone decides nothing).
     leaf_storey : (n,) int16
         Storey number of each leaf, ``NO_STOREY`` outside every storey. Not used to pick surfaces: a
         staircase in a storey the storey stage missed is found all the same.
@@ -157,7 +163,11 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
     z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
     clear = max(1, math.ceil(cfg.clear_above_m / leaf_size_m))
-    surface = np.flatnonzero(open_above(ijk, pick, clear))
+    # a leaf with a vertical normal is a surface only where no wall stands under it
+    vertical = pick & (orientation == ORIENT_VERTICAL)
+    below = filled_below(ijk, vertical, math.ceil(cfg.clear_above_m / leaf_size_m),
+                         math.ceil(2 * cfg.clear_above_m / leaf_size_m))
+    surface = np.flatnonzero(open_above(ijk, pick & (~vertical | (below < WALL_BELOW)), clear))
     real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
     found, level = find_staircases(
         ijk[surface], z_m[surface], real_floors, leaf_size_m=leaf_size_m,
