@@ -11,7 +11,7 @@ import pytest
 
 from app.config import StairConfig
 from app.enrich.normals import classify_orientation, leaf_normals
-from app.enrich.stair_treads import components, open_above, riser_count, surface_pairs
+from app.enrich.stair_treads import components, filled_below, open_above, riser_count, surface_pairs
 from app.enrich.stairs import detect_stairs
 from app.errors import InvalidConfig
 from app.octree.build import build_full_leaves, frame_for
@@ -318,6 +318,26 @@ def test_open_above_needs_the_whole_clearance():
     assert open_above(ijk, np.ones(5, bool), 3).tolist() == [False, True, True, True, True]
     assert open_above(ijk, np.ones(5, bool), 5).tolist() == [False, True, False, True, True]
     assert not open_above(ijk, np.zeros(5, bool), 1).any()
+
+
+def test_sparse_wall_stands_below_its_leaves_and_is_no_stair():
+    """A sparse wall with holes: the leaf under each hole has open space above it and a wall below it."""
+    scene = Scene()
+    _floors(scene, -3.0, 3.0, -3.0, 3.0, 0.0)
+    rng = np.random.default_rng(7)
+    wall = _rect_v_x(0.0, -2.0, 2.0, 0.0, 2.6)
+    wall = wall[rng.random(len(wall)) < 0.25]  # about two points per leaf: one leaf in seven empty
+    scene.add(wall, OTHER)
+    xyz, labels = scene.points("+x")
+    frame, ijk, orientation, leaf_label, mean_z = _leaves(xyz, labels)
+    vertical = np.full(len(ijk), 2, np.int8)  # every leaf called vertical
+    share = filled_below(ijk, leaf_label == OTHER, 10, 20)
+    high = (leaf_label == OTHER) & (mean_z > 1.2)
+    assert np.median(share[high]) >= 0.5  # the wall stands below its upper leaves
+    result = detect_stairs(ijk, vertical, np.zeros(len(ijk), np.int16), (FakeStorey(0, 0.0, 2.7),),
+                           leaf_label != FLOOR, leaf_size_m=LEAF, origin_m=frame.origin, cfg=StairConfig(),
+                           mean_z_m=mean_z, floor=leaf_label == FLOOR)
+    assert result.flights == () and not result.is_stair.any()
 
 
 def test_surface_pairs_match_a_brute_force_reference():
