@@ -168,6 +168,7 @@ def enrich(
             cfg=config.stairs,
             mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
             floor=storey_result.is_floor,
+            ceiling=storey_result.is_ceiling,
         )
     with ctx.stage("obstacles"):
         # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle

@@ -227,6 +227,27 @@ def test_landing_the_storey_stage_took_for_a_floor_is_claimed_back():
     assert not result.is_stair[(leaf_label == FLOOR) & (z < 0.1)].any()  # the real floors stay floor
 
 
+def test_top_treads_the_storey_stage_took_for_ceiling_are_treads():
+    """The last treads lie at the height of the ceiling under the upper floor: a storey stage may call them
+    ceiling; given that mask, the stair stage still finds every riser and claims them back."""
+    scene, height = _straight(clutter=False)
+    xyz, labels = scene.points("+y", 0.005)
+    frame, ijk, orientation, leaf_label, mean_z = _leaves(xyz, labels)
+    ceiling = (leaf_label == STAIR) & (mean_z > height - 0.4) & (mean_z < height - 0.1)
+    storeys = (FakeStorey(0, 0.0, 2.7), FakeStorey(1, height, 2.7))
+    def run(ceiling_mask):
+        return detect_stairs(ijk, orientation, np.zeros(len(ijk), np.int16), storeys,
+                             (leaf_label != FLOOR) & ~ceiling, leaf_size_m=LEAF, origin_m=frame.origin,
+                             cfg=StairConfig(), mean_z_m=mean_z, floor=leaf_label == FLOOR,
+                             ceiling=ceiling_mask)
+
+    assert run(None).flights[0].top_z_m < height - 0.3  # the flight seems to stop short of its floor
+    result = run(ceiling)
+    assert len(result.flights) == 1 and result.flights[0].n_risers == 9
+    assert result.flights[0].top_z_m == pytest.approx(height, abs=0.02)
+    assert result.is_stair[ceiling].mean() > 0.9
+
+
 def test_sparse_scan_with_coarse_leaves():
     """About two points per 0.15 m leaf, a third of the treads' points gone: the flight is still found."""
     scene, height = _straight(n_risers=14, clutter=False)

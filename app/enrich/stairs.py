@@ -1,6 +1,6 @@
 """Staircases from the sequence of their treads, at any heading and with any turn (thesis 3.2.3, extended).
 
-1. Walking surfaces: leaves no earlier stage labelled wall or ceiling with ``clear_above_m`` of empty cells
+1. Walking surfaces: leaves no earlier stage labelled wall with ``clear_above_m`` of empty cells
    straight above them (and, if their normal is vertical, no wall below them), at the mean height of their
    points (finer than the leaf; a sparse scan's tread of 0.25 x 0.9 m still holds a few such leaves at
    0.16 m).
@@ -99,7 +99,7 @@ class StairResult:
 def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
                   storeys: tuple[Storey, ...], available: np.ndarray, *, leaf_size_m: float,
                   origin_m: np.ndarray, cfg: StairConfig, mean_z_m: np.ndarray | None = None,
-                  floor: np.ndarray | None = None) -> StairResult:
+                  floor: np.ndarray | None = None, ceiling: np.ndarray | None = None) -> StairResult:
     """Find the staircases (any heading and turn, with or without risers) and label their leaves.
 
     Landings between flights belong to their staircase (its leaves, its surface); ``StairResult.landings``
@@ -130,6 +130,10 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     floor : (n,) bool, optional
         Leaves the storey stage labelled floor: walking surfaces too (the foot and head of a flight, a
         landing taken for a floor); without it only available leaves are.
+    ceiling : (n,) bool, optional
+        Leaves the storey stage labelled ceiling: candidate surfaces too, since the top treads of a flight lie
+        at the height of the ceiling below the upper floor (a real ceiling has its slab straight above it,
+        or, open above, forms a sheet larger than a landing: a level).
 
     Returns
     -------
@@ -153,6 +157,8 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     free = np.asarray(available, dtype=bool)
     floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
     walkable = free | floor_leaves
+    if ceiling is not None:
+        walkable = walkable | np.asarray(ceiling, dtype=bool)
     pick = walkable
     if not pick.any():
         return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
