@@ -218,6 +218,10 @@ class StairConfig:
     min_riser_length_m: float = 1.0
     """Least total length of riser edges of a staircase (two internal risers of the narrowest flight,
     partly seen): a slope without risers (a ramp) or a lone box is no stair. [Units: m] [Limit: >= 0]"""
+    min_partial_rise_m: float = 1.0
+    """Least rise of a staircase that joins a level at one end only (its other end beyond the scan, a gap at
+    a winder's corner): more than furniture, shelves and clutter stacked beside a floor reach by small steps
+    (a seat, a table top). [Units: m] [Limit: >= 0]"""
     min_riser_share: float = 0.5
     """Least share of whole risers (at least ``min_riser_m`` less the tolerance) among the height changes
     between neighbouring surfaces of a staircase: steps, not a slope (a sloped ceiling seen from below
@@ -384,6 +388,7 @@ def check_stair_config(cfg: StairConfig) -> None:
         (min(cfg.flat_tolerance_m, cfg.clear_above_m) > 0, "flat_tolerance_m and clear_above_m must be > 0"),
         (cfg.min_riser_length_m >= 0, "min_riser_length_m must be >= 0"),
         (0 <= cfg.min_riser_share <= 1, "min_riser_share must be within 0 .. 1"),
+        (cfg.min_partial_rise_m >= 0, "min_partial_rise_m must be >= 0"),
     ]
     for ok, message in checks:
         if not ok:

@@ -186,7 +186,7 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
                     max_step_m: float, flat_tolerance_m: float, level_tolerance_m: float,
                     min_riser_m: float, min_steps: int, max_landing_cells: float,
                     min_riser_length_m: float, riser_floor_m: float,
-                    min_riser_share: float, min_surfaces: float = 0.0,
+                    min_riser_share: float, min_partial_rise_m: float = 0.0, min_surfaces: float = 0.0,
                     fixed_level: np.ndarray | None = None) -> tuple[list[Staircase], np.ndarray]:
     """Staircases among the walking surfaces.
 
@@ -218,6 +218,8 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
         A height change between neighbouring surfaces at least this large is a whole riser [m].
     min_riser_share : float
         Least share of whole risers among a staircase's height changes between neighbouring surfaces.
+    min_partial_rise_m : float
+        Least rise of a staircase that joins a level at one end only [m].
     min_surfaces : float
         Fewest surfaces of a staircase (its smallest treads, half seen).
     fixed_level : (m,) bool array, optional
@@ -279,9 +281,13 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     touched = np.isfinite(lo)
     # a staircase seen in part (a gap at a winder's corner, an end beyond the scan) still rises from the
     # level it joins through its own treads
+    # it joins two levels a flight apart, or rises through its own treads at least ``min_partial_rise_m``
+    # from the one level it joins (furniture and clutter beside a floor rise less)
+    both = touched & (hi - lo >= min_steps * min_riser_m - flat_tolerance_m)
     lo = np.where(touched, np.minimum(lo, z_min), np.inf)
     hi = np.where(touched, np.maximum(hi, z_max), -np.inf)
     rise = hi - lo
+    touched = both | (touched & (rise >= min_partial_rise_m))
     # steps, not a slope: most height changes between a staircase's surfaces are whole risers (a sloped
     # ceiling or roof seen as a surface changes height by a fraction of a riser from cell to cell)
     jump_dz = np.abs(dz[inside & steep])

@@ -181,6 +181,7 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
         max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m,
         riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share,
+        min_partial_rise_m=cfg.min_partial_rise_m,
         min_surfaces=FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m / leaf_size_m**2,
     )
     flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
