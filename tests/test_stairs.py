@@ -291,6 +291,23 @@ def test_smooth_slope_is_not_a_stair(slope_deg):
     assert result.flights == () and not result.is_stair.any()
 
 
+def test_flight_seen_from_one_end_and_a_stack_of_boxes():
+    """A flight whose upper floor the scan never saw still rises well over a metre from the floor it joins;
+    boxes stacked in steps beside a floor do not."""
+    scene = Scene()
+    n, riser = 12, 0.175
+    _floors(scene, -1.5, 0.0, -0.5, 1.6, 0.0)
+    scene.flight(s0=0.0, a0=0.0, n_risers=n, riser=riser, tread=0.27, width=1.1)
+    result, leaf_label = _run(scene, "+x", [0.0, 2.8], noise_m=0.005)
+    assert len(result.flights) == 1 and result.flights[0].top_z_m > 1.5
+    boxes = Scene()
+    _floors(boxes, -1.0, 3.0, -1.0, 2.0, 0.0)
+    for k in range(1, 4):
+        boxes.add(_rect_h(0.3 * k, 0.3 * (k + 1), 0.0, 1.0, 0.17 * k), OTHER)
+    result, _ = _run(boxes, "+x", [0.0, 2.8], noise_m=0.005)
+    assert result.flights == () and not result.is_stair.any()
+
+
 def test_flat_table_is_not_a_stair():
     scene = Scene()
     _floors(scene, 0, 4, 0, 4, 0.0)
