@@ -1,53 +1,54 @@
-"""Stair flights and their landings among the not yet labelled leaves (thesis 3.2.3 and 4.3.3, extended).
+"""Staircases from the sequence of their treads, at any heading and with any turn (thesis 3.2.3, extended).
 
-Per storey band (from one real floor to the next, so a flight is never cut where ``leaf_storey`` changes):
-
-1. 2D histograms (leaf resolution) of upward-facing leaves (horizontal ones and column tops) and of vertical
-   ones, and the height of the lowest upward surface per column.
-2. Matched filters: box-car on the horizontal histogram, alternating rows at tread spacing on the vertical
-   one (``scipy.ndimage.correlate1d``, both axes), and per ascent direction the local slope of the height map
-   (a Gaussian-weighted plane). Open treads have no risers, so the vertical response can raise the combined
-   score but never veto it.
-3. Geometric mean, Gaussian smoothing, ``scipy.ndimage.label`` per direction (a U-turn's two runs ascend in
-   opposite directions and so never merge).
-4. Per region: sparse bounding-box rows and columns pruned, a robust plane; the height profile along the run
-   gives the tread (periodogram) and riser, phase and the extent of the flight (step-function fit), and
-   whether it ends on a floor or on a flat landing; the width is refined across the run; on the footprint,
-   scaled-MAD outliers out, least-squares plane: pitch, cross tilt and Pearson |r|; riser, tread, width and
-   step-count limits.
-5. Landings: flat platforms at flight ends that are not storey floors (or storeys flagged as landings).
-
-Leaves labelled stair are available leaves of a flight or landing footprint near the stair surface (treads,
-risers, nosings, strings) and not those far above it (railings are obstacles); treads and landing surfaces
-an earlier stage took for floor or ceiling are claimed back.
+1. Walking surfaces: leaves no earlier stage labelled wall with ``clear_above_m`` of empty cells
+   straight above them (and, if their normal is vertical, no wall below them), at the mean height of their
+   points (finer than the leaf; a sparse scan's tread of 0.25 x 0.9 m still holds a few such leaves at
+   0.16 m).
+2. :func:`app.enrich.stair_treads.find_staircases`: surfaces within two columns of each other and a riser
+   in height are joined in 3D; sheets joined without a riser that are larger than a landing, or lie at a
+   storey's floor, are levels; the rest falls into candidate staircases (treads and landings), accepted
+   where they rise at least ``min_steps`` risers from a level they join, mostly in whole risers (not a
+   slope). Straight flights at any angle, dog-leg, L, U and three-flight stairs with their landings,
+   winders, spirals and open risers all are such sequences; ramps and sloped ceilings are not.
+3. Leaves: in the columns of a staircase's surfaces everything from just above a surface down through its
+   structure (risers, strings, soffit), whatever an earlier stage called it; in the ring of columns round it
+   only leaves no stage claimed; never those at the height of the levels it joins (railings, higher up,
+   stay obstacles).
+4. Records: bounding box, bottom and top level and their storeys, the axis direction of steepest ascent,
+   riser (the count that puts the tread heights on a regular grid), going, width, and the measured walking
+   surface per cell, which the navigation graph follows.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from app.config import StairConfig, check_stair_config
 from app.constants import NO_STOREY
-from app.enrich.normals import ORIENT_HORIZONTAL
-from app.enrich.stair_filters import (
-    DIRECTIONS,
-    column_tops,
-)
-from app.enrich.stair_flight import FlightFit, accept_region
-from app.enrich.stair_landings import LandingFit, find_landings
-from app.enrich.stair_regions import band_grids
+from app.enrich.normals import ORIENT_VERTICAL
+from app.enrich.stair_treads import Staircase, filled_below, find_staircases, open_above
 from app.enrich.storeys import Storey
+
+#: share of the height variance of a staircase one plane explains when it is a straight flight
+STRAIGHT_FIT = 0.9
+#: a leaf with a vertical normal is no walking surface where at least this share of the column from
+#: ``clear_above_m`` to twice that below it is occupied (a wall below a gap in a sparse scan)
+WALL_BELOW = 0.5
+#: share of a tread's leaves that hold a surface in the sparsest scan (about one cell in two)
+FILL = 0.5
 
 
 @dataclass(frozen=True)
 class StairFlight:
-    """One straight flight; lengths in metres in the local frame."""
+    """One staircase (a straight flight or flights with their landings, winders, a spiral); lengths in
+    metres in the local frame."""
 
     footprint_m: tuple[float, float, float, float]
-    """(x0, y0, x1, y1) from the first to the last riser and across the run."""
+    """(x0, y0, x1, y1) bounding box of its treads and landings."""
     bottom_z_m: float
     top_z_m: float
     bottom_storey: int
@@ -61,6 +62,9 @@ class StairFlight:
     pitch_deg: float
     n_leaves: int
     n_risers: int
+    surface_z_m: np.ndarray | None = field(default=None, compare=False, repr=False)
+    """(i1 - i0, j1 - j0) float32 over the footprint's cells: height of its walking surface (treads and
+    landings; the highest where it passes over itself), NaN where none was seen; the graph follows it."""
 
 
 @dataclass(frozen=True)
@@ -85,27 +89,35 @@ class StairResult:
     flights: tuple[StairFlight, ...]
     landings: tuple[StairLanding, ...]
     responses: dict[int, dict[str, np.ndarray]]
-    """Per band (keyed by the storey number of its floor) (nx, ny) grids indexed [i, j]: ``vertical``,
-    ``horizontal``, ``slope`` and ``combined`` responses in [0, 1] and ``regions`` (int32 labels)."""
+    """Evidence under key 0 (empty when no leaf is available): (nx, ny) grids indexed [i, j], ``height``
+    (highest walking surface per column that is no level, NaN without) and ``regions`` (int32: 1 + the
+    index of the staircase whose surface a column holds, 0 none)."""
     grid_origin_m: tuple[float, float]
     """Local-frame (x, y) of the minimum corner of cell [0, 0] of every response grid."""
 
 
 def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
                   storeys: tuple[Storey, ...], available: np.ndarray, *, leaf_size_m: float,
-                  origin_m: np.ndarray, cfg: StairConfig) -> StairResult:
-    """Find the stair flights (any of the four ascent directions, with or without risers) and landings.
+                  origin_m: np.ndarray, cfg: StairConfig, mean_z_m: np.ndarray | None = None,
+                  floor: np.ndarray | None = None, ceiling: np.ndarray | None = None) -> StairResult:
+    """Find the staircases (any heading and turn, with or without risers) and label their leaves.
+
+    Landings between flights belong to their staircase (its leaves, its surface); ``StairResult.landings``
+    stays empty.
 
     Parameters
     ----------
     ijk : (n, 3) int32
-        Deepest-level cell coordinates of the full leaves (Manhattan-aligned local frame, z up).
+        Deepest-level cell coordinates of the full leaves (local frame, z up).
     orientation : (n,) int8
-        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`).
+        ``ORIENT_*`` code of each leaf (:func:`app.enrich.normals.classify_orientation`): a leaf with a
+        vertical normal is a walking surface only where no wall stands below it (a sparse scan gives many
+        tread leaves no reliable normal, so the normal alone decides nothing).
     leaf_storey : (n,) int16
-        Storey number of each leaf, ``NO_STOREY`` outside every storey (those leaves are ignored).
+        Storey number of each leaf, ``NO_STOREY`` outside every storey. Not used to pick surfaces: a
+        staircase in a storey the storey stage missed is found all the same.
     storeys : tuple of Storey
-        Bottom-up; real storeys bound the bands, landings only give flight ends a storey number.
+        Bottom-up; real storeys bound the bands, every storey gives flight ends a storey number.
     available : (n,) bool
         Leaves not yet labelled floor, ceiling or wall.
     leaf_size_m : float
@@ -113,6 +125,15 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     origin_m : (3,) float
         Local-frame coordinates of the minimum corner of cell (0, 0, 0) [m].
     cfg : StairConfig
+    mean_z_m : (n,) float, optional
+        Mean point height of each leaf (local frame) [m], finer than the leaf; the leaf centre without.
+    floor : (n,) bool, optional
+        Leaves the storey stage labelled floor: walking surfaces too (the foot and head of a flight, a
+        landing taken for a floor); without it only available leaves are.
+    ceiling : (n,) bool, optional
+        Leaves the storey stage labelled ceiling: candidate surfaces too, since the top treads of a flight lie
+        at the height of the ceiling below the upper floor (a real ceiling has its slab straight above it,
+        or, open above, forms a sheet larger than a landing: a level).
 
     Returns
     -------
@@ -133,88 +154,143 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
     check_stair_config(cfg)  # stages may be called without a PipelineConfig around them
     origin = np.asarray(origin_m, dtype=np.float64).reshape(3)
     is_stair = np.zeros(n, dtype=bool)
-    in_storey = leaf_storey != NO_STOREY
-    pick = np.asarray(available, dtype=bool) & in_storey
+    free = np.asarray(available, dtype=bool)
+    floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
+    walkable = free | floor_leaves
+    if ceiling is not None:
+        walkable = walkable | np.asarray(ceiling, dtype=bool)
+    pick = walkable
     if not pick.any():
         return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
-    # contiguous columns: reductions and gathers along axis 0 of an (n, 3) int32 array are much slower
     cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
-    lo = np.array([int(c[in_storey].min()) for c in cols[:2]], dtype=np.int64)
-    shape = (int(cols[0][in_storey].max() - lo[0] + 1), int(cols[1][in_storey].max() - lo[1] + 1))
+    lo = np.array([int(c.min()) for c in cols[:2]], dtype=np.int64)
+    shape = (int(cols[0].max() - lo[0] + 1), int(cols[1].max() - lo[1] + 1))
     grid_origin = origin[:2] + lo * leaf_size_m
-    z_m = origin[2] + (cols[2] + 0.5) * leaf_size_m
+    centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
+    z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
+    clear = max(1, math.ceil(cfg.clear_above_m / leaf_size_m))
+    # a leaf with a vertical normal is a surface only where no wall stands under it
+    vertical = pick & (orientation == ORIENT_VERTICAL)
+    below = filled_below(ijk, vertical, math.ceil(cfg.clear_above_m / leaf_size_m),
+                         math.ceil(2 * cfg.clear_above_m / leaf_size_m))
+    surface = np.flatnonzero(open_above(ijk, pick & (~vertical | (below < WALL_BELOW)), clear))
+    real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
+    found, level = find_staircases(
+        ijk[surface], z_m[surface], real_floors, leaf_size_m=leaf_size_m,
+        max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
+        level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
+        max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m,
+        riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share,
+        min_partial_rise_m=cfg.min_partial_rise_m,
+        min_surfaces=FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m / leaf_size_m**2,
+    )
+    flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
     flights: list[StairFlight] = []
-    landings: list[StairLanding] = []
-    responses: dict[int, dict[str, np.ndarray]] = {}
-    for number, z_lo, z_hi in _bands(storeys, float(z_m[pick].min()), float(z_m[pick].max())):
-        # every leaf of the band: occupancy decides column tops, and a landing the storey stage took for a
-        # floor is claimed back; flights are looked for among the available leaves only
-        band = np.flatnonzero(in_storey & (z_m >= z_lo - leaf_size_m) & (z_m < z_hi + leaf_size_m))
-        band_ij = np.column_stack([cols[0][band] - lo[0], cols[1][band] - lo[1]]).astype(np.int64)
-        top = column_tops(band_ij, z_m[band], shape)
-        upward = (orientation[band] == ORIENT_HORIZONTAL) | top
-        free = np.asarray(available, dtype=bool)[band]
-        if not free.any():
-            continue
-        z_band = z_m[band]
-        grids = band_grids(band_ij, z_band, orientation[band], free, top, z_lo, shape, leaf_size_m, cfg)
-        band_flights: list[FlightFit] = []
-        for direction, window, region in grids.pop("candidates"):
-            found = accept_region(region, window, grids["height"], direction, band_ij, z_band, upward, free,
-                                  storeys, number, leaf_size_m=leaf_size_m, cfg=cfg)
-            if found is not None and not _overlaps(found.cells, [f.cells for f in band_flights]):
-                band_flights.append(found)
-        band_landings = find_landings(band_flights, shape, band_ij, z_band, upward, free,
-                                      leaf_size_m=leaf_size_m, cfg=cfg)
-        first = len(flights)
-        for f in band_flights:
-            is_stair[band[f.leaves]] = True
-            flights.append(_flight_record(f, grid_origin, leaf_size_m))
-        for land in band_landings:
-            is_stair[band[land.leaves]] = True
-            landings.append(_landing_record(land, grid_origin, leaf_size_m, number, first))
-        responses[number] = {k: v for k, v in grids.items() if k != "height"}
-    return StairResult(is_stair, tuple(flights), tuple(landings), responses,
+    size = shape[0] * shape[1]
+    labels = np.zeros(size, dtype=np.int32)
+    for index, stair in enumerate(found):
+        nodes = surface[stair.nodes]
+        labels[flat_idx[nodes]] = index + 1
+        leaves = _staircase_leaves(flat_idx[nodes], z_m[nodes], flat_idx, z_m, free,
+                                   (stair.bottom_z_m, stair.top_z_m), shape, cfg)
+        is_stair[leaves] = True
+        flights.append(_flight_record(stair, cols[0][nodes] - lo[0], cols[1][nodes] - lo[1], z_m[nodes],
+                                      grid_origin, leaf_size_m, storeys, int(leaves.size)))
+    height = np.full(size, np.nan)
+    top = surface[~level]
+    np.fmax.at(height, flat_idx[top], z_m[top])
+    responses = {0: {"height": height.reshape(shape), "regions": labels.reshape(shape)}}
+    return StairResult(is_stair, tuple(flights), (), responses,
                        (float(grid_origin[0]), float(grid_origin[1])))
 
 
-def _bands(storeys: tuple[Storey, ...], z_min: float, z_max: float) -> list[tuple[int, float, float]]:
-    """(storey number, z from, z to) from each real floor to the next (the last to the top of the data)."""
-    real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
-    if not real:
-        return [(NO_STOREY, z_min, z_max)]
-    tops = [s.floor_z_m for s in real[1:]] + [max(z_max, real[-1].floor_z_m)]
-    return [(int(s.number), float(s.floor_z_m), float(top)) for s, top in zip(real, tops, strict=True)]
+def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray,
+                      free: np.ndarray, ends_z: tuple[float, float],
+                      shape: tuple[int, int], cfg: StairConfig) -> np.ndarray:
+    """Leaves of a staircase: from its walking surfaces down through its structure, not the levels it joins.
+
+    In the columns of its surfaces every leaf from ``surface_margin_m`` above a surface down to
+    ``depth_below_nosing_m`` below it is stair (risers, strings, soffit; also what an earlier stage took for
+    wall, floor or ceiling); in the ring of columns round them (end risers, side faces) only leaves no stage
+    claimed. Leaves at the height of the two levels it joins are not stair. Where a staircase passes over
+    itself (a spiral's last turn), the lowest and highest surface of a column both count.
+    """
+    ii, jj = np.divmod(node_cell, shape[1])
+    i0, j0 = int(ii.min()) - 1, int(jj.min()) - 1
+    box = (int(ii.max()) - i0 + 2, int(jj.max()) - j0 + 2)
+    local = (ii - i0) * box[1] + (jj - j0)
+    low = np.full(box[0] * box[1], np.inf)
+    high = np.full(box[0] * box[1], -np.inf)
+    np.minimum.at(low, local, node_z)
+    np.maximum.at(high, local, node_z)
+    own = np.isfinite(low).reshape(box)
+    low, high = low.reshape(box), high.reshape(box)
+    ring_low = -ndimage.grey_dilation(np.where(own, -low, -np.inf), size=(3, 3), mode="constant",
+                                      cval=-np.inf)
+    ring_high = ndimage.grey_dilation(np.where(own, high, -np.inf), size=(3, 3), mode="constant",
+                                      cval=-np.inf)
+    ring = ~own & np.isfinite(ring_low)
+    low, high = np.where(own, low, ring_low).ravel(), np.where(own, high, ring_high).ravel()
+    li, lj = np.divmod(flat_idx, shape[1])
+    li, lj = li - i0, lj - j0
+    inside = (li >= 0) & (li < box[0]) & (lj >= 0) & (lj < box[1])
+    cand = np.flatnonzero(inside)
+    cell = li[cand] * box[1] + lj[cand]
+    z = z_m[cand]
+    up, down = cfg.surface_margin_m, cfg.depth_below_nosing_m
+    near = (((z <= low[cell] + up) & (z >= low[cell] - down))
+            | ((z <= high[cell] + up) & (z >= high[cell] - down)))
+    tol = cfg.level_tolerance_m
+    ok = (near & (np.abs(z - ends_z[0]) > tol) & (np.abs(z - ends_z[1]) > tol)
+          & (own.ravel()[cell] | (ring.ravel()[cell] & free[cand])))
+    return cand[ok]
 
 
-def _overlaps(cells: tuple[int, int, int, int], others: list[tuple[int, int, int, int]]) -> bool:
-    """Whether a cell box (i0, i1, j0, j1) covers more than half of a smaller already accepted one."""
-    for o in others:
-        inter = (max(0, min(cells[1], o[1]) - max(cells[0], o[0]))
-                 * max(0, min(cells[3], o[3]) - max(cells[2], o[2])))
-        smaller = min((cells[1] - cells[0]) * (cells[3] - cells[2]), (o[1] - o[0]) * (o[3] - o[2]))
-        if inter > 0.5 * smaller:
-            return True
-    return False
+def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarray, grid_origin_m: np.ndarray,
+                   leaf_size_m: float, storeys: tuple[Storey, ...], n_leaves: int) -> StairFlight:
+    """The record of a staircase: bounding box, end heights and storeys, main ascent direction, steps.
+
+    The direction is that of the steepest axis of the least-squares plane through its surfaces; the width
+    that of its plan (holes closed); the going follows from the plane's pitch where one plane fits (a
+    straight flight at any heading), else from the plan area over the width and the treads.
+    """
+    design = np.column_stack([np.ones_like(z), ci, cj]).astype(np.float64)
+    coef = np.linalg.lstsq(design, z, rcond=None)[0]
+    axis = 0 if abs(coef[1]) >= abs(coef[2]) else 1
+    direction = ("+" if coef[1 + axis] >= 0 else "-") + ("x" if axis == 0 else "y")
+    box = (int(ci.min()), int(ci.max()) + 1, int(cj.min()), int(cj.max()) + 1)
+    grid = np.full((box[1] - box[0], box[3] - box[2]), -np.inf, dtype=np.float32)
+    np.maximum.at(grid, (ci - box[0], cj - box[2]), z.astype(np.float32))
+    grid[~np.isfinite(grid)] = np.nan
+    # the plan with a sparse scan's holes closed; its width is twice the largest distance to its edge
+    plan = ndimage.binary_closing(np.pad(np.isfinite(grid), 2), iterations=2)
+    width = max(2.0 * float(ndimage.distance_transform_edt(plan).max()) - 1.0, 1.0) * leaf_size_m
+    residual = z - design @ coef
+    explained = 1.0 - float(residual.var()) / max(float(z.var()), 1e-12)
+    slope = math.hypot(coef[1], coef[2]) / leaf_size_m
+    if explained >= STRAIGHT_FIT and slope > 0:  # one plane: a straight flight, whose pitch gives the going
+        tread = stair.riser_m / slope
+    else:  # turning: the walking length (plan area over width) over the treads
+        tread = float(plan.sum()) * leaf_size_m**2 / width / max(stair.n_risers - 1, 1)
+    fallback = _snap(stair.bottom_z_m, stair.riser_m, storeys, NO_STOREY)
+    return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
+                       top_z_m=stair.top_z_m, bottom_storey=fallback,
+                       top_storey=_snap(stair.top_z_m, stair.riser_m, storeys, fallback), direction=direction,
+                       riser_m=stair.riser_m, tread_m=tread, width_m=width,
+                       pitch_deg=math.degrees(math.atan2(stair.riser_m, tread)), n_leaves=int(n_leaves),
+                       n_risers=stair.n_risers, surface_z_m=grid)
 
 
-def _flight_record(f: FlightFit, grid_origin_m: np.ndarray, leaf_size_m: float) -> StairFlight:
-    axis, _ = DIRECTIONS[f.direction]
-    i0, i1, j0, j1 = f.cells
-    return StairFlight(footprint_m=_box_m(f.cells, grid_origin_m, leaf_size_m), bottom_z_m=f.bottom[0],
-                       top_z_m=f.top[0], bottom_storey=f.bottom[1], top_storey=f.top[1],
-                       direction=f.direction,
-                       riser_m=f.riser_m, tread_m=f.tread_m,
-                       width_m=(j1 - j0 if axis == 0 else i1 - i0) * leaf_size_m,
-                       pitch_deg=math.degrees(math.atan2(f.riser_m, f.tread_m)), n_leaves=int(f.leaves.size),
-                       n_risers=f.n_risers)
-
-
-def _landing_record(land: LandingFit, grid_origin_m: np.ndarray, leaf_size_m: float, storey: int,
-                    first_flight: int) -> StairLanding:
-    return StairLanding(footprint_m=_box_m(land.cells, grid_origin_m, leaf_size_m), z_m=land.z_m,
-                        storey=storey, flights=tuple(first_flight + f for f in land.flights),
-                        n_leaves=int(land.leaves.size))
+def _snap(z: float, riser_m: float, storeys: tuple[Storey, ...], band_storey: int) -> int:
+    """Number of the storey whose floor lies within a riser of ``z``, else the band's storey."""
+    if storeys:
+        nearest = min(storeys, key=lambda s: abs(s.floor_z_m - z))
+        if abs(nearest.floor_z_m - z) <= riser_m:
+            return int(nearest.number)
+        below = [s for s in storeys if s.floor_z_m <= z]
+        if below:
+            return int(max(below, key=lambda s: s.floor_z_m).number)
+    return band_storey
 
 
 def _box_m(cells: tuple[int, int, int, int], grid_origin_m: np.ndarray,
