@@ -346,6 +346,11 @@ class GraphConfig:
     stair_end_tolerance_m: float = 0.1
     """A flight's nodes reach this far beyond its detected first and last riser, so a footprint a leaf
     short still meets the floor. [Units: m] [Limit: >= 0]"""
+    stair_gap_m: float = 0.3
+    """Side of the largest unseen patch inside a staircase's measured walking surface that its layer fills:
+    a foot (about 0.3 m) steps over a tread the scanner saw no point on. Only patches the surface encloses
+    are filled; the well of a U-stair and the line of a railing run out to its edge. [Units: m]
+    [Limit: >= 0]"""
 
 
 @dataclass(frozen=True)
@@ -456,6 +461,7 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
                 cfg.join_height_m,
                 cfg.stair_margin_m,
                 cfg.stair_end_tolerance_m,
+                cfg.stair_gap_m,
                 cfg.min_actor_half_width_m,
             )
             >= 0,

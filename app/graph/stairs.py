@@ -147,9 +147,12 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
 def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafColumns,
                    cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
     """The layer of a staircase of any shape (straight at any heading, turning, winding, spiral) that the
-    stair stage measured cell by cell: its nodes lie on the cells within ``stair_end_tolerance_m`` of a
-    measured tread or landing, each cell expecting the height of the nearest measured one; its clearance
-    window reaches ``stair_margin_m`` beyond, where the floors it joins count as open space."""
+    stair stage measured cell by cell: its nodes lie on the measured treads and landings, the small unseen
+    patches they enclose (:func:`_enclosed_holes`) and the cells within ``stair_end_tolerance_m`` beyond;
+    each cell expects the height of the nearest measured one. Neighbouring cells a join height apart (the
+    two sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
+    clearance window reaches ``stair_margin_m`` beyond, and the floors it joins count as open space only at
+    its bottom and top."""
     leaf = columns.frame.leaf_size_m
     box = footprint_cells(flight.footprint_m, columns)
     margin = math.ceil(cfg.stair_margin_m / leaf)
@@ -160,8 +163,9 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     sx = min(surface_z_m.shape[0], shape[0] - 2 * margin)
     sy = min(surface_z_m.shape[1], shape[1] - 2 * margin)
     measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
-    known = np.isfinite(measured)
-    nearest = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
+    seen = np.isfinite(measured)
+    known = seen | _enclosed_holes(seen, max_cells=max(1, round((cfg.stair_gap_m / leaf) ** 2)))
+    nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
     own = ndimage.binary_dilation(known, iterations=tolerance)
     layer = measure_layer(
@@ -178,9 +182,69 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
         support_window_cells=_support_window(cfg, leaf),
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
-        known_surface=own,
+        known_surface=known,
     )
-    return layer, ~ndimage.binary_dilation(known)
+    # Two neighbouring cells more than a join height apart are the two sides of a railing or of the well of
+    # a U-stair: neither is room for the body of someone on the other, so both bound the clearance.
+    edge = _height_jumps(layer.surface_z_m, layer.own & layer.supported, cfg.join_height_m)
+    layer = dataclasses.replace(layer, headroom_m=np.where(edge, 0.0, layer.headroom_m).astype(np.float32))
+    # other layers count as open space only where the staircase meets them, beyond its bottom and top
+    reach = abs(flight.riser_m) + cfg.surface_band_m
+    at_end = (np.abs(ref - flight.bottom_z_m) <= reach) | (np.abs(ref - flight.top_z_m) <= reach)
+    return layer, ~ndimage.binary_dilation(known) & at_end
+
+
+def _height_jumps(surface_z_m: np.ndarray, walkable: np.ndarray, max_jump_m: float) -> np.ndarray:
+    """Walkable cells with a walkable face neighbour more than ``max_jump_m`` higher or lower.
+
+    Examples
+    --------
+    >>> z = np.array([[0.0, 0.17, 0.34, 1.2, 1.37]], np.float32)
+    >>> _height_jumps(z, np.ones(z.shape, bool), 0.5).astype(int).tolist()
+    [[0, 0, 1, 1, 0]]
+    """
+    jump = np.zeros(surface_z_m.shape, dtype=bool)
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        ta, tb = tuple(a), tuple(b)
+        step = walkable[ta] & walkable[tb] & (np.abs(surface_z_m[ta] - surface_z_m[tb]) > max_jump_m)
+        jump[ta] |= step
+        jump[tb] |= step
+    return jump
+
+
+def _enclosed_holes(known: np.ndarray, *, max_cells: int) -> np.ndarray:
+    """Unseen patches of a measured walking surface that it surrounds on every side, of at most ``max_cells``
+    cells each: treads the scanner saw no point on. The well between the flights of a U-stair and the line
+    of a railing are no holes: they run out to the surface's edge.
+
+    Parameters
+    ----------
+    known : (nx, ny) bool
+        Measured cells.
+    max_cells : int
+        Largest hole filled [cells].
+
+    Returns
+    -------
+    (nx, ny) bool
+        The cells of the filled holes.
+
+    Examples
+    --------
+    >>> known = np.ones((5, 7), bool); known[2, 2] = False; known[1:4, 4] = False   # a hole, a strip
+    >>> known[0, 4] = known[4, 4] = True; known[1:, 6] = False                   # ... and a notch at the edge
+    >>> _enclosed_holes(known, max_cells=3).astype(int).tolist()[2]
+    [0, 0, 1, 0, 1, 0, 0]
+    """
+    label, count = ndimage.label(np.pad(~known, 1, constant_values=True))
+    size = np.bincount(label.ravel(), minlength=count + 1)
+    small = size <= max_cells
+    small[0] = False
+    small[label[0, 0]] = False  # the padding and everything that reaches the edge
+    return small[label[1:-1, 1:-1]]
 
 
 def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:

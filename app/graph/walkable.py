@@ -309,9 +309,11 @@ def measure_layer(
             .astype(np.float32)
         )
 
-    # Headroom: the lowest occupied leaf clearly above the surface bounds the free column.
+    # Headroom: the lowest occupied leaf clearly above the surface bounds the free column, at the mean height
+    # of its points: the underside of a lintel or a soffit, seen from below, lies there and not at the leaf's
+    # lower face, which would cost a door up to a leaf of its height.
     above = np.flatnonzero(z > surface[cell] + body_bottom_m)
-    bottom = z[above] - 0.5 * leaf
+    bottom = columns.mean_m(idx[above], 2)
     lowest = np.full(nx * ny, np.inf)
     np.minimum.at(lowest, cell[above], bottom)
     headroom = np.clip(lowest - surface, 0.0, headroom_cap_m).astype(np.float32)
