@@ -299,6 +299,12 @@ class GraphConfig:
     """Share of that window's columns that must hold floor leaves: a floor grazed at a coarse leaf still
     shows a point in a third of its cells, the clutter around a dais or a mezzanine hardly any at that
     layer's height. [Units: -] [Limit: 0 .. 1]"""
+    hole_span_m: float = 1.0
+    """Widest hole of a floor, between floor leaves on both sides along x or y, that is closed where the space
+    above it is seen free: a hand-held scanner sweeps its beam across a floor far from its path in lines
+    (the sweeps are 0.5-1 m apart on a floor 5-10 m away at ~100 pts/m^2), and a hole that wide bounded on two
+    sides by scanned floor lies inside the floor. Outside a building's wall and beside a dais only one side
+    is floor. [Units: m] [Limit: >= 0]"""
     slab_thickness_m: float = 0.6
     """A slab underside at most this far below a floor shows that a hole in the floor lies on the slab; a
     column that sees a surface further down and no slab is a void (stairwell, atrium). [Units: m]
@@ -462,6 +468,7 @@ def check_graph_config(cfg: GraphConfig, leaf_size_m: float) -> None:
                 cfg.stair_margin_m,
                 cfg.stair_end_tolerance_m,
                 cfg.stair_gap_m,
+                cfg.hole_span_m,
                 cfg.min_actor_half_width_m,
             )
             >= 0,

@@ -213,3 +213,28 @@ def test_a_single_blocked_leaf_in_the_open_is_dropped_but_not_beside_a_wall():
     got_head, got_supported = drop_specks(head, supported, CFG.min_headroom_m)
     assert got_head[3, 3] == 2.5 and got_supported[5, 2]
     assert got_head[4, 5] == np.float32(0.2) and (got_head[:, 6] == 0).all()
+
+
+def test_a_floor_scanned_in_sweeps_closes_between_them_but_not_outside_the_wall():
+    # a hand-held scanner far away sweeps the floor in lines 0.6 m apart: 5 % of the 1 m window's cells hold
+    # floor leaves, too few for the share rule, but every gap lies between two sweeps
+    sweeps = [((0.0, y, -0.01), (3.0, y + 0.04, 0.0), LeafClass.FLOOR) for y in np.arange(0.05, 3.0, 0.6)]
+    outside = [((3.3, y, -0.01), (3.34, y + 0.04, 0.0), LeafClass.FLOOR) for y in (0.5, 2.0)]
+    boxes = sweeps + outside + [
+        ((0, 0, 2.6), (3.6, 3.0, 2.65), LeafClass.CEILING),
+        ((3.0, 0, 0.0), (3.1, 3.0, 2.6), LeafClass.WALL),
+    ]
+    octree, leaf_class = scene(boxes, depth=7)
+    layer = floor_layer(
+        leaf_columns(octree.frame, octree.full, leaf_class), storey=0, floor_z_m=0.0, block_cells=32, cfg=CFG
+    )
+    assert layer is not None
+    standable = layer.standable(CFG.min_headroom_m)
+
+    def share(x0, x1, y0, y1):
+        lo = np.floor((np.array([x0, y0]) - octree.frame.origin[:2]) / LEAF_M).astype(int) - layer.origin_cell
+        hi = np.floor((np.array([x1, y1]) - octree.frame.origin[:2]) / LEAF_M).astype(int) - layer.origin_cell
+        return standable[lo[0] : hi[0], lo[1] : hi[1]].mean()
+
+    assert share(0.2, 2.8, 0.1, 2.4) > 0.95
+    assert share(3.15, 3.6, 0.1, 2.9) < 0.2  # beyond the wall the two scraps bound no gap along x

@@ -145,6 +145,7 @@ def floor_layer(
         slab_thickness_m=cfg.slab_thickness_m,
         window_cells=hole_window + 1 - hole_window % 2,
         min_share=cfg.hole_min_share,
+        span_cells=round(cfg.hole_span_m / columns.frame.leaf_size_m),
     )
     return measure_layer(
         columns,

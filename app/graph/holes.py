@@ -21,6 +21,8 @@ class HoleRule:
     """Odd side of the window whose surface share must reach ``min_share`` [cells]."""
     min_share: float
     """Share of the window's cells with floor leaves [-]."""
+    span_cells: int = 0
+    """Widest hole closed where floor leaves bound it on both sides along x or along y [cells]."""
 
 
 def seen_free_holes(
@@ -33,6 +35,7 @@ def seen_free_holes(
     *,
     window_cells: int,
     min_share: float,
+    span_cells: int = 0,
 ) -> np.ndarray:
     """Cells of a floor's holes to count as floor: the space above is seen free, under a roof, no void below.
 
@@ -45,8 +48,10 @@ def seen_free_holes(
     a slab underside is seen within the slab's thickness below it or in a neighbouring column
     (``slab_below``), or nothing is seen below at all (a ground floor); a column that sees a surface far
     below and no slab is a stairwell or an atrium's edge, and (4) at least ``min_share`` of the
-    ``window_cells`` window holds floor leaves, so the hole lies within this floor's scanned surface, not
-    beside it (a dais layer stays off the hall floor around it).
+    ``window_cells`` window holds floor leaves, or floor leaves bound the hole on both sides along x or along
+    y at most ``span_cells`` apart (:func:`bounded_gaps`: the strip between two sweeps of a hand-held
+    scanner's beam across a floor far from its path, however few points the sweeps hold), so the hole lies
+    within this floor's scanned surface, not beside it (a dais layer stays off the hall floor around it).
 
     Parameters
     ----------
@@ -55,6 +60,8 @@ def seen_free_holes(
         Odd window side [cells].
     min_share : float
         Required share of surface cells in the window.
+    span_cells : int
+        Widest hole bounded by surface cells on two opposite sides that is closed [cells]; 0: none.
 
     Returns
     -------
@@ -74,7 +81,31 @@ def seen_free_holes(
     slab_near = ndimage.maximum_filter(slab_below, size=3, mode="constant")
     roofed = ndimage.maximum_filter(roofed, size=window_cells, mode="constant")
     no_void = slab_near | ~seen_below
-    return supported | (free_above & roofed & no_void & (share >= min_share - 1e-6))
+    within = (share >= min_share - 1e-6) | bounded_gaps(has_surface, span_cells)
+    return supported | (free_above & roofed & no_void & within)
+
+
+def bounded_gaps(surface: np.ndarray, span_cells: int) -> np.ndarray:
+    """Cells without surface that lie between surface cells at most ``span_cells + 1`` apart along x or y.
+
+    Examples
+    --------
+    >>> row = np.array([[1, 0, 0, 1, 0, 0, 0, 0, 1, 0]], bool)
+    >>> bounded_gaps(row, 3).astype(int).tolist()
+    [[0, 1, 1, 0, 0, 0, 0, 0, 0, 0]]
+    """
+    gaps = np.zeros(surface.shape, dtype=bool)
+    if span_cells <= 0:
+        return gaps
+    for axis in (0, 1):
+        n = surface.shape[axis]
+        index = np.broadcast_to(np.arange(n).reshape((-1, 1) if axis == 0 else (1, -1)), surface.shape)
+        last = np.maximum.accumulate(np.where(surface, index, -1), axis=axis)
+        following = np.flip(
+            np.minimum.accumulate(np.flip(np.where(surface, index, n), axis=axis), axis=axis), axis=axis
+        )
+        gaps |= ~surface & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
+    return gaps
 
 
 def drop_specks(

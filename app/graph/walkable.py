@@ -212,7 +212,7 @@ def _close_seen_free(
     return seen_free_holes(
         has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
         slab.reshape(nx, ny), seen_below.reshape(nx, ny), window_cells=rule.window_cells,
-        min_share=rule.min_share,
+        min_share=rule.min_share, span_cells=rule.span_cells,
     )
 
 
