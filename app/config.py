@@ -360,6 +360,35 @@ class GraphConfig:
 
 
 @dataclass(frozen=True)
+class WalkedConfig:
+    """The space the scanner's carrier walked through (:mod:`app.enrich.walked`): free, whatever the scan
+    shows there at other moments (people walking the same route, a door swung into the way)."""
+
+    enabled: bool = True
+    """Sweep the carrier's body along the trajectory when one is given. [Units: -]"""
+    radius_m: float = 0.25
+    """Half the shoulder width of the adult who carried the scanner (0.45-0.5 m shoulders): a leaf whose
+    points' mean lies within this much (plus half a leaf, the leaf's own extent) of the walked line is
+    inside the body. [Units: m] [Limit: 0 .. 0.5]"""
+    foot_clearance_m: float = 0.1
+    """The swept body starts this far above the floor walked on, so the floor, a threshold and a stair
+    nosing are never swept away. Where the scanner head is ``storeys.trajectory_height_min_m`` ..
+    ``trajectory_height_max_m`` above a storey floor that floor is the one walked on; elsewhere (on a stair,
+    over a floor no storey holds) the body is swept from ``trajectory_height_min_m`` below the head only.
+    [Units: m] [Limit: >= 0, < storeys.trajectory_height_min_m]"""
+    head_margin_m: float = 0.1
+    """The swept body ends this far above the scanner head (the hand or helmet around it), and on a storey
+    floor no lower than ``carrier_height_m`` above it. [Units: m] [Limit: >= 0]"""
+    carrier_height_m: float = 1.95
+    """Height of the adult carrying a hand-held scanner above it: their body fills the space up to here above
+    the floor walked on (1.95 m: a tall adult, 99th percentile); below every door lintel (2.0 m at the
+    least). [Units: m] [Limit: 0 .. 2.0]"""
+    max_sample_gap_m: float = 1.0
+    """Trajectory samples further apart than this are a jump (a relocalisation or a pause in recording), not
+    a walk: nothing is swept between them. [Units: m] [Limit: > 0]"""
+
+
+@dataclass(frozen=True)
 class PipelineConfig:
     """Everything the processing pipeline needs, grouped by stage."""
 
@@ -371,6 +400,7 @@ class PipelineConfig:
     walls: WallConfig = field(default_factory=WallConfig)
     stairs: StairConfig = field(default_factory=StairConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
+    walked: WalkedConfig = field(default_factory=WalkedConfig)
 
     def __post_init__(self) -> None:
         validate_config(self)
@@ -515,6 +545,15 @@ def validate_config(cfg: PipelineConfig) -> None:
     _require(0 <= s.peak_percentile <= 100, "storeys.peak_percentile must be within 0..100")
     check_stair_config(cfg.stairs)
     _check_align_normals_walls(cfg)
+    w = cfg.walked
+    _require(0 <= w.radius_m <= 0.5, f"walked.radius_m must be within 0..0.5 m, got {w.radius_m}")
+    _require(
+        0 <= w.foot_clearance_m < s.trajectory_height_min_m,
+        "walked.foot_clearance_m must be >= 0 and below storeys.trajectory_height_min_m",
+    )
+    _require(w.head_margin_m >= 0, "walked.head_margin_m must be >= 0")
+    _require(0 <= w.carrier_height_m <= 2.0, "walked.carrier_height_m must be within 0..2 m")
+    _require(w.max_sample_gap_m > 0, "walked.max_sample_gap_m must be > 0")
     # the graph is built on the leaf the scan's density picks, at most the coarsest adaptive leaf
     coarsest = max(o.leaf_size_m, o.max_leaf_size_m) if o.adaptive else o.leaf_size_m
     check_graph_config(cfg.graph, coarsest)

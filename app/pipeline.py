@@ -21,7 +21,7 @@ from app import align
 from app.config import PipelineConfig
 from app.constants import NO_STOREY, LeafClass
 from app.enrich import normals as normals_stage
-from app.enrich import obstacles, stairs, storeys, walls
+from app.enrich import obstacles, stairs, storeys, walked, walls
 from app.errors import InvalidPointCloud
 from app.frame import LocalFrame
 from app.graph import build_graph, save_npz
@@ -42,6 +42,7 @@ STAGES = (
     "octree",
     "normals",
     "storeys",
+    "walked",
     "walls",
     "stairs",
     "obstacles",
@@ -58,6 +59,8 @@ class Enrichment:
     leaf_class: np.ndarray
     leaf_storey: np.ndarray
     leaf_normals: np.ndarray
+    transient: np.ndarray
+    """(n_full,) bool, leaves inside the body the scanner's carrier swept (unclassified, free space)."""
     storeys: storeys.StoreyResult
     stairs: stairs.StairResult
     walls: walls.WallResult
@@ -116,8 +119,19 @@ def enrich(
                 f"no storey found in {int(full.counts.sum())} points ({len(full.ijk)} occupied leaves): the "
                 "cloud is too small, too sparse or too flat to hold a floor with headroom above it"
             )
+    with ctx.stage("walked"):
+        transient = walked.swept_leaves(
+            full,
+            frame,
+            trajectory_local,
+            storey_result.storeys,
+            min_height_m=config.storeys.trajectory_height_min_m,
+            max_height_m=config.storeys.trajectory_height_max_m,
+            cfg=config.walked,
+            standable=orientation == normals_stage.ORIENT_HORIZONTAL,
+        )
     with ctx.stage("walls"):
-        available = ~(storey_result.is_floor | storey_result.is_ceiling)
+        available = ~(storey_result.is_floor | storey_result.is_ceiling | transient)
         wall_result = walls.detect_walls(
             full.ijk,
             orientation,
@@ -159,10 +173,12 @@ def enrich(
             is_stair=stair_result.is_stair,
             leaf_storey=storey_result.leaf_storey,
         )
+        leaf_class[transient] = LeafClass.UNCLASSIFIED
     return Enrichment(
         leaf_class=leaf_class,
         leaf_storey=storey_result.leaf_storey,
         leaf_normals=leaf_normals,
+        transient=transient,
         storeys=storey_result,
         stairs=stair_result,
         walls=wall_result,
@@ -300,6 +316,7 @@ def process(
                 enrichment.stairs.flights,
                 enrichment.stairs.landings,
                 cfg=config.graph,
+                transient=enrichment.transient,
             )
 
         # Step 10: outputs, in input coordinates.

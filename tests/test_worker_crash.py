@@ -60,7 +60,10 @@ def test_sigkilled_worker_job_completes_on_a_new_worker_without_duplicates(
     assert expected["storeys"] == 2 and expected["stairs"] >= 1 and expected["graph_edges"] > 0
 
     stored = storage.store_file(scan, max_bytes=1 << 30)
-    submitted = submit_processing(jobs_db, organisation=ORG, name="crash", stored=stored, filename=scan.name)
+    walk = storage.store_file(scan.with_suffix(".traj.las"), max_bytes=1 << 30)  # as the clean run found it
+    submitted = submit_processing(
+        jobs_db, organisation=ORG, name="crash", stored=stored, filename=scan.name, trajectory=walk
+    )
     job_id = submitted.public_id
     data_dir, log = storage.data_root(), tmp_path / "worker.log"
     first = start_worker(jobs_db, data_dir, log, *FAST_RECOVERY)

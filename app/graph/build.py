@@ -29,7 +29,7 @@ from app.graph.types import (
     assemble_graph,
 )
 from app.graph.walkable import Layer, drop_pockets, leaf_columns
-from app.octree.types import Octree
+from app.octree.types import FullLeaves, Octree
 
 _FACE_OFFSETS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
 
@@ -55,8 +55,16 @@ def _layers(
     landings: Sequence[LandingLike],
     block_cells: int,
     cfg: GraphConfig,
+    transient: np.ndarray | None = None,
 ) -> tuple[list[Layer], list[np.ndarray]]:
-    columns = leaf_columns(octree.frame, octree.full, leaf_class)
+    full = octree.full
+    if transient is not None and transient.any():
+        # what the scanner's carrier walked through is free space, whatever the scan shows there
+        keep = ~transient
+        full = FullLeaves(codes=full.codes[keep], ijk=full.ijk[keep], counts=full.counts[keep],
+                          sum_xyz=full.sum_xyz[keep], sum_outer=full.sum_outer[keep])
+        leaf_class = leaf_class[keep]
+    columns = leaf_columns(octree.frame, full, leaf_class)
     layers, joinable = [], []
     for storey in storeys:
         # a landing the stair stage measured is a stair layer; one only the storey stage saw is a floor
@@ -124,6 +132,7 @@ def build_graph(
     landings: Sequence[LandingLike] = (),
     *,
     cfg: GraphConfig,
+    transient: np.ndarray | None = None,
 ) -> NavGraph:
     """Navigation graph of the walkable space of an enriched octree.
 
@@ -137,6 +146,9 @@ def build_graph(
     flights, landings : sequences of StairFlight and StairLanding
         From the stair stage, local frame.
     cfg : GraphConfig
+    transient : (n_full,) bool, optional
+        Leaves inside the body the scanner's carrier swept (:mod:`app.enrich.walked`): free space for the
+        graph.
 
     Returns
     -------
@@ -154,7 +166,7 @@ def build_graph(
     if np.shape(leaf_class) != (len(octree.full),):
         raise ValueError(f"leaf_class must have shape ({len(octree.full)},), got {np.shape(leaf_class)}")
     block_cells = 2 ** int(math.floor(math.log2(cfg.max_node_size_m / leaf) + 1e-9))
-    layers, joinable = _layers(octree, leaf_class, storeys, flights, landings, block_cells, cfg)
+    layers, joinable = _layers(octree, leaf_class, storeys, flights, landings, block_cells, cfg, transient)
     min_cells = math.ceil(cfg.min_region_m2 / leaf**2)
     standables = [drop_pockets(layer.standable(cfg.min_headroom_m), min_cells=min_cells) for layer in layers]
     clearances = layer_clearances(
