@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,18 +22,52 @@ from app import align
 from app.config import PipelineConfig
 from app.constants import NO_STOREY, LeafClass
 from app.enrich import normals as normals_stage
-from app.enrich import obstacles, stairs, storeys, walls
 from app.errors import InvalidPointCloud
 from app.frame import LocalFrame
-from app.graph import build_graph, save_npz
-from app.graph.types import NavGraph
-from app.io import las, trajectory
 from app.octree import build as octree_build
 from app.octree import neighbours
 from app.octree import spacing as octree_spacing
 from app.octree.types import Octree
-from app.outputs import summary as summary_output
 from app.timing import BuildContext
+
+if TYPE_CHECKING:
+    from app.enrich import stairs, storeys, walls
+    from app.graph.types import NavGraph
+    from app.io import las
+
+#: modules of the stages after ``read``, imported on first use and not at start-up: scipy.signal,
+#: scipy.ndimage and skimage take about 1.3 s to import, and a command that reads a file should start at once
+LATER_STAGE_MODULES = (
+    "app.enrich.storeys",
+    "app.enrich.walls",
+    "app.enrich.stairs",
+    "app.enrich.obstacles",
+    "app.graph",
+    "app.outputs.summary",
+)
+
+
+def import_later_stages() -> threading.Thread:
+    """Import :data:`LATER_STAGE_MODULES` in a background thread (while the input is read) and return it.
+
+    The LAZ decoder child decodes and this process mostly waits on its pipe, so the imports run beside the
+    read instead of before it. A stage that needs a module before it is loaded waits on Python's import
+    lock; an import error surfaces there, in the stage, where the module is imported again.
+    """
+
+    def load() -> None:
+        import importlib
+
+        for name in LATER_STAGE_MODULES:
+            try:
+                importlib.import_module(name)
+            except ImportError:  # raised again where the stage imports it
+                return
+
+    thread = threading.Thread(target=load, name="octonav-imports", daemon=True)
+    thread.start()
+    return thread
+
 
 #: the navigation graph beside labelled.laz and summary.json
 GRAPH_FILE = "graph.npz"
@@ -88,6 +123,8 @@ def enrich(
     ``face_neighbours`` are :func:`app.octree.neighbours.full_face_neighbours` of the full leaves when
     already known (the octree build finds them alongside); found here otherwise.
     """
+    from app.enrich import obstacles, stairs, storeys, walls
+
     full, frame = octree.full, octree.frame
     with ctx.stage("normals"):
         face = face_neighbours if face_neighbours is not None else neighbours.full_face_neighbours(full.codes)
@@ -247,12 +284,15 @@ def process(
     config = config or PipelineConfig()
     ctx = ctx or BuildContext(stage_order=STAGES)
     input_path = Path(input_path)
+    import_later_stages()
 
     # the LAZ decoder child keeps the decoded points until labelled.laz is written; the stack ends it on any
     # exit, also on errors
     with ExitStack() as open_input:
         # Step 1: read and validate everything before any output exists.
         with ctx.stage("read"):
+            from app.io import las, trajectory
+
             source = open_input.enter_context(las.open_point_cloud(input_path, config.ingest))
             cloud = source.cloud
             traj_path = trajectory_path or trajectory.find_trajectory(input_path)
@@ -293,6 +333,8 @@ def process(
 
         # Step 9: the navigation graph on walkable space (profiles filter it at query time).
         with ctx.stage("graph"):
+            from app.graph import build_graph, save_npz
+
             graph = build_graph(
                 octree,
                 enrichment.leaf_class,
@@ -304,6 +346,8 @@ def process(
 
         # Step 10: outputs, in input coordinates.
         with ctx.stage("write"):
+            from app.outputs import summary as summary_output
+
             summary = summary_output.build_summary(
                 input_path=input_path,
                 cloud=cloud,

@@ -17,11 +17,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+import app.graph
 from app import pipeline
 from app.config import OctreeConfig
 from app.constants import STOREY_DIMENSION, LeafClass
 from app.evaluate import evaluate_dir
 from app.graph.types import NODE_STAIR, load_npz
+from app.io import las as las_io
 from app.octree.build import build_octree, build_octree_and_neighbours
 from app.octree.neighbours import full_face_neighbours
 from app.synth import SUITE, generate, write_scan
@@ -197,7 +199,7 @@ def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
 ) -> None:
     scan_path, _, _ = processed
     children: list[int] = []
-    open_cloud = pipeline.las.open_point_cloud
+    open_cloud = las_io.open_point_cloud
 
     def recording_open(*args, **kwargs):
         context = open_cloud(*args, **kwargs)
@@ -216,8 +218,8 @@ def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
     def failing_graph(*args, **kwargs):
         raise RuntimeError("graph stage failed")
 
-    monkeypatch.setattr(pipeline.las, "open_point_cloud", recording_open)
-    monkeypatch.setattr(pipeline, "build_graph", failing_graph)
+    monkeypatch.setattr(las_io, "open_point_cloud", recording_open)
+    monkeypatch.setattr(app.graph, "build_graph", failing_graph)
     out_dir = tmp_path / "out"
     with pytest.raises(RuntimeError, match="graph stage failed"):
         pipeline.process(scan_path, out_dir)
