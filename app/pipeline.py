@@ -28,7 +28,7 @@ from app.octree import build as octree_build
 from app.octree import neighbours
 from app.octree import spacing as octree_spacing
 from app.octree.types import Octree
-from app.timing import BuildContext
+from app.timing import BuildContext, peak_rss_bytes
 
 if TYPE_CHECKING:
     from app.enrich import stairs, storeys, walls
@@ -244,7 +244,7 @@ def save_to_database(
         name=name,
         organisation=organisation,
         source_sha256=cloud.sha256,
-        point_count=int(cloud.xyz.shape[0]),
+        point_count=int(cloud.header.point_count),
         origin_xyz=frame.origin.tolist(),
         rotation_deg=math.degrees(frame.rotation_rad),
         octree=octree,
@@ -306,6 +306,8 @@ def process(
             frame = LocalFrame(origin=origin, rotation_rad=rotation)
             local = frame.to_local_columns(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
+            # the input coordinates are not read again: only the local copy stays for the later stages
+            cloud = source.release_coordinates()
 
         # Step 3: linear octree of full and empty space, its leaf chosen from the scan's point spacing (every
         # later stage reads the leaf size from the octree's frame).
@@ -386,6 +388,10 @@ def process(
             if building_id is not None:
                 summary["building_id"] = building_id
         summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
+        decoder_pid = source.decoder_pid
+        summary["memory"] = ctx.memory_summary(
+            int(cloud.header.point_count), other_peak_b=peak_rss_bytes(decoder_pid) if decoder_pid else None
+        )
         if out_dir is not None:
             (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         return ProcessResult(

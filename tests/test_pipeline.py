@@ -89,6 +89,19 @@ def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(process
     assert leaf == pytest.approx(max(0.05, (2.0 / density) ** 0.5), abs=0.011)
 
 
+def test_summary_reports_the_peak_memory_of_every_stage(processed) -> None:
+    scan_path, out_dir, _ = processed
+    memory = json.loads((out_dir / "summary.json").read_text())["memory"]
+    peaks = memory["peak_rss_mb"]
+    assert set(peaks) == set(pipeline.STAGES)
+    assert all(0 < value <= memory["process_peak_rss_mb"] for value in peaks.values())
+    assert memory["process_peak_rss_mb"] == max(peaks.values())
+    assert memory["decoder_peak_rss_mb"] > 0  # the input is LAZ: its decoder child holds the records
+    points = len(laspy.read(scan_path).points)
+    total_mb = memory["process_peak_rss_mb"] + memory["decoder_peak_rss_mb"]
+    assert memory["bytes_per_point"] == pytest.approx(total_mb * 2**20 / points, rel=1e-3)
+
+
 def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
     _, out_dir, result = processed
     graph = load_npz(out_dir / pipeline.GRAPH_FILE)

@@ -9,6 +9,7 @@ so the file is decoded only once.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import struct
 from collections.abc import Callable, Iterator
@@ -199,6 +200,16 @@ class PointCloudReader:
 
     def __init__(self, path: Path, cloud: PointCloud, cfg: IngestConfig, decoder: LazDecoder | None) -> None:
         self.path, self.cloud, self._cfg, self._decoder = path, cloud, cfg, decoder
+
+    def release_coordinates(self) -> PointCloud:
+        """Drop the reader's float64 coordinates (24 bytes a point) once the stages hold their own copy.
+
+        Writing ``labelled.laz`` needs only the header (the records are kept by the decoder child, or read
+        again from an uncompressed file). Returns the cloud without coordinates: ``xyz`` is (0, 3); the
+        point count stays in ``header.point_count``. Any other reference to the old ``cloud.xyz`` keeps it.
+        """
+        self.cloud = dataclasses.replace(self.cloud, xyz=np.empty((0, 3), dtype=np.float64))
+        return self.cloud
 
     @property
     def decoder_pid(self) -> int | None:

@@ -15,7 +15,7 @@ from app.errors import InvalidConfig, InvalidPointCloud
 from app.octree.empty import empty_leaves
 from app.octree.morton import decode, encode, sort_codes
 from app.octree.neighbours import full_face_neighbours
-from app.octree.types import FullLeaves, Octree, OctreeFrame
+from app.octree.types import FullLeaves, Octree, OctreeFrame, index_dtype
 
 OUTER_PRODUCT_AXES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 """Axis pairs of ``FullLeaves.sum_outer`` columns: xx, xy, xz, yy, yz, zz."""
@@ -147,7 +147,7 @@ def build_full_leaves(
     -------
     full : FullLeaves
         Sorted by code; sums are of coordinates relative to ``frame.origin``.
-    point_leaf : (n,) int64
+    point_leaf : (n,) int32 (int64 from 2**31 points)
         Index into ``full`` of each point's leaf, -1 for points of dropped leaves.
 
     Raises
@@ -194,7 +194,7 @@ def _full_leaves_and(
     starts = np.flatnonzero(is_first)
     leaf_codes = sorted_codes[starts]
     del sorted_codes
-    leaf_of_sorted = np.cumsum(is_first, dtype=np.int64)
+    leaf_of_sorted = np.cumsum(is_first, dtype=index_dtype(len(is_first)))
     leaf_of_sorted -= 1
     del is_first
     point_leaf = np.empty_like(leaf_of_sorted)
@@ -209,7 +209,7 @@ def _full_leaves_and(
         ijk, *results = [job.result() for job in pending]
     if not keep.all():
         # Renumber kept leaves 0..m-1 and send points of dropped leaves to -1 in one gather.
-        point_leaf = np.where(keep, np.cumsum(keep) - 1, -1)[point_leaf]
+        point_leaf = np.where(keep, np.cumsum(keep) - 1, -1).astype(point_leaf.dtype)[point_leaf]
         counts, sum_xyz, sum_outer = counts[keep], sum_xyz[keep], sum_outer[keep]
     full = FullLeaves(codes=kept_codes, ijk=ijk, counts=counts.astype(np.int64, copy=False),
                       sum_xyz=sum_xyz, sum_outer=sum_outer)
@@ -263,7 +263,7 @@ def build_octree_and_neighbours(
     Returns
     -------
     octree : Octree
-    face : (m, 6) int64 or None
+    face : (m, 6) int32 (int64 from 2**31 leaves) or None
         :func:`app.octree.neighbours.full_face_neighbours` of ``octree.full.codes``; None without
         ``with_neighbours``.
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from app.constants import MAX_OCTREE_DEPTH
 from app.octree.morton import BITS_PER_LEVEL, decode, deepest_range, sort_codes, step
-from app.octree.types import Octree
+from app.octree.types import Octree, index_dtype
 
 FACE_DIRECTIONS = ((0, -1), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1))
 """(axis, sign) of face directions 0..5: -x, +x, -y, +y, -z, +z. The opposite of ``d`` is ``d ^ 1``."""
@@ -141,7 +141,7 @@ def full_face_neighbours(
 
     Returns
     -------
-    (n, 6) int64
+    (n, 6) int32 (int64 from 2**31 leaves, see :func:`~app.octree.types.index_dtype`)
         Index into ``full_codes`` of the neighbour in each direction of ``FACE_DIRECTIONS``, -1 where that
         cell is not a full leaf (or lies outside the root cube).
 
@@ -153,7 +153,7 @@ def full_face_neighbours(
     [[-1, 1, -1, 2, -1, -1], [0, -1, -1, -1, -1, -1], [-1, -1, 0, -1, -1, -1]]
     """
     full_codes = np.asarray(full_codes, dtype=np.int64)
-    neighbours = np.full((full_codes.shape[0], 6), -1, dtype=np.int64)
+    neighbours = np.full((full_codes.shape[0], 6), -1, dtype=index_dtype(full_codes.shape[0]))
     if full_codes.size == 0:
         return neighbours
     cells = decode(full_codes).astype(np.int64)
@@ -162,8 +162,8 @@ def full_face_neighbours(
     if int(np.prod(shape)) <= dense_max_cells:
         strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
         flat = (cells - low) @ strides
-        grid = np.full(int(np.prod(shape)), -1, dtype=np.int32)
-        grid[flat] = np.arange(full_codes.shape[0], dtype=np.int32)
+        grid = np.full(int(np.prod(shape)), -1, dtype=neighbours.dtype)
+        grid[flat] = np.arange(full_codes.shape[0], dtype=neighbours.dtype)
 
         def look(direction: int) -> None:
             axis, sign = FACE_DIRECTIONS[direction]

@@ -69,4 +69,17 @@ class Octree:
     full: FullLeaves
     empty: EmptyLeaves
     point_leaf: np.ndarray
-    """(n_points,) int64, index into ``full`` of each input point's leaf; -1 for points in denoised leaves."""
+    """(n_points,) int32 (int64 from 2**31 points), index into ``full`` of each input point's leaf (see
+    :func:`index_dtype`); -1 for points in denoised leaves."""
+
+
+def index_dtype(count: int) -> np.dtype:
+    """The smallest signed integer type of indices into ``count`` items, with -1 for none.
+
+    Point-sized and leaf-sized index arrays are int32 below 2**31 items: half the memory of int64 (4 bytes a
+    point for ``Octree.point_leaf``, 24 bytes a leaf for face neighbours), and numpy indexes with either.
+
+    >>> index_dtype(5_000_000), index_dtype(2**31)
+    (dtype('int32'), dtype('int64'))
+    """
+    return np.dtype(np.int32) if count <= np.iinfo(np.int32).max else np.dtype(np.int64)

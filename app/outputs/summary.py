@@ -99,7 +99,7 @@ def build_summary(
         "input": {
             "path": str(input_path),
             "sha256": cloud.sha256,
-            "point_count": int(cloud.xyz.shape[0]),
+            "point_count": int(cloud.header.point_count),
             "las_version": f"{header.version[0]}.{header.version[1]}",
             "point_format": int(header.point_format),
             "crs": header.crs,
