@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import psycopg
@@ -10,6 +11,7 @@ import pytest
 from sqlalchemy import text
 from sqlalchemy.exc import IntegrityError
 
+from app.db import repository
 from app.db.connection import transaction
 from app.db.repository import building_info, count_rows, delete_building, save_building
 from app.errors import NotFound
@@ -243,3 +245,80 @@ def test_a_landing_shares_the_number_of_the_storey_below(clean_db: str, tiny_oct
             {"b": building_id},
         ).all()
     assert [tuple(r) for r in rows] == [(0, 0, False), (1, 0, True), (2, 1, False)]
+
+
+def _staging_tables(url: str) -> list[str]:
+    with psycopg.connect(url) as conn:
+        rows = conn.execute(
+            "SELECT tablename FROM pg_tables WHERE schemaname = 'octonav' AND tablename LIKE %s",
+            (repository.STAGING_PREFIX.replace("_", r"\_") + "%",),
+        ).fetchall()
+    return sorted(row[0] for row in rows)
+
+
+def test_a_failed_save_leaves_no_staged_partition(clean_db: str, tiny_octree: Octree) -> None:
+    duplicate_stairs = [{"id": 0, "bottom_z": 0.0, "top_z": 3.0}, {"id": 0, "bottom_z": 3.0, "top_z": 6.0}]
+    with pytest.raises(IntegrityError):  # after the leaves were staged and indexed on other connections
+        _save(clean_db, tiny_octree, stairs=duplicate_stairs)
+    assert _staging_tables(clean_db) == []
+    assert set(count_rows(clean_db).values()) == {0}
+    _save(clean_db, tiny_octree)
+    assert _staging_tables(clean_db) == []
+
+
+def test_readers_see_nothing_of_a_building_until_its_transaction_commits(
+    clean_db: str, tiny_octree: Octree, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: dict[str, object] = {}
+    swap_in = repository._swap_in_leaves
+
+    def look_then_swap(connection, building_id, staged, ctx):  # type: ignore[no-untyped-def]
+        # the leaves are loaded, committed and indexed on other connections; the rest is written but open
+        for build in staged.indexes:
+            build.result()
+        seen["counts"] = count_rows(clean_db)
+        seen["staged"] = _staging_tables(clean_db)
+        swap_in(connection, building_id, staged, ctx)
+
+    monkeypatch.setattr(repository, "_swap_in_leaves", look_then_swap)
+    building_id = _save(clean_db, tiny_octree, stairs=[{"id": 1, "bottom_z": 0.0, "top_z": 3.0}])
+    assert seen["counts"] == {"buildings": 0, "leaves": 0, "storeys": 0, "stairs": 0}
+    staged = seen["staged"]
+    assert isinstance(staged, list) and len(staged) == 1
+    assert staged[0].startswith(f"{repository.STAGING_PREFIX}{building_id}_")
+    assert count_rows(clean_db) == {"buildings": 1, "leaves": 22, "storeys": 0, "stairs": 1}
+    assert _staging_tables(clean_db) == []
+
+
+def test_a_save_that_lost_its_reserved_id_saves_again_under_the_existing_one(
+    clean_db: str, tiny_octree: Octree, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    first = _save(clean_db, tiny_octree)
+    lookup = repository._building_id_for
+    calls: list[int] = []
+
+    def stale_then_real(url: str, organisation: str, source_sha256: str) -> int:
+        # the first look-up happens "before" the other save inserted the row: it reserves a fresh id
+        calls.append(1)
+        if len(calls) == 1:
+            return lookup(url, organisation, "f" * 64)
+        return lookup(url, organisation, source_sha256)
+
+    monkeypatch.setattr(repository, "_building_id_for", stale_then_real)
+    again = _save(clean_db, _random_octree(3), name="again")
+    assert again == first and len(calls) == 2
+    assert count_rows(clean_db)["buildings"] == 1
+    assert building_info(clean_db, first)["name"] == "again"
+    assert _staging_tables(clean_db) == []
+
+
+def test_staged_partitions_of_dead_saves_are_dropped_once_stale(clean_db: str, tiny_octree: Octree) -> None:
+    stale = f"{repository.STAGING_PREFIX}999_{int(time.time()) - repository.STAGING_MAX_AGE_S - 60}_0badc0de"
+    recent = f"{repository.STAGING_PREFIX}998_{int(time.time()) - 60}_0badc0de"
+    with psycopg.connect(clean_db) as conn:
+        for name in (stale, recent):
+            conn.execute(f"CREATE TABLE octonav.{name} (LIKE octonav.leaves)")
+    _save(clean_db, tiny_octree)
+    assert _staging_tables(clean_db) == [recent]  # a save may still be loading it
+    with psycopg.connect(clean_db) as conn:
+        conn.execute(f"DROP TABLE octonav.{recent}")

@@ -62,23 +62,10 @@ def _text(names: dict[int, str], codes: np.ndarray, code: int) -> np.ndarray:
     return np.full(int((codes == code).sum()), word, dtype=f"S{len(word)}")
 
 
-def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: int, graph: NavGraph) -> int:
-    """Replace the graph rows of ``building_id`` by ``graph``, inside the caller's transaction.
-
-    Parameters
-    ----------
-    connection : SQLAlchemy Connection or psycopg Connection
-        An open transaction (e.g. the one that writes the building's leaves), so labels and graph commit
-        together.
-    building_id : int
-    graph : NavGraph
-
-    Returns
-    -------
-    int
-        Rows written (nodes + edges + layers).
-    """
-    n = graph.n_nodes
+def graph_batches(
+    building_id: int, graph: NavGraph
+) -> tuple[list[list[CopyColumn]], list[list[CopyColumn]]]:
+    """Binary COPY batches of the graph's nodes and of its edges (one batch per kind), for ``copy_binary``."""
     node_batches, edge_batches = [], []
     for code in NODE_KIND_NAMES:
         pick = graph.node_kind == code
@@ -115,6 +102,27 @@ def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: in
                 CopyColumn("headroom_m", graph.edge_headroom_m[pick].astype(FLOAT4)),
             ]
         )
+    return node_batches, edge_batches
+
+
+def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: int, graph: NavGraph) -> int:
+    """Replace the graph rows of ``building_id`` by ``graph``, inside the caller's transaction.
+
+    Parameters
+    ----------
+    connection : SQLAlchemy Connection or psycopg Connection
+        An open transaction (e.g. the one that writes the building's leaves), so labels and graph commit
+        together.
+    building_id : int
+    graph : NavGraph
+
+    Returns
+    -------
+    int
+        Rows written (nodes + edges + layers).
+    """
+    n = graph.n_nodes
+    node_batches, edge_batches = graph_batches(building_id, graph)
     layer_rows = [
         (
             building_id,

@@ -7,18 +7,21 @@ from __future__ import annotations
 
 import json
 import secrets
+import time
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from psycopg import sql
-from sqlalchemy import Connection, bindparam, delete, func, insert, select
+from sqlalchemy import Connection, bindparam, delete, func, insert, select, text
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 
 from app.db import tables
 from app.db.connection import transaction
-from app.db.copy import CopyColumn, copy_binary, leaf_batches
-from app.db.graph_repository import copy_graph
+from app.db.copy import INT8, CopyColumn, copy_binary, leaf_batches
+from app.db.graph_repository import copy_graph, graph_batches
 from app.errors import NotFound
 from app.graph.types import NavGraph
 from app.octree.types import Octree
@@ -63,69 +66,145 @@ def _expect_shape(name: str, array: np.ndarray | None, shape: tuple[int, ...]) -
         raise ValueError(f"{name} must have shape {shape} (one row per full leaf), got {np.shape(array)}")
 
 
-def _replace_leaves(
-    connection: Connection, building_id: int, batches: list[list[CopyColumn]], ctx: BuildContext
-) -> None:
-    """Swap in a freshly loaded and indexed partition ``octonav.leaves_<building_id>``.
+STAGING_PREFIX = "leaves_stage_"
+"""Name prefix of a leaf partition being loaded and indexed before its building's transaction swaps it in:
+``leaves_stage_<building id>_<unix time>_<token>``."""
+STAGING_MAX_AGE_S = 86_400
+"""A staging table older than this is left over from a save that died (a save takes minutes at most) and
+is dropped by the next save. [Units: s]"""
+_INDEX_SESSION = "SET LOCAL maintenance_work_mem = '256MB'"
+"""Each index build has its own connection and memory (the three run side by side)."""
 
-    The new partition is a plain table created in this transaction: COPY into it writes no WAL (with
-    ``wal_level=minimal``), its indexes are built once after loading instead of row by row, and replacing
-    the old version is a DROP instead of a DELETE of millions of rows. Index and constraint names carry a
-    token because the old partition keeps its names until it is dropped. Only the final DROP and ATTACH
-    lock the parent table, and only until the commit right after. ``leaves`` has no foreign key (validating
-    it costs more than the whole COPY); a trigger on ``buildings`` drops the partition instead.
+
+@dataclass
+class _StagedLeaves:
+    """A building's new leaf partition, loaded and committed but attached to ``leaves`` by nobody yet."""
+
+    table: str
+    token: str
+    indexes: list[Future[None]] = field(default_factory=list)
+
+
+def _execute(url: str, *statements: sql.Composable | str) -> None:
+    """Run ``statements`` in one transaction of their own (a connection of the pool)."""
+    with transaction(url) as connection:
+        psycopg_connection = connection.connection.driver_connection
+        assert psycopg_connection is not None
+        with psycopg_connection.cursor() as cursor:
+            for statement in statements:
+                cursor.execute(statement)
+
+
+def _drop_stale_staging(url: str, now_s: int) -> None:
+    """Drop staging tables of saves that died (older than :data:`STAGING_MAX_AGE_S`)."""
+    with transaction(url) as connection:
+        names = connection.execute(
+            text("SELECT tablename FROM pg_tables WHERE schemaname = 'octonav' AND tablename LIKE :prefix"),
+            {"prefix": STAGING_PREFIX.replace("_", r"\_") + "%"},
+        ).scalars().all()
+    for name in names:
+        parts = name.removeprefix(STAGING_PREFIX).split("_")
+        if len(parts) == 3 and parts[1].isdigit() and now_s - int(parts[1]) > STAGING_MAX_AGE_S:
+            _execute(url, sql.SQL("DROP TABLE IF EXISTS octonav.{}").format(sql.Identifier(name)))
+
+
+def _stage_leaves(
+    url: str, building_id: int, batches: list[list[CopyColumn]], pool: ThreadPoolExecutor, ctx: BuildContext
+) -> _StagedLeaves:
+    """Load the new partition in a transaction of its own, then start its index builds on the ``pool``.
+
+    The table is created and filled in one transaction, so COPY writes no WAL (with ``wal_level=minimal``);
+    nothing reads it until :func:`_swap_in_leaves` attaches it inside the building's transaction, and
+    before its commit nobody sees it at all. Its primary key, BRIN and GiST indexes are then built side by
+    side, each by a ``CREATE INDEX`` on a connection of its own (CREATE INDEX locks allow each other),
+    while the caller writes the rest of the building. Index and constraint names carry the token because
+    the old partition keeps its names until it is dropped.
+    """
+    now_s = int(time.time())
+    _drop_stale_staging(url, now_s)
+    token = secrets.token_hex(4)
+    staged = _StagedLeaves(table=f"{STAGING_PREFIX}{building_id}_{now_s}_{token}", token=token)
+    partition = f"leaves_{building_id}"
+    table = sql.Identifier("octonav", staged.table)
+    with transaction(url) as connection, ctx.stage("db: COPY leaves"):
+        psycopg_connection = connection.connection.driver_connection
+        assert psycopg_connection is not None
+        with psycopg_connection.cursor() as cursor:
+            # the CHECK matches the partition bound, so ATTACH needs no validation scan
+            cursor.execute(
+                sql.SQL(
+                    "CREATE TABLE {} (LIKE octonav.leaves INCLUDING DEFAULTS, CONSTRAINT {} CHECK "
+                    "(building_id = {}))"
+                ).format(table, sql.Identifier(f"{partition}_{token}_check"), sql.Literal(building_id))
+            )
+            copy_binary(cursor, staged.table, batches)
+    builds = (
+        sql.SQL("CREATE UNIQUE INDEX {} ON {} (building_id, level, code)").format(
+            sql.Identifier(f"{partition}_{token}_pkey"), table
+        ),
+        sql.SQL(
+            "CREATE INDEX {} ON {} USING brin (geom brin_geometry_inclusion_ops_3d) "
+            "WITH (pages_per_range = 32)"
+        ).format(sql.Identifier(f"{partition}_{token}_geom_idx"), table),
+        sql.SQL("CREATE INDEX {} ON {} USING gist (geom) WHERE occupied").format(
+            sql.Identifier(f"{partition}_{token}_geom_gist"), table
+        ),
+    )
+    staged.indexes = [pool.submit(_execute, url, _INDEX_SESSION, build) for build in builds]
+    return staged
+
+
+def _swap_in_leaves(
+    connection: Connection, building_id: int, staged: _StagedLeaves, ctx: BuildContext
+) -> None:
+    """Replace ``leaves_<building_id>`` by the staged partition, inside the building's transaction.
+
+    Replacing the old version is a DROP instead of a DELETE of millions of rows. Only the final DROP and
+    ATTACH lock the parent table, and only until the commit right after. ``leaves`` has no foreign key
+    (validating it costs more than the whole COPY); a trigger on ``buildings`` drops the partition instead.
     """
     partition = f"leaves_{building_id}"
-    staging = f"{partition}_new"
-    token = secrets.token_hex(4)
     psycopg_connection = connection.connection.driver_connection
     assert psycopg_connection is not None
+    with ctx.stage("db: index leaves"):
+        for build in staged.indexes:
+            build.result()
     with psycopg_connection.cursor() as cursor:
 
         def run(template: str, *names: str) -> None:
             cursor.execute(sql.SQL(template).format(*(sql.Identifier(name) for name in names)))
 
-        # the CHECK matches the partition bound, so ATTACH needs no validation scan
+        pkey = f"{partition}_{staged.token}_pkey"
+        run("ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY USING INDEX {}", staged.table, pkey, pkey)
+        # building_id statistics tell the planner the partition is all one building, so it picks the box
+        # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
+        run("ANALYZE octonav.{} (building_id)", staged.table)
+        run("DROP TABLE IF EXISTS octonav.{}", partition)
+        run("ALTER TABLE octonav.{} RENAME TO {}", staged.table, partition)
         cursor.execute(
-            sql.SQL(
-                "CREATE TABLE octonav.{} (LIKE octonav.leaves INCLUDING DEFAULTS, CONSTRAINT {} CHECK "
-                "(building_id = {}))"
-            ).format(
-                sql.Identifier(staging),
-                sql.Identifier(f"{partition}_{token}_check"),
-                sql.Literal(building_id),
+            sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
+                sql.Identifier(partition), sql.Literal(building_id)
             )
         )
-        with ctx.stage("db: COPY leaves"):
-            copy_binary(cursor, staging, batches)
-        with ctx.stage("db: index leaves"):
-            cursor.execute("SET LOCAL maintenance_work_mem = '256MB'")
-            run(
-                "ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY (building_id, level, code)",
-                staging,
-                f"{partition}_{token}_pkey",
+
+
+class _BuildingIdTaken(Exception):
+    """Another save inserted the same file for the same organisation after this one reserved an id."""
+
+
+def _building_id_for(url: str, organisation: str, source_sha256: str) -> int:
+    """The id of the organisation's building of this file, or a fresh id from the sequence (not yet used)."""
+    with transaction(url) as connection:
+        existing = connection.execute(
+            select(tables.buildings.c.id).where(
+                tables.buildings.c.organisation == organisation,
+                tables.buildings.c.source_sha256 == source_sha256,
             )
-            run(
-                "CREATE INDEX {} ON octonav.{} USING brin (geom brin_geometry_inclusion_ops_3d) "
-                "WITH (pages_per_range = 32)",
-                f"{partition}_{token}_geom_idx",
-                staging,
-            )
-            run(
-                "CREATE INDEX {} ON octonav.{} USING gist (geom) WHERE occupied",
-                f"{partition}_{token}_geom_gist",
-                staging,
-            )
-            # building_id statistics tell the planner the partition is all one building, so it picks the box
-            # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
-            run("ANALYZE octonav.{} (building_id)", staging)
-            run("DROP TABLE IF EXISTS octonav.{}", partition)
-            run("ALTER TABLE octonav.{} RENAME TO {}", staging, partition)
-            cursor.execute(
-                sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
-                    sql.Identifier(partition), sql.Literal(building_id)
-                )
-            )
+        ).scalar()
+        if existing is not None:
+            return int(existing)
+        reserve = text("SELECT nextval(pg_get_serial_sequence('octonav.buildings', 'id'))")
+        return int(connection.execute(reserve).scalar_one())
 
 
 def _footprint_wkt(footprint: Any) -> str | None:
@@ -223,7 +302,8 @@ def save_building(
         "georeference": _jsonable(georeference),
         "summary": _jsonable(summary),
     }
-    insert_building = pg_insert(tables.buildings).values(values)
+    # the id is reserved before the transaction (the leaves are staged under it); an existing row keeps its id
+    insert_building = pg_insert(tables.buildings).values({**values, "id": bindparam("id")})
     upsert = insert_building.on_conflict_do_update(
         constraint="buildings_organisation_source_key",
         # a re-processed building keeps the georeference set on it unless the caller brings a new one
@@ -236,49 +316,133 @@ def save_building(
             "updated_at": func.now(),
         },
     ).returning(tables.buildings.c.id)
-    with transaction(url) as connection:
-        building_id = int(connection.execute(upsert).scalar_one())
-        for child in (tables.storeys, tables.stairs):
-            connection.execute(delete(child).where(child.c.building_id == building_id))
-        _replace_leaves(
-            connection,
-            building_id,
-            leaf_batches(
-                building_id, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
-            ),
-            ctx,
+    batches = leaf_batches(
+        0, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
+    )
+    # two tries: a second save of the same new file may take the reserved id's place in between
+    for attempt in range(2):
+        building_id = _building_id_for(url, organisation, source_sha256)
+        for batch in batches:
+            batch[0] = CopyColumn("building_id", np.full(batch[0].values.shape[0], building_id, dtype=INT8))
+        try:
+            _save_staged(url, building_id, batches, upsert, storeys, stairs, graph, ctx)
+        except _BuildingIdTaken:
+            if attempt:
+                raise
+            continue
+        return building_id
+    raise AssertionError("unreachable")
+
+
+def _save_staged(
+    url: str,
+    building_id: int,
+    batches: list[list[CopyColumn]],
+    upsert: Any,
+    storeys: list[dict[str, Any]] | None,
+    stairs: list[dict[str, Any]] | None,
+    graph: NavGraph | None,
+    ctx: BuildContext,
+) -> None:
+    """Stage the leaves on other connections while one transaction writes the rest, then swap them in."""
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        staging = pool.submit(_stage_leaves, url, building_id, batches, pool, ctx)
+        try:
+            with transaction(url) as connection:
+                # the reserved id for a new building; an existing one keeps its own
+                saved_id = int(connection.execute(upsert, {"id": building_id}).scalar_one())
+                if saved_id != building_id:
+                    raise _BuildingIdTaken(f"building {saved_id} was saved meanwhile")
+                for child in (tables.storeys, tables.stairs):
+                    connection.execute(delete(child).where(child.c.building_id == building_id))
+                _insert_storeys_and_stairs(connection, building_id, storeys, stairs)
+                if graph is not None:
+                    with ctx.stage("db: COPY graph"):
+                        copy_graph(connection, building_id, graph)
+                staged = staging.result()
+                _swap_in_leaves(connection, building_id, staged, ctx)
+        except BaseException:
+            # the staged table is nobody's: its builds end, then it goes (on success the swap renamed it)
+            if staging.exception() is None:
+                leftover = staging.result()
+                for build in leftover.indexes:
+                    build.exception()
+                drop = sql.SQL("DROP TABLE IF EXISTS octonav.{}").format(sql.Identifier(leftover.table))
+                _execute(url, drop)
+            raise
+
+
+def _insert_storeys_and_stairs(
+    connection: Connection,
+    building_id: int,
+    storeys: list[dict[str, Any]] | None,
+    stairs: list[dict[str, Any]] | None,
+) -> None:
+    if storeys:
+        # every row names every column: a multi-row insert takes its columns from the first row
+        defaults = {"ceiling_z": None, "landing": False, "area_m2": None}
+        rows = [
+            {
+                **defaults,
+                **_plain(storey, _STOREY_COLUMNS),
+                "position": position,
+                "building_id": building_id,
+            }
+            for position, storey in enumerate(storeys)
+        ]
+        connection.execute(insert(tables.storeys), rows)
+    if stairs:
+        statement = insert(tables.stairs).values(
+            footprint=func.ST_GeomFromText(bindparam("footprint_wkt"), 0)
         )
-        if storeys:
-            # every row names every column: a multi-row insert takes its columns from the first row
-            defaults = {"ceiling_z": None, "landing": False, "area_m2": None}
-            rows = [
-                {
-                    **defaults,
-                    **_plain(storey, _STOREY_COLUMNS),
-                    "position": position,
-                    "building_id": building_id,
-                }
-                for position, storey in enumerate(storeys)
-            ]
-            connection.execute(insert(tables.storeys), rows)
-        if stairs:
-            statement = insert(tables.stairs).values(
-                footprint=func.ST_GeomFromText(bindparam("footprint_wkt"), 0)
-            )
-            rows = [
-                {
-                    **dict.fromkeys(_STAIR_COLUMNS),
-                    **_plain(stair, _STAIR_COLUMNS),
-                    "building_id": building_id,
-                    "footprint_wkt": _footprint_wkt(stair.get("footprint")),
-                }
-                for stair in stairs
-            ]
-            connection.execute(statement, rows)
-        if graph is not None:
-            with ctx.stage("db: COPY graph"):
-                copy_graph(connection, building_id, graph)
-    return building_id
+        rows = [
+            {
+                **dict.fromkeys(_STAIR_COLUMNS),
+                **_plain(stair, _STAIR_COLUMNS),
+                "building_id": building_id,
+                "footprint_wkt": _footprint_wkt(stair.get("footprint")),
+            }
+            for stair in stairs
+        ]
+        connection.execute(statement, rows)
+
+
+def copy_unindexed(
+    url: str,
+    octree: Octree,
+    *,
+    leaf_class: np.ndarray | None = None,
+    leaf_storey: np.ndarray | None = None,
+    leaf_normals: np.ndarray | None = None,
+    graph: NavGraph | None = None,
+) -> int:
+    """The floor of :func:`save_building`: a plain binary COPY of the same leaf and graph rows into
+    unindexed temporary tables (no key, no index, no constraint), in one transaction; returns the rows.
+
+    Benchmarks compare the whole save against it; nothing outlives the transaction (the temporary tables
+    are dropped at its commit).
+    """
+    batches = leaf_batches(
+        0, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
+    )
+    node_batches, edge_batches = graph_batches(0, graph) if graph is not None else ([], [])
+    with transaction(url) as connection:
+        psycopg_connection = connection.connection.driver_connection
+        assert psycopg_connection is not None
+        with psycopg_connection.cursor() as cursor:
+            rows = 0
+            for table, table_batches in (
+                ("leaves", batches), ("graph_nodes", node_batches), ("graph_edges", edge_batches)
+            ):
+                if not table_batches:
+                    continue
+                cursor.execute(
+                    sql.SQL("CREATE TEMP TABLE {} (LIKE octonav.{}) ON COMMIT DROP").format(
+                        sql.Identifier(f"plain_{table}"), sql.Identifier(table)
+                    )
+                )
+                rows += copy_binary(cursor, f"plain_{table}", table_batches, schema="pg_temp")
+    return rows
 
 
 def building_info(url: str, building_id: int) -> dict[str, Any]:
