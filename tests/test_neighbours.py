@@ -86,3 +86,16 @@ def test_full_face_neighbours_equal_brute_force(seed, n_points, dense_max_cells)
 def test_root_cube_alone_has_no_neighbours():
     edges = face_neighbours(np.array([0]), np.array([0]), depth=3)
     assert len(edges) == 0
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 100_000), st.integers(20, 400), st.integers(3, 7))
+def test_dense_lookup_in_slabs_equals_the_sorted_code_search(seed, n_points, slab_planes):
+    """A box larger than the grid budget is looked up a few x-planes at a time, with the same result."""
+    codes = random_octree(seed, n_points, 1).full.codes
+    cells = decode(codes).astype(np.int64)
+    extent = cells.max(axis=0) - cells.min(axis=0) + 3  # the lookup's box with its one-cell margins
+    budget = slab_planes * int(extent[1] * extent[2])
+    np.testing.assert_array_equal(
+        full_face_neighbours(codes, dense_max_cells=budget), full_face_neighbours(codes, dense_max_cells=0)
+    )

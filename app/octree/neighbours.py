@@ -121,9 +121,55 @@ def _edges_from_keys(keys: np.ndarray, index_bits: int) -> FaceEdges:
     )
 
 
-#: largest bounding box (in deepest-level cells) for which full_face_neighbours uses a dense lookup grid
-#: (int32, so 64 M cells = 256 MiB); beyond it the sorted-code search serves, which needs no such memory
+#: cells of the dense lookup grid of full_face_neighbours (int32, so 64 M cells = 256 MiB): a larger bounding
+#: box is looked up in slabs of x-planes of at most this many cells
 DENSE_LOOKUP_MAX_CELLS = 64 * 1024**2
+
+
+def _dense_face_neighbours(
+    cells: np.ndarray, shape: np.ndarray, slab_planes: int, neighbours: np.ndarray
+) -> None:
+    """Fill ``neighbours`` from a dense index grid of ``slab_planes`` x-planes at a time.
+
+    Parameters
+    ----------
+    cells : (n, 3) int64
+        Cell of each leaf, shifted so that every face neighbour lies inside ``[0, shape)``.
+    shape : (3,) int64
+        Cells of the box along x, y and z.
+    slab_planes : int
+        x-planes the grid holds (>= 3): each slab looks up the leaves of ``slab_planes - 2`` planes, whose
+        x-neighbours lie in the planes on either side.
+    neighbours : (n, 6) int32 or int64
+        Output, -1 where there is no full leaf; written in place.
+    """
+    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+    grid = np.full(slab_planes * int(strides[0]), -1, dtype=neighbours.dtype)
+    if slab_planes >= shape[0]:  # the whole box: no slab bookkeeping
+        order, x_sorted = None, None
+    else:
+        order = np.argsort(cells[:, 0], kind="stable")  # radix sort of small integers
+        x_sorted = cells[order, 0]
+    inner = slab_planes - 2
+    with ThreadPoolExecutor(max_workers=min(6, os.cpu_count() or 1)) as pool:
+        for x0 in range(1, max(int(shape[0]) - 1, 2), inner):
+            if order is None or x_sorted is None:
+                members, lookups, first_plane = np.arange(cells.shape[0]), slice(None), 0
+            else:
+                # leaves of planes x0-1 .. x0+inner go into the grid; those of x0 .. x0+inner-1 look up
+                lo, a, b, hi = np.searchsorted(x_sorted, [x0 - 1, x0, x0 + inner, x0 + inner + 1])
+                members, lookups, first_plane = order[lo:hi], slice(a - lo, b - lo), x0 - 1
+            flat = (cells[members] - (first_plane, 0, 0)) @ strides
+            grid[flat] = members
+            looking, at = members[lookups], flat[lookups]
+
+            def look(direction: int, looking: np.ndarray = looking, at: np.ndarray = at) -> None:
+                axis, sign = FACE_DIRECTIONS[direction]
+                neighbours[looking, direction] = grid[at + sign * strides[axis]]
+
+            # the six gathers are independent and numpy releases the GIL in them: one thread per core
+            list(pool.map(look, range(6)))
+            grid[flat] = -1
 
 
 def full_face_neighbours(
@@ -159,19 +205,12 @@ def full_face_neighbours(
     cells = decode(full_codes).astype(np.int64)
     low = cells.min(axis=0) - 1  # a one-cell margin keeps every neighbour lookup inside the grid
     shape = cells.max(axis=0) - low + 2
-    if int(np.prod(shape)) <= dense_max_cells:
-        strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-        flat = (cells - low) @ strides
-        grid = np.full(int(np.prod(shape)), -1, dtype=neighbours.dtype)
-        grid[flat] = np.arange(full_codes.shape[0], dtype=neighbours.dtype)
-
-        def look(direction: int) -> None:
-            axis, sign = FACE_DIRECTIONS[direction]
-            neighbours[:, direction] = grid[flat + sign * strides[axis]]
-
-        # the six gathers are independent and numpy releases the GIL in them: one thread per core
-        with ThreadPoolExecutor(max_workers=min(6, os.cpu_count() or 1)) as pool:
-            list(pool.map(look, range(6)))
+    plane_cells = int(shape[1] * shape[2])
+    # a grid of whole x-planes: the box at once, or slabs of planes when it is larger than the budget (the
+    # sorted-code search only where not even three planes fit; it is 15x slower on 8 M leaves)
+    slab_planes = min(int(shape[0]), dense_max_cells // plane_cells)
+    if slab_planes >= 3:
+        _dense_face_neighbours(cells - low, shape, slab_planes, neighbours)
         return neighbours
     # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
     # the root cube lands on a code beyond the cube's range, which no leaf has.
