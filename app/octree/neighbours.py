@@ -133,7 +133,7 @@ def _dense_face_neighbours(
 
     Parameters
     ----------
-    cells : (n, 3) int64
+    cells : (n, 3) int32
         Cell of each leaf, shifted so that every face neighbour lies inside ``[0, shape)``.
     shape : (3,) int64
         Cells of the box along x, y and z.
@@ -143,8 +143,9 @@ def _dense_face_neighbours(
     neighbours : (n, 6) int32 or int64
         Output, -1 where there is no full leaf; written in place.
     """
-    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-    grid = np.full(slab_planes * int(strides[0]), -1, dtype=neighbours.dtype)
+    grid = np.full(slab_planes * int(shape[1] * shape[2]), -1, dtype=neighbours.dtype)
+    # grid positions in int32 while the grid has fewer than 2**31 cells (half the temporaries of int64)
+    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=index_dtype(grid.shape[0]))
     if slab_planes >= shape[0]:  # the whole box: no slab bookkeeping
         order, x_sorted = None, None
     else:
@@ -159,7 +160,10 @@ def _dense_face_neighbours(
                 # leaves of planes x0-1 .. x0+inner go into the grid; those of x0 .. x0+inner-1 look up
                 lo, a, b, hi = np.searchsorted(x_sorted, [x0 - 1, x0, x0 + inner, x0 + inner + 1])
                 members, lookups, first_plane = order[lo:hi], slice(a - lo, b - lo), x0 - 1
-            flat = (cells[members] - (first_plane, 0, 0)) @ strides
+            block = cells[members]
+            block[:, 0] -= first_plane
+            flat = block.astype(strides.dtype, copy=False) @ strides
+            del block
             grid[flat] = members
             looking, at = members[lookups], flat[lookups]
 
@@ -202,15 +206,16 @@ def full_face_neighbours(
     neighbours = np.full((full_codes.shape[0], 6), -1, dtype=index_dtype(full_codes.shape[0]))
     if full_codes.size == 0:
         return neighbours
-    cells = decode(full_codes).astype(np.int64)
+    cells = decode(full_codes)  # int32: cell indices stay below 2**21
     low = cells.min(axis=0) - 1  # a one-cell margin keeps every neighbour lookup inside the grid
-    shape = cells.max(axis=0) - low + 2
+    shape = cells.max(axis=0).astype(np.int64) - low + 2
     plane_cells = int(shape[1] * shape[2])
     # a grid of whole x-planes: the box at once, or slabs of planes when it is larger than the budget (the
     # sorted-code search only where not even three planes fit; it is 15x slower on 8 M leaves)
     slab_planes = min(int(shape[0]), dense_max_cells // plane_cells)
     if slab_planes >= 3:
-        _dense_face_neighbours(cells - low, shape, slab_planes, neighbours)
+        cells -= low.astype(cells.dtype)
+        _dense_face_neighbours(cells, shape, slab_planes, neighbours)
         return neighbours
     # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
     # the root cube lands on a code beyond the cube's range, which no leaf has.
