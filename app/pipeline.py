@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,18 +22,53 @@ from app import align
 from app.config import PipelineConfig
 from app.constants import NO_STOREY, LeafClass
 from app.enrich import normals as normals_stage
-from app.enrich import obstacles, stairs, storeys, walked, walls
 from app.errors import InvalidPointCloud
 from app.frame import LocalFrame
-from app.graph import build_graph, save_npz
-from app.graph.types import NavGraph
-from app.io import las, trajectory
 from app.octree import build as octree_build
 from app.octree import neighbours
 from app.octree import spacing as octree_spacing
 from app.octree.types import Octree
-from app.outputs import summary as summary_output
-from app.timing import BuildContext
+from app.timing import BuildContext, peak_rss_bytes
+
+if TYPE_CHECKING:
+    from app.enrich import stairs, storeys, walls
+    from app.graph.types import NavGraph
+    from app.io import las
+
+#: modules of the stages after ``read``, imported on first use and not at start-up: scipy.signal,
+#: scipy.ndimage and skimage take about 1.3 s to import, and a command that reads a file should start at once
+LATER_STAGE_MODULES = (
+    "app.enrich.storeys",
+    "app.enrich.walked",
+    "app.enrich.walls",
+    "app.enrich.stairs",
+    "app.enrich.obstacles",
+    "app.graph",
+    "app.outputs.summary",
+)
+
+
+def import_later_stages() -> threading.Thread:
+    """Import :data:`LATER_STAGE_MODULES` in a background thread (while the input is read) and return it.
+
+    The LAZ decoder child decodes and this process mostly waits on its pipe, so the imports run beside the
+    read instead of before it. A stage that needs a module before it is loaded waits on Python's import
+    lock; an import error surfaces there, in the stage, where the module is imported again.
+    """
+
+    def load() -> None:
+        import importlib
+
+        for name in LATER_STAGE_MODULES:
+            try:
+                importlib.import_module(name)
+            except ImportError:  # raised again where the stage imports it
+                return
+
+    thread = threading.Thread(target=load, name="octonav-imports", daemon=True)
+    thread.start()
+    return thread
+
 
 #: the navigation graph beside labelled.laz and summary.json
 GRAPH_FILE = "graph.npz"
@@ -91,6 +127,8 @@ def enrich(
     ``face_neighbours`` are :func:`app.octree.neighbours.full_face_neighbours` of the full leaves when
     already known (the octree build finds them alongside); found here otherwise.
     """
+    from app.enrich import obstacles, stairs, storeys, walked, walls
+
     full, frame = octree.full, octree.frame
     with ctx.stage("normals"):
         face = face_neighbours if face_neighbours is not None else neighbours.full_face_neighbours(full.codes)
@@ -223,7 +261,7 @@ def save_to_database(
         name=name,
         organisation=organisation,
         source_sha256=cloud.sha256,
-        point_count=int(cloud.xyz.shape[0]),
+        point_count=int(cloud.header.point_count),
         origin_xyz=frame.origin.tolist(),
         rotation_deg=math.degrees(frame.rotation_rad),
         octree=octree,
@@ -263,12 +301,15 @@ def process(
     config = config or PipelineConfig()
     ctx = ctx or BuildContext(stage_order=STAGES)
     input_path = Path(input_path)
+    import_later_stages()
 
     # the LAZ decoder child keeps the decoded points until labelled.laz is written; the stack ends it on any
     # exit, also on errors
     with ExitStack() as open_input:
         # Step 1: read and validate everything before any output exists.
         with ctx.stage("read"):
+            from app.io import las, trajectory
+
             source = open_input.enter_context(las.open_point_cloud(input_path, config.ingest))
             cloud = source.cloud
             traj_path = trajectory_path or trajectory.find_trajectory(input_path)
@@ -282,6 +323,8 @@ def process(
             frame = LocalFrame(origin=origin, rotation_rad=rotation)
             local = frame.to_local_columns(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
+            # the input coordinates are not read again: only the local copy stays for the later stages
+            cloud = source.release_coordinates()
 
         # Step 3: linear octree of full and empty space, its leaf chosen from the scan's point spacing (every
         # later stage reads the leaf size from the octree's frame).
@@ -309,6 +352,8 @@ def process(
 
         # Step 9: the navigation graph on walkable space (profiles filter it at query time).
         with ctx.stage("graph"):
+            from app.graph import build_graph, save_npz
+
             graph = build_graph(
                 octree,
                 enrichment.leaf_class,
@@ -321,6 +366,8 @@ def process(
 
         # Step 10: outputs, in input coordinates.
         with ctx.stage("write"):
+            from app.outputs import summary as summary_output
+
             summary = summary_output.build_summary(
                 input_path=input_path,
                 cloud=cloud,
@@ -359,6 +406,10 @@ def process(
             if building_id is not None:
                 summary["building_id"] = building_id
         summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
+        decoder_pid = source.decoder_pid
+        summary["memory"] = ctx.memory_summary(
+            int(cloud.header.point_count), other_peak_b=peak_rss_bytes(decoder_pid) if decoder_pid else None
+        )
         if out_dir is not None:
             (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         return ProcessResult(

@@ -17,11 +17,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+import app.graph
 from app import pipeline
 from app.config import OctreeConfig
 from app.constants import STOREY_DIMENSION, LeafClass
 from app.evaluate import evaluate_dir
 from app.graph.types import NODE_STAIR, load_npz
+from app.io import las as las_io
 from app.octree.build import build_octree, build_octree_and_neighbours
 from app.octree.neighbours import full_face_neighbours
 from app.synth import SUITE, generate, write_scan
@@ -85,6 +87,19 @@ def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(process
     assert summary["config"]["octree"]["leaf_size_m"] == leaf and 0.05 <= leaf <= 0.16
     density = summary["octree"]["surface_density_per_m2"]
     assert leaf == pytest.approx(max(0.05, (2.0 / density) ** 0.5), abs=0.011)
+
+
+def test_summary_reports_the_peak_memory_of_every_stage(processed) -> None:
+    scan_path, out_dir, _ = processed
+    memory = json.loads((out_dir / "summary.json").read_text())["memory"]
+    peaks = memory["peak_rss_mb"]
+    assert set(peaks) == set(pipeline.STAGES)
+    assert all(0 < value <= memory["process_peak_rss_mb"] for value in peaks.values())
+    assert memory["process_peak_rss_mb"] == max(peaks.values())
+    assert memory["decoder_peak_rss_mb"] > 0  # the input is LAZ: its decoder child holds the records
+    points = len(laspy.read(scan_path).points)
+    total_mb = memory["process_peak_rss_mb"] + memory["decoder_peak_rss_mb"]
+    assert memory["bytes_per_point"] == pytest.approx(total_mb * 2**20 / points, rel=1e-3)
 
 
 def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
@@ -197,7 +212,7 @@ def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
 ) -> None:
     scan_path, _, _ = processed
     children: list[int] = []
-    open_cloud = pipeline.las.open_point_cloud
+    open_cloud = las_io.open_point_cloud
 
     def recording_open(*args, **kwargs):
         context = open_cloud(*args, **kwargs)
@@ -216,8 +231,8 @@ def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
     def failing_graph(*args, **kwargs):
         raise RuntimeError("graph stage failed")
 
-    monkeypatch.setattr(pipeline.las, "open_point_cloud", recording_open)
-    monkeypatch.setattr(pipeline, "build_graph", failing_graph)
+    monkeypatch.setattr(las_io, "open_point_cloud", recording_open)
+    monkeypatch.setattr(app.graph, "build_graph", failing_graph)
     out_dir = tmp_path / "out"
     with pytest.raises(RuntimeError, match="graph stage failed"):
         pipeline.process(scan_path, out_dir)

@@ -17,7 +17,7 @@ import numpy as np
 
 from app.constants import MAX_OCTREE_DEPTH
 from app.octree.morton import BITS_PER_LEVEL, decode, deepest_range, sort_codes, step
-from app.octree.types import Octree
+from app.octree.types import Octree, index_dtype
 
 FACE_DIRECTIONS = ((0, -1), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1))
 """(axis, sign) of face directions 0..5: -x, +x, -y, +y, -z, +z. The opposite of ``d`` is ``d ^ 1``."""
@@ -121,9 +121,59 @@ def _edges_from_keys(keys: np.ndarray, index_bits: int) -> FaceEdges:
     )
 
 
-#: largest bounding box (in deepest-level cells) for which full_face_neighbours uses a dense lookup grid
-#: (int32, so 64 M cells = 256 MiB); beyond it the sorted-code search serves, which needs no such memory
+#: cells of the dense lookup grid of full_face_neighbours (int32, so 64 M cells = 256 MiB): a larger bounding
+#: box is looked up in slabs of x-planes of at most this many cells
 DENSE_LOOKUP_MAX_CELLS = 64 * 1024**2
+
+
+def _dense_face_neighbours(
+    cells: np.ndarray, shape: np.ndarray, slab_planes: int, neighbours: np.ndarray
+) -> None:
+    """Fill ``neighbours`` from a dense index grid of ``slab_planes`` x-planes at a time.
+
+    Parameters
+    ----------
+    cells : (n, 3) int32
+        Cell of each leaf, shifted so that every face neighbour lies inside ``[0, shape)``.
+    shape : (3,) int64
+        Cells of the box along x, y and z.
+    slab_planes : int
+        x-planes the grid holds (>= 3): each slab looks up the leaves of ``slab_planes - 2`` planes, whose
+        x-neighbours lie in the planes on either side.
+    neighbours : (n, 6) int32 or int64
+        Output, -1 where there is no full leaf; written in place.
+    """
+    grid = np.full(slab_planes * int(shape[1] * shape[2]), -1, dtype=neighbours.dtype)
+    # grid positions in int32 while the grid has fewer than 2**31 cells (half the temporaries of int64)
+    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=index_dtype(grid.shape[0]))
+    if slab_planes >= shape[0]:  # the whole box: no slab bookkeeping
+        order, x_sorted = None, None
+    else:
+        order = np.argsort(cells[:, 0], kind="stable")  # radix sort of small integers
+        x_sorted = cells[order, 0]
+    inner = slab_planes - 2
+    with ThreadPoolExecutor(max_workers=min(6, os.cpu_count() or 1)) as pool:
+        for x0 in range(1, max(int(shape[0]) - 1, 2), inner):
+            if order is None or x_sorted is None:
+                members, lookups, first_plane = np.arange(cells.shape[0]), slice(None), 0
+            else:
+                # leaves of planes x0-1 .. x0+inner go into the grid; those of x0 .. x0+inner-1 look up
+                lo, a, b, hi = np.searchsorted(x_sorted, [x0 - 1, x0, x0 + inner, x0 + inner + 1])
+                members, lookups, first_plane = order[lo:hi], slice(a - lo, b - lo), x0 - 1
+            block = cells[members]
+            block[:, 0] -= first_plane
+            flat = block.astype(strides.dtype, copy=False) @ strides
+            del block
+            grid[flat] = members
+            looking, at = members[lookups], flat[lookups]
+
+            def look(direction: int, looking: np.ndarray = looking, at: np.ndarray = at) -> None:
+                axis, sign = FACE_DIRECTIONS[direction]
+                neighbours[looking, direction] = grid[at + sign * strides[axis]]
+
+            # the six gathers are independent and numpy releases the GIL in them: one thread per core
+            list(pool.map(look, range(6)))
+            grid[flat] = -1
 
 
 def full_face_neighbours(
@@ -141,7 +191,7 @@ def full_face_neighbours(
 
     Returns
     -------
-    (n, 6) int64
+    (n, 6) int32 (int64 from 2**31 leaves, see :func:`~app.octree.types.index_dtype`)
         Index into ``full_codes`` of the neighbour in each direction of ``FACE_DIRECTIONS``, -1 where that
         cell is not a full leaf (or lies outside the root cube).
 
@@ -153,25 +203,19 @@ def full_face_neighbours(
     [[-1, 1, -1, 2, -1, -1], [0, -1, -1, -1, -1, -1], [-1, -1, 0, -1, -1, -1]]
     """
     full_codes = np.asarray(full_codes, dtype=np.int64)
-    neighbours = np.full((full_codes.shape[0], 6), -1, dtype=np.int64)
+    neighbours = np.full((full_codes.shape[0], 6), -1, dtype=index_dtype(full_codes.shape[0]))
     if full_codes.size == 0:
         return neighbours
-    cells = decode(full_codes).astype(np.int64)
+    cells = decode(full_codes)  # int32: cell indices stay below 2**21
     low = cells.min(axis=0) - 1  # a one-cell margin keeps every neighbour lookup inside the grid
-    shape = cells.max(axis=0) - low + 2
-    if int(np.prod(shape)) <= dense_max_cells:
-        strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-        flat = (cells - low) @ strides
-        grid = np.full(int(np.prod(shape)), -1, dtype=np.int32)
-        grid[flat] = np.arange(full_codes.shape[0], dtype=np.int32)
-
-        def look(direction: int) -> None:
-            axis, sign = FACE_DIRECTIONS[direction]
-            neighbours[:, direction] = grid[flat + sign * strides[axis]]
-
-        # the six gathers are independent and numpy releases the GIL in them: one thread per core
-        with ThreadPoolExecutor(max_workers=min(6, os.cpu_count() or 1)) as pool:
-            list(pool.map(look, range(6)))
+    shape = cells.max(axis=0).astype(np.int64) - low + 2
+    plane_cells = int(shape[1] * shape[2])
+    # a grid of whole x-planes: the box at once, or slabs of planes when it is larger than the budget (the
+    # sorted-code search only where not even three planes fit; it is 15x slower on 8 M leaves)
+    slab_planes = min(int(shape[0]), dense_max_cells // plane_cells)
+    if slab_planes >= 3:
+        cells -= low.astype(cells.dtype)
+        _dense_face_neighbours(cells, shape, slab_planes, neighbours)
         return neighbours
     # Stepping at the deepest allowed level is exact for codes of any shallower level too: a step out of
     # the root cube lands on a code beyond the cube's range, which no leaf has.
