@@ -13,7 +13,7 @@ import pytest
 from app import pipeline
 from app.db.repository import save_building
 from app.errors import NotFound
-from app.graph.types import EDGE_STAIR, NODE_FLOOR, NavGraph
+from app.graph.types import EDGE_FLOOR, NODE_FLOOR, NavGraph
 from app.octree.types import Octree
 from app.outputs.route_geojson import load_frame, route_from_dir
 from app.profiles import BUILTIN_PROFILES
@@ -121,7 +121,7 @@ def test_saving_the_building_again_reloads_its_router(stored: Stored, tiny_octre
     building = stored.result.building_id
     before = load_router_for_building(stored.url, building)
     graph = stored.result.graph
-    keep = graph.edge_kind != EDGE_STAIR
+    keep = graph.edge_kind == EDGE_FLOOR  # without its stairs: no edge along or onto a flight
     no_stairs = dataclasses.replace(
         graph,
         **{

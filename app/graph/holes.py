@@ -43,9 +43,9 @@ def seen_free_holes(
     a point, too few for the support window of :func:`tolerate_holes`. A cell without a floor leaf is taken as
     floor where (1) nothing occupies its column from the body's lowest height up to the headroom needed
     (``free_above``: a wall, a cupboard or a table is never bridged), (2) something lies above it at all
-    in its column or anywhere in the window (``roofed``: inside the building, not the unscanned ground beside
-    it; a roof scanned from far below is sparse too), (3) no void lies under it: either
-    a slab underside is seen within the slab's thickness below it or in a neighbouring column
+    in its column or on both sides of it within the window (``roofed``, its gaps closed: inside the building,
+    not the unscanned ground beside it; a roof scanned from far below is sparse too), (3) no void lies under
+    it: either a slab underside is seen within the slab's thickness below it or in a neighbouring column
     (``slab_below``), or nothing is seen below at all (a ground floor); a column that sees a surface far
     below and no slab is a stairwell or an atrium's edge, and (4) at least ``min_share`` of the
     ``window_cells`` window holds floor leaves, or floor leaves bound the hole on both sides along x or along
@@ -79,7 +79,11 @@ def seen_free_holes(
     """
     share = ndimage.uniform_filter(has_surface.astype(np.float32), size=window_cells, mode="constant")
     slab_near = ndimage.maximum_filter(slab_below, size=3, mode="constant")
-    roofed = ndimage.maximum_filter(roofed, size=window_cells, mode="constant")
+    # a sparse roof's gaps closed, never grown past its edge: a cell beside the building sees the roof in
+    # its window too, on one side only
+    pad = window_cells
+    structure = np.ones((window_cells, window_cells), bool)
+    roofed = roofed | ndimage.binary_closing(np.pad(roofed, pad), structure=structure)[pad:-pad, pad:-pad]
     no_void = slab_near | ~seen_below
     within = (share >= min_share - 1e-6) | bounded_gaps(has_surface, span_cells)
     return supported | (free_above & roofed & no_void & within)

@@ -148,11 +148,12 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
                    cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
     """The layer of a staircase of any shape (straight at any heading, turning, winding, spiral) that the
     stair stage measured cell by cell: its nodes lie on the measured treads and landings, the small unseen
-    patches they enclose (:func:`_enclosed_holes`) and the cells within ``stair_end_tolerance_m`` beyond;
-    each cell expects the height of the nearest measured one. Neighbouring cells a join height apart (the
-    two sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
-    clearance window reaches ``stair_margin_m`` beyond, and the floors it joins count as open space only at
-    its bottom and top."""
+    gaps they bridge (:func:`_bridge_gaps`) and the cells within ``stair_end_tolerance_m`` beyond; each
+    cell expects the height of the nearest measured one. A node stands at the median surface height of the
+    cells around it (:func:`_walking_surface`). Measured neighbouring cells a join height apart (the two
+    sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
+    clearance window reaches ``stair_margin_m`` beyond, and the floors it joins count as open space only
+    within a join height of its bottom and top."""
     leaf = columns.frame.leaf_size_m
     box = footprint_cells(flight.footprint_m, columns)
     margin = math.ceil(cfg.stair_margin_m / leaf)
@@ -164,7 +165,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     sy = min(surface_z_m.shape[1], shape[1] - 2 * margin)
     measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
     seen = np.isfinite(measured)
-    known = seen | _enclosed_holes(seen, max_cells=max(1, round((cfg.stair_gap_m / leaf) ** 2)))
+    known = _bridge_gaps(seen, gap_cells=cfg.stair_gap_m / leaf)
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
     own = ndimage.binary_dilation(known, iterations=tolerance)
@@ -186,12 +187,41 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     )
     # Two neighbouring cells more than a join height apart are the two sides of a railing or of the well of
     # a U-stair: neither is room for the body of someone on the other, so both bound the clearance.
-    edge = _height_jumps(layer.surface_z_m, layer.own & layer.supported, cfg.join_height_m)
-    layer = dataclasses.replace(layer, headroom_m=np.where(edge, 0.0, layer.headroom_m).astype(np.float32))
-    # other layers count as open space only where the staircase meets them, beyond its bottom and top
-    reach = abs(flight.riser_m) + cfg.surface_band_m
+    # Only measured cells count: a gap filled from the nearest tread on either side would make a cliff.
+    edge = _height_jumps(ref, layer.own & layer.supported & seen, cfg.join_height_m)
+    headroom = np.where(edge, 0.0, layer.headroom_m).astype(np.float32)
+    supported = layer.supported
+    layer = dataclasses.replace(layer, headroom_m=headroom, supported=supported,
+                                surface_z_m=_walking_surface(layer.surface_z_m, supported & own))
+    # other layers count as open space only where the staircase meets them, about its bottom and top: within
+    # a join height, as the clearance's own height test (the stair stage's end heights may lie a riser or two
+    # off the floor it reaches, where the last tread found is the first of the next flight)
+    reach = cfg.join_height_m
     at_end = (np.abs(ref - flight.bottom_z_m) <= reach) | (np.abs(ref - flight.top_z_m) <= reach)
     return layer, ~ndimage.binary_dilation(known) & at_end
+
+
+def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarray:
+    """The median height of each walkable cell's 3 x 3 walkable neighbourhood: the tread a cell stands on.
+
+    A leaf's mean height on a sparse flight is that of the few points it holds, which may lie on the riser
+    below its tread or the nosing above, so neighbouring cells would differ by two risers where the walker
+    climbs one; the median over the cells around keeps a tread's height and a riser's step, as long as a
+    tread is at least a cell deep (a going of 0.22 m or more against leaves of 5-16 cm).
+
+    Examples
+    --------
+    >>> z = np.repeat([[0.0, 0.0, 0.17, 0.17, 0.34, 0.34]], 3, axis=0).astype(np.float32)
+    >>> z[1, 3] = 0.51                                  # one cell holding points of the nosing above
+    >>> _walking_surface(z, np.ones(z.shape, bool))[1].astype(float).round(2).tolist()
+    [0.0, 0.0, 0.17, 0.17, 0.34, 0.34]
+    """
+    nx, ny = surface_z_m.shape
+    padded = np.pad(np.where(walkable, surface_z_m, np.nan), 1, constant_values=np.nan)
+    windows = np.stack([padded[dx:dx + nx, dy:dy + ny] for dx in range(3) for dy in range(3)])
+    median = surface_z_m.copy()
+    median[walkable] = np.nanmedian(windows[:, walkable], axis=0)  # never empty: the cell itself counts
+    return median.astype(np.float32)
 
 
 def _height_jumps(surface_z_m: np.ndarray, walkable: np.ndarray, max_jump_m: float) -> np.ndarray:
@@ -213,6 +243,29 @@ def _height_jumps(surface_z_m: np.ndarray, walkable: np.ndarray, max_jump_m: flo
         jump[ta] |= step
         jump[tb] |= step
     return jump
+
+
+def _bridge_gaps(seen: np.ndarray, *, gap_cells: float) -> np.ndarray:
+    """The measured walking surface with its unseen gaps up to ``gap_cells`` across closed: the treads a
+    sparse scan saw no point on, between treads it saw. A morphological closing with a disk of that
+    diameter, which bridges gaps and notches no wider than the disk but never grows the surface past its
+    outer edge; then the small holes it encloses (:func:`_enclosed_holes`).
+
+    Examples
+    --------
+    >>> seen = np.zeros((3, 9), bool); seen[:, :3] = seen[:, 5:] = True; seen[1, 7] = False
+    >>> _bridge_gaps(seen, gap_cells=2.0).astype(int).tolist()[1]     # a two-cell gap, a one-cell hole
+    [1, 1, 1, 1, 1, 1, 1, 1, 1]
+    >>> _bridge_gaps(seen, gap_cells=1.0).astype(int).tolist()[1]
+    [1, 1, 1, 0, 0, 1, 1, 1, 1]
+    """
+    radius = int(np.floor(gap_cells / 2 + 1e-9))
+    closed = seen.copy()
+    if radius >= 1:
+        disk = np.hypot(*np.mgrid[-radius:radius + 1, -radius:radius + 1]) <= radius
+        pad = radius + 1
+        closed |= ndimage.binary_closing(np.pad(seen, pad), structure=disk)[pad:-pad, pad:-pad]
+    return closed | _enclosed_holes(closed, max_cells=max(1, round(gap_cells**2)))
 
 
 def _enclosed_holes(known: np.ndarray, *, max_cells: int) -> np.ndarray:
