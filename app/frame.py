@@ -1,7 +1,30 @@
-"""The building's local frame: input coordinates turned onto the building's axes and shifted to its corner.
+"""The building's frames and every conversion between metres and cells.
 
 Below every stage and every consumer (storage, routing, API, viewer): they all map between the input
-coordinates of a cloud and the local frame its octree, leaves and graph live in with this one object.
+coordinates of a cloud and the local frame its octree, leaves and graph live in with :class:`LocalFrame`, and
+between local metres and the octree's cells with :class:`OctreeFrame`. Grids that are not the octree's (the
+graph's clearance rasters, the viewer's coarser cells) use the module functions, with the same rules.
+
+Rounding rules
+--------------
+A cell ``i`` of edge ``cell_m`` covers ``origin + cell_m * [i, i + 1)``.
+
+* A **position** maps to the cell that contains it: ``floor((p - origin) / cell_m)``
+  (:func:`cells_containing`); a cell maps back to its centre, ``origin + (i + 0.5) * cell_m``
+  (:func:`cell_centres`).
+* A **length** in metres maps to the *nearest* whole number of cells, ties to even (Python's ``round``):
+  :func:`count_cells`. A configured window, band or reach is a length that a grid can only approximate.
+
+Where a stage needs another rule it says so through a named function, never through inline arithmetic:
+
+* :func:`cells_covering` (``ceil``): the fewest whole cells that span at least the length: a headroom or a
+  slab thickness that must be cleared in full.
+* :func:`cells_within` (``floor``, with 1e-9 of tolerance for lengths that are whole cells up to float
+  error): the most whole cells that fit inside the length: a gap that may be bridged must not get longer.
+* :func:`length_in_cells`: the length as a fraction of cells, for thresholds compared with counts or
+  continuous cell coordinates.
+* :func:`nearest_grid_lines`: a position that lies on the grid's lines up to float error (the corner of an
+  octree node on a raster of the same leaf) snaps to the nearest line.
 """
 
 from __future__ import annotations
@@ -15,6 +38,9 @@ import numpy as np
 from app import align
 
 _PIVOT = np.zeros(2)
+
+#: a length this close below a whole number of cells counts as that number (float error of m -> cells)
+WHOLE_CELL_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -42,3 +68,162 @@ class LocalFrame:
         return (
             align.rotate_about_z(np.asarray(local, dtype=np.float64), self.rotation_rad, _PIVOT) + self.origin
         )
+
+
+def cells_containing(position_m: Any, origin_m: Any, cell_m: Any) -> np.ndarray:
+    """int64 index of the cell that contains each position (``floor``; broadcast like the inputs).
+
+    Parameters
+    ----------
+    position_m : (..., d) float
+        Positions [m].
+    origin_m : (d,) or broadcastable float
+        Minimum corner of cell 0 [m].
+    cell_m : float or broadcastable
+        Cell edge [m], > 0.
+
+    Returns
+    -------
+    (..., d) int64
+
+    Examples
+    --------
+    >>> cells_containing(np.array([[0.0, 0.099, -0.01]]), np.zeros(3), 0.1).tolist()
+    [[0, 0, -1]]
+    """
+    return np.floor((np.asarray(position_m) - origin_m) / cell_m).astype(np.int64)
+
+
+def cell_centres(cells: Any, origin_m: Any, cell_m: Any) -> np.ndarray:
+    """(..., d) float64 centre of each cell index [m]: ``origin + (cells + 0.5) * cell_m``.
+
+    >>> cell_centres(np.array([0, 2]), 1.0, 0.5).tolist()
+    [1.25, 2.25]
+    """
+    return origin_m + (np.asarray(cells) + 0.5) * cell_m
+
+
+def cell_span(lo_m: Any, hi_m: Any, origin_m: Any, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """First cell and the end (exclusive) of the cells that meet the box ``[lo_m, hi_m]`` (int64 each).
+
+    >>> [v.tolist() for v in cell_span(np.array([0.15]), np.array([0.3]), np.zeros(1), 0.1)]
+    [[1], [3]]
+    """
+    first = cells_containing(lo_m, origin_m, cell_m)
+    stop = np.ceil((np.asarray(hi_m) - origin_m) / cell_m).astype(np.int64)
+    return first, stop
+
+
+def nearest_grid_lines(position_m: Any, origin_m: Any, cell_m: float) -> np.ndarray:
+    """float64 index of the grid line nearest to each position (``rint``: for points on the lines up to
+    float error, such as the corner of an octree node on a raster of its leaf).
+
+    >>> nearest_grid_lines(np.array([0.2999999, 0.61]), 0.0, 0.1).tolist()
+    [3.0, 6.0]
+    """
+    return np.round((np.asarray(position_m) - origin_m) / cell_m)
+
+
+def count_cells(length_m: float, cell_m: float, *, minimum: int = 0) -> int:
+    """The nearest whole number of cells to ``length_m`` (ties to even), at least ``minimum``.
+
+    >>> count_cells(0.25, 0.1), count_cells(0.14, 0.1), count_cells(0.01, 0.1, minimum=1)
+    (2, 1, 1)
+    """
+    return max(minimum, round(float(length_m / cell_m)))
+
+
+def cells_covering(length_m: float, cell_m: float) -> int:
+    """The fewest whole cells that span at least ``length_m`` (``ceil``).
+
+    >>> cells_covering(0.21, 0.1), cells_covering(0.2, 0.1)
+    (3, 2)
+    """
+    return math.ceil(length_m / cell_m)
+
+
+def cells_within(length_m: float, cell_m: float) -> int:
+    """The most whole cells that fit in ``length_m`` (``floor``; a length a hair below a whole number of cells
+    from float error counts as that number).
+
+    >>> cells_within(0.3, 0.1), cells_within(0.29, 0.1)
+    (3, 2)
+    """
+    return int(np.floor(length_m / cell_m + WHOLE_CELL_TOLERANCE))
+
+
+def length_in_cells(length_m: Any, cell_m: float) -> Any:
+    """``length_m`` in cells, unrounded (a threshold compared with counts of cells)."""
+    return length_m / cell_m
+
+
+@dataclass(frozen=True)
+class OctreeFrame:
+    """Where the root cube sits in the local (aligned) frame, and its cells.
+
+    Integer cell ``(i, j, k)`` at the deepest level covers
+    ``origin + leaf_size_m * [i, i+1) x [j, j+1) x [k, k+1)``. Root cube side = ``leaf_size_m * 2**depth``.
+    The methods convert between local metres and these cells by the rules of the module docstring.
+    """
+
+    origin: np.ndarray
+    """(3,) float64, local-frame coordinates of the root cube's minimum corner [m]."""
+    leaf_size_m: float
+    depth: int
+
+    @property
+    def root_side_m(self) -> float:
+        return self.leaf_size_m * float(2**self.depth)
+
+    @property
+    def leaf_area_m2(self) -> float:
+        """Area of a leaf's face [m^2]."""
+        return self.leaf_size_m**2
+
+    def cells_of(self, xyz_m: np.ndarray) -> np.ndarray:
+        """(n, 3) int64 deepest-level cell containing each local-frame point (n, 3), unclipped.
+
+        >>> OctreeFrame(np.zeros(3), 0.5, 2).cells_of(np.array([[0.4, 1.0, -0.1]])).tolist()
+        [[0, 2, -1]]
+        """
+        return cells_containing(xyz_m, self.origin, self.leaf_size_m)
+
+    def row_of(self, z_m: float) -> int:
+        """The cell row k that contains the local-frame height ``z_m``."""
+        return int(cells_containing(z_m, self.origin[2], self.leaf_size_m))
+
+    def centres(self, ijk: np.ndarray) -> np.ndarray:
+        """(n, 3) float64 local-frame centres of deepest-level cells (n, 3)."""
+        return cell_centres(ijk, self.origin, self.leaf_size_m)
+
+    def centre_z(self, k: Any) -> Any:
+        """Local-frame height of the centre of cell row(s) ``k`` [m]."""
+        return cell_centres(k, self.origin[2], self.leaf_size_m)
+
+    def centre_along(self, index: Any, axis: int) -> np.ndarray:
+        """Local-frame coordinate along ``axis`` of the centre of cell(s) ``index`` [m]."""
+        return cell_centres(index, self.origin[axis], self.leaf_size_m)
+
+    def cells(self, length_m: float, *, minimum: int = 0) -> int:
+        """:func:`count_cells` of a length: the nearest whole number of leaves, at least ``minimum``."""
+        return count_cells(length_m, self.leaf_size_m, minimum=minimum)
+
+    def cells_covering(self, length_m: float) -> int:
+        """:func:`cells_covering`: the fewest whole leaves that span at least ``length_m``."""
+        return cells_covering(length_m, self.leaf_size_m)
+
+    def in_cells(self, length_m: Any) -> Any:
+        """:func:`length_in_cells`: ``length_m`` in leaves, unrounded."""
+        return length_in_cells(length_m, self.leaf_size_m)
+
+    def length_m(self, cells: Any) -> Any:
+        """A length of ``cells`` leaves in metres (any real number of leaves)."""
+        return cells * self.leaf_size_m
+
+    def leaves_in_area(self, area_m2: float) -> float:
+        """How many leaf faces ``area_m2`` holds, unrounded."""
+        return area_m2 / self.leaf_size_m**2
+
+    def area_m2(self, leaves: Any) -> Any:
+        """The area of ``leaves`` leaf faces [m^2]."""
+        return leaves * self.leaf_size_m**2

@@ -6,23 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.frame import OctreeFrame
 
-@dataclass(frozen=True)
-class OctreeFrame:
-    """Where the root cube sits in the local (aligned) frame.
-
-    Integer cell ``(i, j, k)`` at the deepest level covers
-    ``origin + leaf_size_m * [i, i+1) x [j, j+1) x [k, k+1)``. Root cube side = ``leaf_size_m * 2**depth``.
-    """
-
-    origin: np.ndarray
-    """(3,) float64, local-frame coordinates of the root cube's minimum corner [m]."""
-    leaf_size_m: float
-    depth: int
-
-    @property
-    def root_side_m(self) -> float:
-        return self.leaf_size_m * float(2**self.depth)
+__all__ = ["EmptyLeaves", "FullLeaves", "Octree", "OctreeFrame", "index_dtype"]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,106 @@
+"""The frame's metre <-> cell conversions against the inline formulas they replaced (property tests)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.frame import (
+    OctreeFrame,
+    cell_centres,
+    cell_span,
+    cells_containing,
+    cells_covering,
+    cells_within,
+    count_cells,
+    length_in_cells,
+    nearest_grid_lines,
+)
+
+leaf_sizes = st.floats(0.005, 1.0, allow_nan=False)
+lengths = st.floats(0.0, 50.0, allow_nan=False)
+coordinates = st.floats(-500.0, 500.0, allow_nan=False)
+origins = st.lists(coordinates, min_size=3, max_size=3).map(np.array)
+points = st.lists(st.lists(coordinates, min_size=3, max_size=3), min_size=1, max_size=20).map(np.array)
+
+
+def frame_of(origin: np.ndarray, leaf: float) -> OctreeFrame:
+    return OctreeFrame(origin=origin, leaf_size_m=leaf, depth=16)
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, origins, leaf_sizes)
+def test_a_position_maps_to_the_cell_that_contains_it(xyz, origin, leaf):
+    frame = frame_of(origin, leaf)
+    cells = frame.cells_of(xyz)
+    assert np.array_equal(cells, np.floor((xyz - origin) / leaf).astype(np.int64))
+    assert cells.dtype == np.int64
+    assert np.array_equal(cells_containing(xyz, origin, leaf), cells)
+    for z in xyz[:, 2]:
+        assert frame.row_of(z) == int(np.floor((z - origin[2]) / leaf))
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, origins, leaf_sizes)
+def test_a_cell_maps_back_to_its_centre(xyz, origin, leaf):
+    frame = frame_of(origin, leaf)
+    ijk = frame.cells_of(xyz)
+    assert np.array_equal(frame.centres(ijk), origin + (ijk + 0.5) * leaf)
+    assert np.array_equal(frame.centre_z(ijk[:, 2]), origin[2] + (ijk[:, 2] + 0.5) * leaf)
+    k0 = int(ijk[:, 2].min())
+    rows = np.arange(5)
+    assert np.array_equal(frame.centre_z(k0 + rows), origin[2] + (k0 + 0.5 + rows) * leaf)
+    for axis in range(3):
+        expected = origin[axis] + (ijk[:, axis] + 0.5) * leaf
+        assert np.array_equal(frame.centre_along(ijk[:, axis], axis), expected)
+    assert np.array_equal(cell_centres(ijk, origin, leaf), frame.centres(ijk))
+
+
+@settings(max_examples=500, deadline=None)
+@given(lengths, leaf_sizes, st.integers(0, 3))
+def test_a_length_maps_to_the_nearest_count_of_cells(length, leaf, minimum):
+    frame = frame_of(np.zeros(3), leaf)
+    assert frame.cells(length) == round(length / leaf)
+    assert frame.cells(length, minimum=minimum) == max(minimum, round(length / leaf))
+    assert count_cells(length, leaf, minimum=minimum) == frame.cells(length, minimum=minimum)
+    # the radius of a disk whose diameter spans the length: half the length, rounded once
+    assert frame.cells(length / 2) == int(round(length / leaf / 2))
+
+
+@settings(max_examples=500, deadline=None)
+@given(lengths, leaf_sizes)
+def test_the_other_rules_are_the_named_ones(length, leaf):
+    frame = frame_of(np.zeros(3), leaf)
+    assert frame.cells_covering(length) == int(np.ceil(length / leaf)) == cells_covering(length, leaf)
+    assert cells_within(length, leaf) == int(np.floor(length / leaf + 1e-9))
+    assert frame.in_cells(length) == length / leaf == length_in_cells(length, leaf)
+    assert frame.length_m(7) == 7 * leaf
+    assert frame.leaves_in_area(length) == length / leaf**2
+    assert frame.area_m2(11) == 11 * leaf**2
+    assert frame.leaf_area_m2 == leaf**2
+
+
+@settings(max_examples=300, deadline=None)
+@given(lengths, leaf_sizes)
+def test_rules_bracket_the_length(length, leaf):
+    covering, within = cells_covering(length, leaf), cells_within(length, leaf)
+    nearest = count_cells(length, leaf)
+    assert covering * leaf >= length - 1e-12 * max(1.0, length)
+    assert within <= covering + 1
+    assert abs(nearest - length / leaf) <= 0.5
+    assert math.floor(length / leaf) <= nearest <= math.ceil(length / leaf)
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, coordinates, leaf_sizes)
+def test_raster_lookups_match_their_inline_formulas(xyz, within, leaf):
+    xy, origin = xyz[:, :2], xyz[0, :2] - 3.0
+    within = abs(within) / 100
+    first, stop = cell_span(xy - within, xy + within, origin, leaf)
+    assert np.array_equal(first, np.floor((xy - within - origin) / leaf).astype(np.int64))
+    assert np.array_equal(stop, np.ceil((xy + within - origin) / leaf).astype(np.int64))
+    corner = xy - leaf / 2
+    assert np.array_equal(nearest_grid_lines(corner, origin, leaf), np.round((corner - origin) / leaf))
