@@ -146,7 +146,7 @@ def enrich(
             full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
         )
         horizontal = np.count_nonzero(orientation == normals_stage.ORIENT_HORIZONTAL)
-        horizontal_m2 = horizontal * frame.leaf_size_m**2
+        horizontal_m2 = frame.area_m2(horizontal)
         if not any(not storey.landing for storey in storey_result.storeys) and (
             horizontal_m2 < config.storeys.min_floor_area_m2
         ):
@@ -176,9 +176,8 @@ def enrich(
             storey_result.leaf_storey,
             storey_result.storeys,
             available,
-            leaf_size_m=frame.leaf_size_m,
+            frame=frame,
             cfg=config.walls,
-            origin_z_m=float(frame.origin[2]),
         )
     with ctx.stage("stairs"):
         available = available & ~wall_result.is_wall

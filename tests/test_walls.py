@@ -13,8 +13,10 @@ from app.enrich.normals import ORIENT_HORIZONTAL, ORIENT_OTHER, ORIENT_VERTICAL
 from app.enrich.storeys import Storey
 from app.enrich.wall_axes import _main_walls
 from app.enrich.walls import detect_walls
+from app.frame import OctreeFrame
 
 LEAF_M = 0.05
+FRAME = OctreeFrame(origin=np.zeros(3), leaf_size_m=LEAF_M, depth=10)
 CEILING_K = 55  # floor leaves at k = 0, ceiling leaves at k = 55: clear height cells 1..54 = 2.7 m
 FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
 
@@ -81,7 +83,7 @@ STOREY = (Storey(number=0, floor_z_m=0.05, ceiling_z_m=2.75, landing=False, area
 
 def run(parts, storeys=STOREY, **kw):
     ijk, orient, leaf_storey, available, label = scene(parts, **kw)
-    result = detect_walls(ijk, orient, leaf_storey, storeys, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    result = detect_walls(ijk, orient, leaf_storey, storeys, available, frame=FRAME, cfg=WallConfig())
     return result, ijk, orient, label
 
 
@@ -174,14 +176,14 @@ def test_landings_and_empty_input_give_no_walls():
     assert len(result.lines[0]) == 0 and len(result.segments[0]) == 0 and len(result.candidates[0]) == 0
     assert share_wall(result, label, 0, orient) == 1.0
     empty = detect_walls(np.zeros((0, 3), np.int32), np.zeros(0, np.int8), np.zeros(0, np.int16), STOREY,
-                         np.zeros(0, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
+                         np.zeros(0, bool), frame=FRAME, cfg=WallConfig())
     assert empty.is_wall.shape == (0,)
 
 
 def test_shape_mismatch_raises():
     with pytest.raises(ValueError, match="detect_walls"):
         detect_walls(np.zeros((3, 3), np.int32), np.zeros(2, np.int8), np.zeros(3, np.int16), STOREY,
-                     np.ones(3, bool), leaf_size_m=LEAF_M, cfg=WallConfig())
+                     np.ones(3, bool), frame=FRAME, cfg=WallConfig())
 
 
 def test_main_walls_outermost_repeated_and_furniture_rules():
@@ -198,13 +200,13 @@ def test_main_walls_outermost_repeated_and_furniture_rules():
 def test_walls_invariant_under_translation_and_leaf_order(di, dj, dk, seed):
     pillar = shell((4.0, 3.0, 0.05), (4.3, 3.3, 2.75))
     ijk, orient, leaf_storey, available, label = scene(room_walls() + [pillar])
-    base = detect_walls(ijk, orient, leaf_storey, STOREY, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    base = detect_walls(ijk, orient, leaf_storey, STOREY, available, frame=FRAME, cfg=WallConfig())
     order = np.random.default_rng(seed).permutation(len(ijk))
     moved = ijk[order] + np.array([di, dj, dk], np.int32)
     shifted = (Storey(number=0, floor_z_m=0.05 + dk * LEAF_M, ceiling_z_m=2.75 + dk * LEAF_M, landing=False,
                       area_m2=48.0),)
     again = detect_walls(moved, orient[order], leaf_storey[order], shifted, available[order],
-                         leaf_size_m=LEAF_M, cfg=WallConfig())
+                         frame=FRAME, cfg=WallConfig())
     assert np.array_equal(again.is_wall, base.is_wall[order])
     assert base.is_wall.sum() > 0
 
@@ -313,7 +315,7 @@ def test_door_with_floor_through_it_lintel_underside_and_jambs_are_wall():
     i, j = np.meshgrid(np.arange(80, 84), np.arange(50, 68), indexing="ij")
     ijk, orient, leaf_storey, available, label = with_floor(scene(room_walls() + [*below, lintel]),
                                                             np.column_stack([i.ravel(), j.ravel()]))
-    result = detect_walls(ijk, orient, leaf_storey, STOREY, available, leaf_size_m=LEAF_M, cfg=WallConfig())
+    result = detect_walls(ijk, orient, leaf_storey, STOREY, available, frame=FRAME, cfg=WallConfig())
     underside = (label == 6) & (orient == ORIENT_HORIZONTAL)
     assert underside.sum() > 10 and result.is_wall[underside].all()
     assert result.is_wall[(label == 4) | (label == 5)].all()  # jamb edges (oblique normals) included
@@ -350,7 +352,7 @@ def test_locker_does_not_borrow_the_dropped_ceiling_behind_the_wall():
     orient = np.concatenate([orient[keep], np.full(len(dropped), ORIENT_HORIZONTAL, np.int8)])
     available = np.concatenate([available[keep], np.zeros(len(dropped), bool)])
     label = np.concatenate([label[keep], np.full(len(dropped), -1)])
-    result = detect_walls(ijk, orient, np.zeros(len(ijk), np.int16), STOREY, available, leaf_size_m=LEAF_M,
+    result = detect_walls(ijk, orient, np.zeros(len(ijk), np.int16), STOREY, available, frame=FRAME,
                           cfg=WallConfig())
     assert (label == 5).sum() > 0 and not result.is_wall[label == 5].any()
     assert result.is_wall[(label == 4) & (ijk[:, 0] >= 82) & (orient == ORIENT_VERTICAL)].mean() > 0.95

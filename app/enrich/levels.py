@@ -13,7 +13,7 @@ from app.config import StoreyConfig
 from app.enrich.columns import VerticalIndex, level_band
 from app.enrich.normals import ORIENT_VERTICAL
 from app.errors import InvalidTrajectory
-from app.octree.types import OctreeFrame
+from app.frame import OctreeFrame
 
 
 @dataclass(frozen=True)
@@ -36,21 +36,20 @@ class LevelJudge:
 
     def __init__(self, ijk: np.ndarray, orientation: np.ndarray, frame: OctreeFrame,
                  trajectory_local: np.ndarray | None, cfg: StoreyConfig) -> None:
-        leaf = frame.leaf_size_m
         self.fine = VerticalIndex(ijk)
-        column_cells = max(2, round(cfg.column_size_m / leaf))
+        column_cells = frame.cells(cfg.column_size_m, minimum=2)
         self.coarse = VerticalIndex(ijk, column_cells)
-        self.column_m2 = (column_cells * leaf) ** 2
-        self.leaf_m2 = leaf**2
+        self.column_m2 = frame.length_m(column_cells) ** 2
+        self.leaf_m2 = frame.leaf_area_m2
         self.surface = orientation != ORIENT_VERTICAL
         self.counts = np.bincount(self.fine.kb, minlength=self.fine.nk)
         self.surface_counts = np.bincount(self.fine.kb[self.surface], minlength=self.fine.nk)
-        self.bin_z = frame.origin[2] + (self.fine.k0 + 0.5 + np.arange(self.fine.nk)) * leaf
-        self.top_z = float(self.bin_z[-1] + 0.5 * leaf)
-        self.skip_rows = max(1, round(cfg.floor_tolerance_m / leaf))
-        self.headroom_rows = int(np.ceil(cfg.min_headroom_m / leaf))
-        self.slab_rows = int(np.ceil(cfg.max_slab_thickness_m / leaf))
-        self.clearance_rows = int(np.ceil(cfg.surface_clearance_m / leaf))
+        self.bin_z = frame.centre_z(self.fine.k0 + np.arange(self.fine.nk))
+        self.top_z = float(self.bin_z[-1] + frame.length_m(0.5))
+        self.skip_rows = frame.cells(cfg.floor_tolerance_m, minimum=1)
+        self.headroom_rows = frame.cells_covering(cfg.min_headroom_m)
+        self.slab_rows = frame.cells_covering(cfg.max_slab_thickness_m)
+        self.clearance_rows = frame.cells_covering(cfg.surface_clearance_m)
         self.max_overlap = cfg.max_storey_overlap
         self.votes = np.zeros(self.fine.nk, np.int64)
         self.footprints: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -151,7 +150,7 @@ def _trajectory_votes(
     index: VerticalIndex, trajectory: np.ndarray, frame: OctreeFrame, bin_z: np.ndarray, cfg: StoreyConfig
 ) -> np.ndarray:
     """(nk,) int64: trajectory samples whose next surface below lies at scanner height below them."""
-    cells = np.floor((trajectory - frame.origin) / frame.leaf_size_m).astype(np.int64)
+    cells = frame.cells_of(trajectory)
     surface = index.surface_below(cells)
     found = surface >= 0
     height_m = trajectory[found, 2] - bin_z[surface[found]]

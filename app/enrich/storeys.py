@@ -42,7 +42,7 @@ from scipy.signal import find_peaks
 from app.config import StoreyConfig
 from app.enrich.levels import Level, LevelJudge
 from app.errors import InvalidPointCloud
-from app.octree.types import OctreeFrame
+from app.frame import OctreeFrame
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def detect_storeys(
     threshold = float(np.percentile(judge.counts[judge.counts > 0], cfg.peak_percentile))
     # levels: peaks of all leaves above the percentile, and peaks of the non-wall leaves that stand out by a
     # landing's area (a coarse leaf gives so few z bins that the percentile may exceed the lowest floor)
-    landing_leaves = cfg.min_landing_area_m2 / frame.leaf_size_m**2
+    landing_leaves = frame.leaves_in_area(cfg.min_landing_area_m2)
     surface_peaks = _peaks(judge.surface_counts, 0.0, prominence=landing_leaves)
     levels = judge.levels(judge.counts, _peaks(judge.counts, threshold))
     extra = [lv for lv in judge.levels(judge.surface_counts, surface_peaks)
@@ -146,7 +146,7 @@ def detect_storeys(
     storey_levels = _storey_levels(floors, judge, use_votes, cfg)
     storey_z = [lv.z_m for lv in storey_levels]
     taken = {row for lv in voted for row in range(lv.lo, lv.hi + 1)}
-    flat_peaks = _peaks(judge.surface_counts, cfg.min_landing_area_m2 / frame.leaf_size_m**2)
+    flat_peaks = _peaks(judge.surface_counts, frame.leaves_in_area(cfg.min_landing_area_m2))
     flat_peaks = flat_peaks[[_between_storeys(judge.bin_z[p], storey_z, cfg) for p in flat_peaks.tolist()]]
     flat = judge.levels(judge.surface_counts, flat_peaks)
     candidates = [lv for lv in seen_from_above if lv not in storey_levels] + [
@@ -161,7 +161,7 @@ def detect_storeys(
     # (its floors and slab undersides fill more than the top 5 % of the bins), so surface-leaf peaks that
     # stand out by ``min_ceiling_area_m2`` above their surroundings are candidates too. Prominence, not
     # height: clutter and stray points give every row of a furnished storey a surface background of a few m².
-    min_prominence = cfg.min_ceiling_area_m2 / frame.leaf_size_m**2
+    min_prominence = frame.leaves_in_area(cfg.min_ceiling_area_m2)
     dropped_peaks = _peaks(judge.surface_counts, 0.0, prominence=min_prominence)
     dropped = [lv for lv in judge.levels(judge.surface_counts, dropped_peaks)
                if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
@@ -294,7 +294,7 @@ def slab_leaves(ijk: np.ndarray, storeys: tuple[Storey, ...], *, frame: OctreeFr
     >>> slab_leaves(cells, s, frame=frame, max_slab_thickness_m=0.5).tolist()
     [False, True, True, False]
     """
-    z_m = frame.origin[2] + (ijk[:, 2] + 0.5) * frame.leaf_size_m
+    z_m = frame.centre_z(ijk[:, 2])
     inside = np.zeros(ijk.shape[0], bool)
     for storey in storeys[1:]:
         if not storey.landing:

@@ -21,7 +21,7 @@ few sparse columns of a face are wall too, and so is what lies between the faces
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import find_peaks
@@ -30,11 +30,10 @@ from skimage.transform import probabilistic_hough_line
 
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL, ORIENT_VERTICAL
-from app.enrich.wall_bands import mark_wall, pillar_columns
-from app.enrich.wall_columns import column_cover, thin_attachments
-
-if TYPE_CHECKING:
-    from app.enrich.walls import StoreyLike
+from app.enrich.wall_bands import ColumnImages, mark_wall, pillar_columns
+from app.enrich.wall_columns import Cover, StoreyRows, WallGrid, column_cover, real_storeys, thin_attachments
+from app.frame import OctreeFrame
+from app.protocols import StoreyLike
 
 CANDIDATE_DTYPE = np.dtype([("axis", np.int8), ("position_m", np.float64), ("thickness_m", np.float64),
                             ("main", np.bool_), ("verified", np.bool_)])
@@ -48,10 +47,34 @@ HOUGH_VOTES_FRACTION = 0.5  # of the minimum wall length, in edge pixels
 FACE_ROW_FRACTION = 0.1  # histogram rows beside a peak with this share of its count belong to the face
 
 
+@dataclass(frozen=True)
+class _AxisEvidence:
+    """What pass 1 of :func:`detect_axis_walls` finds in one real storey."""
+
+    pick: np.ndarray
+    """(p,) int64 indices of the storey's available leaves that are not horizontal."""
+    local: np.ndarray
+    """(p, 3) int64 their cells from the grid's corner."""
+    height_cells: int
+    cover: Cover
+    floor_columns: np.ndarray
+    """(shape) bool, the column holds a floor leaf (a slab leaf within a row of the floor)."""
+    walls: tuple[np.ndarray, np.ndarray]
+    """Per axis the (m, 2) int64 [first, last] rows of its walls (:func:`_face_intervals`)."""
+
+
+@dataclass(frozen=True)
+class _Bands:
+    """The wall bands of :mod:`app.enrich.wall_bands` in whole cells."""
+
+    band_cells: int
+    offset_cells: int
+    opening_cells: int
+
+
 def detect_axis_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
-                        storeys: tuple[StoreyLike, ...], available: np.ndarray, *, leaf_size_m: float,
-                        cfg: WallConfig, origin_z_m: float = 0.0
-                        ) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+                      storeys: tuple[StoreyLike, ...], available: np.ndarray, *, frame: OctreeFrame,
+                      cfg: WallConfig) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """Label the axis-aligned wall and pillar leaves of every storey (landings are skipped).
 
     Parameters
@@ -66,11 +89,9 @@ def detect_axis_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.
         With local-frame ``floor_z_m`` and ``ceiling_z_m``.
     available : (n,) bool
         Leaves still to classify: not floor or ceiling. The others give each column its floor and ceiling.
-    leaf_size_m : float
-        Edge of a leaf [m].
+    frame : OctreeFrame
+        The octree's frame (leaf size, origin of cell row k = 0).
     cfg : WallConfig
-    origin_z_m : float
-        Local-frame z of the bottom of cell row k = 0 (``OctreeFrame.origin[2]``) [m].
 
     Returns
     -------
@@ -94,82 +115,90 @@ def detect_axis_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.
                          f"got {ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
     is_wall = np.zeros(n, dtype=bool)
     no_lines, no_candidates = np.zeros((0, 2, 2), np.int64), np.zeros(0, CANDIDATE_DTYPE)
-    real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
+    real = real_storeys(storeys)
     if n == 0 or not real:
         return is_wall, tuple(no_lines for _ in storeys), tuple(no_candidates for _ in storeys)
-    # per axis: numpy's axis-0 reduction of an (n, 3) int32 array is an order of magnitude slower
-    lo = np.array([ijk[:, 0].min(), ijk[:, 1].min(), 0], dtype=np.int64)
-    shape = (int(ijk[:, 0].max() - lo[0]) + 1, int(ijk[:, 1].max() - lo[1]) + 1)
-    k_top = int(ijk[:, 2].max())
-    band_cells = max(1, round(cfg.line_distance_m / leaf_size_m))
-    offset_cells = round(cfg.obstacle_offset_m / leaf_size_m)
-    opening_cells = round(cfg.max_opening_m / leaf_size_m)
-    slab_leaves = np.flatnonzero(~available)
-    slab_k = ijk[slab_leaves, 2]
+    grid = WallGrid.of(ijk, available)
+    bands = _Bands(frame.cells(cfg.line_distance_m, minimum=1), frame.cells(cfg.obstacle_offset_m),
+                   frame.cells(cfg.max_opening_m))
     # Pass 1: evidence and wall intervals of every real storey, so pass 2 can tell main walls by repetition.
     found = {}
-    for s, above in zip(real, [*real[1:], None], strict=True):
+    for s, above in real:
         pick = np.flatnonzero((leaf_storey == s.number) & available & (orientation != ORIENT_HORIZONTAL))
-        local = ijk.take(pick, axis=0).astype(np.int64) - lo
-        height_cells = max(1, round((s.ceiling_z_m - s.floor_z_m) / leaf_size_m))
-        # the floor's cells, dropped ceilings and the slab underside, up to the next storey's floor
-        k_floor = int(np.floor((s.floor_z_m - origin_z_m) / leaf_size_m))
-        k_next = int(np.floor((above.floor_z_m - origin_z_m) / leaf_size_m)) if above else k_top + 1
-        in_storey = slab_leaves[(slab_k >= k_floor - 1) & (slab_k < k_next)]
-        slab = ijk.take(in_storey, axis=0).astype(np.int64) - lo
-        cover = column_cover(local, slab, shape, k_floor, height_cells, leaf_size_m, cfg)
-        full, reaches, tall = cover.full, cover.reaches, cover.tall
-        walls = [_face_intervals(local[:, a], full if a == 0 else full.T, height_cells, leaf_size_m, cfg)
-                 for a in (0, 1)]
-        floor_columns = np.zeros(shape, dtype=bool)
-        on_floor = slab[:, 2] <= k_floor + 1
-        floor_columns[slab[on_floor, 0], slab[on_floor, 1]] = True
-        found[s.number] = (pick, local, height_cells, full, reaches, tall, floor_columns, walls)
+        rows = StoreyRows.of(s, above, frame, grid.k_top)
+        found[s.number] = _axis_evidence(grid.cells(ijk, pick), pick, rows, grid, ijk, frame=frame, cfg=cfg)
     lines, candidates = [], []
     for s in storeys:
         if s.landing:
             lines.append(no_lines)
             candidates.append(no_candidates)
             continue
-        pick, local, height_cells, full, reaches, tall, floor_columns, walls = found[s.number]
-        vertical = orientation[pick] == ORIENT_VERTICAL
-        segments = _hough_segments(local[vertical, :2], shape, height_cells, leaf_size_m, cfg)
-        pillars = pillar_columns(full, leaf_size_m, cfg)
-        by_axis = np.zeros((2, *shape), dtype=bool)  # columns of walls along x = const, y = const
+        others = [found[t.number].walls for t, _ in real if t.number != s.number]
         marked = np.flatnonzero((leaf_storey == s.number) & available)
-        occupied = np.zeros(shape, dtype=bool)
-        occupied[ijk[marked, 0] - lo[0], ijk[marked, 1] - lo[1]] = True
-        used = np.zeros(len(segments), dtype=bool)
-        records = []
-        for a in (0, 1):
-            others = [found[t.number][7][a] for t in real if t.number != s.number]
-            main, furniture = _main_walls(walls[a], others, band_cells, offset_cells)
-            for (c_lo, c_hi), is_main, is_furniture in zip(walls[a], main, furniture, strict=True):
-                along, matched = _segment_cover(segments, a, c_lo - band_cells, c_hi + band_cells,
-                                                shape[1 - a], band_cells)
-                verified = bool(along.any()) and not is_furniture
-                if verified:
-                    used |= matched
-                    mark_wall(by_axis[a], (full, reaches, tall, occupied, floor_columns), a,
-                               (int(c_lo), int(c_hi) + 1), band_cells, along, opening_cells)
-                centre_m = (lo[a] + (c_lo + c_hi + 1) / 2) * leaf_size_m
-                records.append((a, centre_m, (c_hi - c_lo + 1) * leaf_size_m, is_main, verified))
-        # every unclaimed leaf of a wall column is wall, whatever its normal: the leaves on the vertical edges
-        # of door jambs and wall corners fit horizontal planes, and so do lintel undersides and the leaves
-        # where a wall meets the floor or the ceiling
-        cells = ijk.take(marked, axis=0).astype(np.int64) - lo
-        along_wall = by_axis[:, cells[:, 0], cells[:, 1]]
-        in_wall = pillars[cells[:, 0], cells[:, 1]] | along_wall.any(axis=0)
-        for a in (0, 1):
-            pick_a = np.flatnonzero(along_wall[a])
-            in_wall[pick_a] &= ~thin_attachments(cells[pick_a], cells[~in_wall], a)
-        is_wall[marked] = in_wall
-        lines.append(segments[used] + lo[:2])
-        candidates.append(np.array(records, dtype=CANDIDATE_DTYPE))
+        is_wall[marked], storey_lines, records = _storey_axis_walls(
+            found[s.number], others, grid.cells(ijk, marked), orientation, grid, bands, frame=frame, cfg=cfg)
+        lines.append(storey_lines)
+        candidates.append(records)
     return is_wall, tuple(lines), tuple(candidates)
 
 
-def _face_intervals(coord: np.ndarray, full: np.ndarray, height_cells: int, leaf_size_m: float,
+def _axis_evidence(local: np.ndarray, pick: np.ndarray, rows: StoreyRows, grid: WallGrid, ijk: np.ndarray, *,
+                   frame: OctreeFrame, cfg: WallConfig) -> _AxisEvidence:
+    """Pass 1 on one storey: the column cover of its upright leaves ``local`` and its wall faces per axis."""
+    slab = rows.slab(grid, ijk)
+    cover = column_cover(local, slab, grid.shape, rows, frame=frame, cfg=cfg)
+    walls = tuple(_face_intervals(local[:, a], cover.full if a == 0 else cover.full.T, rows.height_cells,
+                                  frame=frame, cfg=cfg) for a in (0, 1))
+    floor_columns = np.zeros(grid.shape, dtype=bool)
+    on_floor = slab[:, 2] <= rows.k_floor + 1
+    floor_columns[slab[on_floor, 0], slab[on_floor, 1]] = True
+    return _AxisEvidence(pick, local, rows.height_cells, cover, floor_columns, (walls[0], walls[1]))
+
+
+def _storey_axis_walls(evidence: _AxisEvidence, others: list[tuple[np.ndarray, np.ndarray]],
+                       cells: np.ndarray, orientation: np.ndarray, grid: WallGrid, bands: _Bands, *,
+                       frame: OctreeFrame, cfg: WallConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pass 2 on one storey: which of its available leaves (grid ``cells``, (m, 3)) are axis-aligned wall or
+    pillar, its verified Hough segments (octree cells) and its :data:`CANDIDATE_DTYPE` records.
+
+    ``others`` are the wall intervals of the other real storeys (a wall repeated there is a main wall).
+    """
+    shape, cover = grid.shape, evidence.cover
+    vertical = orientation[evidence.pick] == ORIENT_VERTICAL
+    segments = _hough_segments(evidence.local[vertical, :2], shape, evidence.height_cells, frame=frame,
+                               cfg=cfg)
+    pillars = pillar_columns(cover.full, frame=frame, cfg=cfg)
+    by_axis = np.zeros((2, *shape), dtype=bool)  # columns of walls along x = const, y = const
+    occupied = np.zeros(shape, dtype=bool)
+    occupied[cells[:, 0], cells[:, 1]] = True
+    images = ColumnImages(cover.full, cover.reaches, cover.tall, occupied, evidence.floor_columns)
+    used = np.zeros(len(segments), dtype=bool)
+    records = []
+    for a in (0, 1):
+        main, furniture = _main_walls(evidence.walls[a], [other[a] for other in others], bands.band_cells,
+                                      bands.offset_cells)
+        for (c_lo, c_hi), is_main, is_furniture in zip(evidence.walls[a], main, furniture, strict=True):
+            along, matched = _segment_cover(segments, a, c_lo - bands.band_cells, c_hi + bands.band_cells,
+                                            shape[1 - a], bands.band_cells)
+            verified = bool(along.any()) and not is_furniture
+            if verified:
+                used |= matched
+                mark_wall(by_axis[a], images, a, (int(c_lo), int(c_hi) + 1), bands.band_cells, along,
+                          bands.opening_cells)
+            centre_m = frame.length_m(grid.lo[a] + (c_lo + c_hi + 1) / 2)
+            records.append((a, centre_m, frame.length_m(c_hi - c_lo + 1), is_main, verified))
+    # every unclaimed leaf of a wall column is wall, whatever its normal: the leaves on the vertical edges
+    # of door jambs and wall corners fit horizontal planes, and so do lintel undersides and the leaves
+    # where a wall meets the floor or the ceiling
+    along_wall = by_axis[:, cells[:, 0], cells[:, 1]]
+    in_wall = pillars[cells[:, 0], cells[:, 1]] | along_wall.any(axis=0)
+    for a in (0, 1):
+        pick_a = np.flatnonzero(along_wall[a])
+        in_wall[pick_a] &= ~thin_attachments(cells[pick_a], cells[~in_wall], a)
+    return in_wall, segments[used] + grid.lo[:2], np.array(records, dtype=CANDIDATE_DTYPE)
+
+
+def _face_intervals(coord: np.ndarray, full: np.ndarray, height_cells: int, *, frame: OctreeFrame,
                     cfg: WallConfig) -> np.ndarray:
     """(m, 2) int64 [first, last] rows of the walls along one axis, from the 1D histogram of ``coord``.
 
@@ -182,11 +211,11 @@ def _face_intervals(coord: np.ndarray, full: np.ndarray, height_cells: int, leaf
     hist = np.bincount(coord, minlength=size).astype(np.float64)
     # A noisy face spreads over two or three rows; their sum is the face's full weight.
     smooth = np.convolve(np.pad(hist, 2), np.ones(3), mode="same")
-    min_count = cfg.min_wall_length_m / leaf_size_m * height_cells * cfg.min_height_fraction
+    min_count = frame.in_cells(cfg.min_wall_length_m) * height_cells * cfg.min_height_fraction
     peaks, _ = find_peaks(smooth, height=min_count, distance=2)
     peaks = peaks - 2  # back to unpadded rows; the padding lets a face in the first or last row be a peak
-    thickness_cells = cfg.max_wall_thickness_m / leaf_size_m
-    min_full_cells = 0.5 * cfg.min_wall_length_m / leaf_size_m
+    thickness_cells = frame.in_cells(cfg.max_wall_thickness_m)
+    min_full_cells = frame.in_cells(0.5 * cfg.min_wall_length_m)
     faces = []
     for p in peaks:
         rows = np.arange(max(p - 2, 0), min(p + 3, size))
@@ -229,7 +258,7 @@ def _main_walls(own: np.ndarray, others: list[np.ndarray], tolerance_cells: int,
     return main, furniture
 
 
-def _hough_segments(ij: np.ndarray, shape: tuple[int, int], height_cells: int, leaf_size_m: float,
+def _hough_segments(ij: np.ndarray, shape: tuple[int, int], height_cells: int, *, frame: OctreeFrame,
                     cfg: WallConfig) -> np.ndarray:
     """(m, 2, 2) int64 near-axis Hough segments, (i, j) endpoints, of the 2D histogram of vertical leaves."""
     image = np.bincount(ij[:, 0] * shape[1] + ij[:, 1], minlength=shape[0] * shape[1])
@@ -237,10 +266,10 @@ def _hough_segments(ij: np.ndarray, shape: tuple[int, int], height_cells: int, l
                   high_threshold=CANNY_HIGH)
     tol = np.deg2rad(cfg.hough_angle_tolerance_deg)
     theta = np.concatenate([np.linspace(-tol, tol, 5), np.pi / 2 + np.linspace(-tol, tol, 5)])
-    length_cells = max(2, round(cfg.min_wall_length_m / leaf_size_m))
+    length_cells = frame.cells(cfg.min_wall_length_m, minimum=2)
     found = probabilistic_hough_line(edges, threshold=max(2, round(HOUGH_VOTES_FRACTION * length_cells)),
                                      line_length=length_cells,
-                                     line_gap=round(cfg.max_opening_m / leaf_size_m), theta=theta,
+                                     line_gap=frame.cells(cfg.max_opening_m), theta=theta,
                                      rng=cfg.hough_seed)
     # skimage gives (column, row) points; rows are i, columns j
     return np.array(found, dtype=np.int64).reshape(-1, 2, 2)[:, :, ::-1].copy()

@@ -3,35 +3,53 @@ lintels, doors and hidden tops, and small free-standing pillars."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage
 
 from app.config import WallConfig
+from app.frame import OctreeFrame
 
 # a door's jamb lies up to two cells beyond the gap in the full-height cells (``full`` is widened by one)
 JAMB_CELLS = 2
 
 
-def mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
-               axis: int, core: tuple[int, int], band_cells: int, along: np.ndarray,
-               opening_cells: int) -> None:
+@dataclass(frozen=True)
+class ColumnImages:
+    """The (shape) bool images of one storey's columns that :func:`mark_wall` reads."""
+
+    full: np.ndarray
+    """Full height and touching the ceiling (:class:`app.enrich.wall_columns.Cover`)."""
+    reaches: np.ndarray
+    """Reaches the ceiling (:class:`app.enrich.wall_columns.Cover`)."""
+    tall: np.ndarray
+    """Full height, touching the ceiling or not (:class:`app.enrich.wall_columns.Cover`)."""
+    occupied: np.ndarray
+    """The column holds a leaf still to classify."""
+    floor_columns: np.ndarray
+    """The column holds a floor leaf."""
+
+
+def mark_wall(wall_columns: np.ndarray, columns: ColumnImages,
+              axis: int, core: tuple[int, int], band_cells: int, along: np.ndarray,
+              opening_cells: int) -> None:
     """Mark the columns of one verified wall in ``wall_columns`` (in place).
 
-    ``columns`` are the storey's (shape) bool images ``full``, ``reaches``, ``tall`` (see
-    :func:`column_cover`),
-    ``occupied`` (the column holds a leaf still to classify) and ``floor_columns`` (it holds a floor leaf).
-    ``core`` [first, stop) are the rows of the wall's faces and the space between them, ``band_cells`` more
-    on either side take noisy faces. A cell along the wall is wall where the band is full height, or where
-    it lies in a gap of at most ``opening_cells`` between full-height cells and reaches the ceiling (a lintel
-    over a door, the wall above a cupboard). There, core columns that are full height or reach the ceiling
-    are wall, margin columns only when they reach the ceiling themselves: the side of a cupboard standing
-    against the wall does not. A door is a gap with floor between the faces (a cupboard stands on the floor
-    and hides it): there and at its jambs every occupied core column is wall, since the lintel underside and
-    the jamb faces are all that lies between the faces of a wall. In such a gap, core columns that are tall
-    but stop short of the ceiling are wall too: the wall behind the top of a stair flight is hidden by the
-    flight over its last metre, and a stretch of wall between full-height wall is the same wall.
+    ``columns`` are the storey's column images. ``core`` [first, stop) are the rows of the wall's faces and
+    the space between them, ``band_cells`` more on either side take noisy faces. A cell along the wall is wall
+    where the band is full height, or where it lies in a gap of at most ``opening_cells`` between full-height
+    cells and reaches the ceiling (a lintel over a door, the wall above a cupboard). There, core columns that
+    are full height or reach the ceiling are wall, margin columns only when they reach the ceiling themselves:
+    the side of a cupboard standing against the wall does not. A door is a gap with floor between the faces (a
+    cupboard stands on the floor and hides it): there and at its jambs every occupied core column is wall,
+    since the lintel underside and the jamb faces are all that lies between the faces of a wall. In such a
+    gap, core columns that are tall but stop short of the ceiling are wall too: the wall behind the top of a
+    stair flight is hidden by the flight over its last metre, and a stretch of wall between full-height wall
+    is the same wall.
     """
-    full, reaches, tall, occupied, floor_columns = columns
+    full, reaches, tall = columns.full, columns.reaches, columns.tall
+    occupied, floor_columns = columns.occupied, columns.floor_columns
     first, stop = max(core[0] - band_cells, 0), core[1] + band_cells
     band_full = (full[first:stop] if axis == 0 else full[:, first:stop].T).any(axis=0)
     band_reaches = (reaches[first:stop] if axis == 0 else reaches[:, first:stop].T).any(axis=0)
@@ -66,11 +84,11 @@ def mark_wall(wall_columns: np.ndarray, columns: tuple[np.ndarray, ...],
     wall_columns[section] |= occupied[section]
 
 
-def pillar_columns(full: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> np.ndarray:
+def pillar_columns(full: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig) -> np.ndarray:
     """(shape) bool: connected full-height columns whose footprint fits in ``max_pillar_side_m`` squared."""
     labels, _ = ndimage.label(full, structure=np.ones((3, 3), bool))
     boxes = ndimage.find_objects(labels)
     # the neighbour union in column_cover widens a footprint by one column on each side
-    limit = cfg.max_pillar_side_m / leaf_size_m + 2
+    limit = frame.in_cells(cfg.max_pillar_side_m) + 2
     small = [b is not None and max(b[0].stop - b[0].start, b[1].stop - b[1].start) <= limit for b in boxes]
     return np.array([False, *small], dtype=bool)[labels]

@@ -14,9 +14,70 @@ import numpy as np
 from scipy import ndimage
 
 from app.config import WallConfig
+from app.frame import OctreeFrame
+from app.protocols import StoreyLike
 
 GAP_CELLS = 2  # a sparse scan leaves at most this many cells of a floor or ceiling empty in a row
 CONTACT_FILL = 0.5  # sparse scans leave a third of 5 cm cells empty, so half the band under the ceiling
+
+
+@dataclass(frozen=True)
+class WallGrid:
+    """The xy grid over a building's full leaves that the wall stages work on, and its slab leaves."""
+
+    lo: np.ndarray
+    """(3,) int64 deepest-level cell of the grid's corner; its k is 0 (rows keep the octree's numbers)."""
+    shape: tuple[int, int]
+    """Columns of the grid along x and y."""
+    k_top: int
+    """Highest occupied cell row."""
+    slab_leaves: np.ndarray
+    """(q,) int64 indices of the leaves not available to the wall stages (floor, ceiling, transient)."""
+    slab_k: np.ndarray
+    """(q,) cell row of each of ``slab_leaves``."""
+
+    @classmethod
+    def of(cls, ijk: np.ndarray, available: np.ndarray) -> WallGrid:
+        """The grid of the (n, 3) int32 cells ``ijk`` (n >= 1) with ``available`` (n,) bool leaves."""
+        # per axis: numpy's axis-0 reduction of an (n, 3) int32 array is an order of magnitude slower
+        lo = np.array([ijk[:, 0].min(), ijk[:, 1].min(), 0], dtype=np.int64)
+        shape = (int(ijk[:, 0].max() - lo[0]) + 1, int(ijk[:, 1].max() - lo[1]) + 1)
+        slab_leaves = np.flatnonzero(~available)
+        return cls(lo, shape, int(ijk[:, 2].max()), slab_leaves, ijk[slab_leaves, 2])
+
+    def cells(self, ijk: np.ndarray, leaves: np.ndarray) -> np.ndarray:
+        """(m, 3) int64 cells of ``leaves`` counted from the grid's corner."""
+        return ijk.take(leaves, axis=0).astype(np.int64) - self.lo
+
+
+@dataclass(frozen=True)
+class StoreyRows:
+    """The cell rows of one storey: its floor, the next storey's floor and its clear height."""
+
+    k_floor: int
+    """Row holding the storey's floor."""
+    k_next: int
+    """Row holding the floor of the storey above (one above the top row when there is none)."""
+    height_cells: int
+    """Floor-to-ceiling height in whole cells (>= 1)."""
+
+    @classmethod
+    def of(cls, storey: StoreyLike, above: StoreyLike | None, frame: OctreeFrame, k_top: int) -> StoreyRows:
+        k_floor = frame.row_of(storey.floor_z_m)
+        k_next = frame.row_of(above.floor_z_m) if above else k_top + 1
+        return cls(k_floor, k_next, frame.cells(storey.ceiling_z_m - storey.floor_z_m, minimum=1))
+
+    def slab(self, grid: WallGrid, ijk: np.ndarray) -> np.ndarray:
+        """(q, 3) int64 grid cells of the storey's floor, dropped ceilings and slab underside: the slab leaves
+        from a row under its floor up to the next storey's floor."""
+        in_storey = grid.slab_leaves[(grid.slab_k >= self.k_floor - 1) & (grid.slab_k < self.k_next)]
+        return grid.cells(ijk, in_storey)
+
+
+def real_storeys(storeys: tuple[StoreyLike, ...]) -> list[tuple[StoreyLike, StoreyLike | None]]:
+    """The storeys that are no landing, lowest first, each with the one above it (None for the top)."""
+    real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
+    return list(zip(real, [*real[1:], None], strict=False))  # not strict: no storey, no None beside it
 
 
 @dataclass(frozen=True)
@@ -31,15 +92,14 @@ class Cover:
     """(shape) int64 cell row of the ceiling above each column (the first row above its clear height)."""
 
 
-def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_floor: int,
-                  height_cells: int, leaf_size_m: float, cfg: WallConfig
-                  ) -> Cover:
+def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], rows: StoreyRows, *,
+                 frame: OctreeFrame, cfg: WallConfig) -> Cover:
     """Full-height columns of one storey, columns whose leaves reach the ceiling, and each column's own cover.
 
     ``local`` (p, 3) are the storey's candidate leaves and ``slab`` (q, 3) its floor and ceiling leaves, in
-    cells from the grid corner; the storey's floor lies in cell row ``k_floor``. The clear height of a column
-    runs from the floor to the ceiling above it (see :func:`_surface_height` for columns under a wall); a
-    dropped ceiling lowers it. A column is judged together with its 8 neighbours, which absorb a noisy face
+    cells from the grid corner; ``rows`` are the storey's floor row and clear height. The clear height of a
+    column runs from the floor to the ceiling above it (see :func:`_surface_height` for columns under a wall);
+    a dropped ceiling lowers it. A column is judged together with its 8 neighbours, which absorb a noisy face
     spread over two columns and the empty cells of a sparse scan.
 
     Returns
@@ -63,7 +123,8 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
     if len(local) == 0:
         none = np.zeros(shape, bool)
         return Cover(none, none, none, np.zeros(shape), np.zeros(shape, np.int64))
-    reach = round(cfg.max_wall_thickness_m / leaf_size_m) // 2 + 2
+    k_floor, height_cells = rows.k_floor, rows.height_cells
+    reach = frame.cells(cfg.max_wall_thickness_m) // 2 + 2
     is_low = slab[:, 2] <= k_floor + height_cells // 2
     floor = _surface_height(shape, slab[is_low, :2], slab[is_low, 2], False, k_floor, reach)
     ceiling = _surface_height(shape, slab[~is_low, :2], slab[~is_low, 2], True, floor + height_cells + 1,
@@ -74,7 +135,7 @@ def column_cover(local: np.ndarray, slab: np.ndarray, shape: tuple[int, int], k_
     covered = _neighbourhood_count(local[inside, 0], local[inside, 1], k, shape, int(k.max(initial=0)) + 1)
     alone = _neighbourhood_count(local[inside, 0], local[inside, 1], k, shape, int(k.max(initial=0)) + 1,
                                  radius=0)
-    contact_cells = max(1, round(cfg.ceiling_contact_m / leaf_size_m))
+    contact_cells = frame.cells(cfg.ceiling_contact_m, minimum=1)
     depth = high - local[:, 2] - 1  # 0 = right under the ceiling
     near = (depth >= 0) & (depth < contact_cells)
     # a wider neighbourhood here: the band is only a few cells high, and sparse scans leave it patchy
@@ -130,7 +191,7 @@ def _surface_height(shape: tuple[int, int], ij: np.ndarray, k: np.ndarray, lowes
     return np.where(image == sentinel, default, image)
 
 
-def wall_columns(cover: Cover, occupied: np.ndarray, leaf_size_m: float, cfg: WallConfig
+def wall_columns(cover: Cover, occupied: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Wall columns of one storey and the lintel columns beside them, at any wall orientation.
 
@@ -140,8 +201,8 @@ def wall_columns(cover: Cover, occupied: np.ndarray, leaf_size_m: float, cfg: Wa
         The storey's column cover from :func:`column_cover`.
     occupied : (shape) bool
         The column holds a leaf still to classify.
-    leaf_size_m : float
-        Edge of a leaf [m].
+    frame : OctreeFrame
+        The octree's frame (leaf size).
     cfg : WallConfig
 
     Returns
@@ -158,15 +219,11 @@ def wall_columns(cover: Cover, occupied: np.ndarray, leaf_size_m: float, cfg: Wa
     """
     own_ok = cover.own >= cfg.min_column_cover
     core = cover.full & cover.reaches
-    hidden = _closing(core, _radius_cells(cfg.max_hidden_top_m, leaf_size_m)) & own_ok & cover.tall
+    # the radius of a disk whose diameter spans the gap
+    hidden = _closing(core, frame.cells(cfg.max_hidden_top_m / 2)) & own_ok & cover.tall
     columns = core | hidden
-    near = _dilation(columns, _radius_cells(cfg.max_opening_m, leaf_size_m))
+    near = _dilation(columns, frame.cells(cfg.max_opening_m / 2))
     return columns, near & cover.reaches & ~columns
-
-
-def _radius_cells(length_m: float, leaf_size_m: float) -> int:
-    """Radius in cells of a disk whose diameter spans ``length_m`` of gap."""
-    return int(round(length_m / leaf_size_m / 2))
 
 
 def _disk(radius: int) -> np.ndarray:

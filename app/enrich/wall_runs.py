@@ -19,12 +19,13 @@ import numpy as np
 
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
+from app.frame import OctreeFrame, cells_within, length_in_cells
 
 #: largest 3D grid of cells handled at once; finer leaves are merged in blocks of 2, 3, ... per axis
 MAX_GRID_CELLS = 24_000_000
 
 
-def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *, leaf_size_m: float,
+def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *, frame: OctreeFrame,
               cfg: WallConfig) -> np.ndarray:
     """(n,) bool: available leaves on a vertical run from a floor to a ceiling (see the module docstring).
 
@@ -36,8 +37,8 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
         ``ORIENT_*`` code of each leaf.
     available : (n,) bool
         Leaves still to classify (not floor or ceiling); every leaf makes the runs, only these are labelled.
-    leaf_size_m : float
-        Edge of a leaf [m].
+    frame : OctreeFrame
+        The octree's frame (leaf size).
     cfg : WallConfig
 
     Returns
@@ -56,7 +57,7 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
         factor += 1
     cells = cells // factor + 1  # one empty cell of padding round the grid
     shape = tuple(int(s) for s in -(-span // factor) + 2)
-    cell_m = leaf_size_m * factor
+    cell_m = frame.length_m(factor)
     occupied = np.zeros(shape, dtype=bool)
     occupied[cells[:, 0], cells[:, 1], cells[:, 2]] = True
     own = np.zeros(shape, dtype=bool)
@@ -72,7 +73,7 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
     dtype = np.int16 if 2 * nk < np.iinfo(np.int16).max else np.int32  # half the memory of int32
     index = np.arange(nk, dtype=dtype)
     # bridge the short empty stretches of a run (a glass wall returns only some of the beams)
-    gap_cells = int(np.floor(cfg.max_run_gap_m / cell_m + 1e-9))
+    gap_cells = cells_within(cfg.max_run_gap_m, cell_m)
     if gap_cells > 0:
         last = np.maximum.accumulate(np.where(union, index, dtype(-nk)), axis=2)
         after = np.minimum.accumulate(np.where(union, index, dtype(2 * nk))[:, :, ::-1], axis=2)[:, :, ::-1]
@@ -95,7 +96,7 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
     own_bottom = lowest[cells[:, 0], cells[:, 1], bottom]
     del lowest
     length = top.astype(np.int64) - bottom + 1
-    tolerance = cfg.wall_end_tolerance_m / cell_m
+    tolerance = length_in_cells(cfg.wall_end_tolerance_m, cell_m)
     wall = ((length * cell_m >= cfg.min_wall_height_m) & (own_top >= top - tolerance)
             & (own_bottom <= bottom + tolerance) & (own_cells >= cfg.min_run_cover * length))
     return wall & available

@@ -36,7 +36,6 @@ line, columns that the cover tests miss where a scan is sparse or occluded.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
@@ -44,24 +43,19 @@ from scipy import ndimage
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
 from app.enrich.wall_axes import CANDIDATE_DTYPE, detect_axis_walls
-from app.enrich.wall_columns import beside_wall, column_cover, hanging_run, thin_attachments, wall_columns
+from app.enrich.wall_columns import (
+    StoreyRows,
+    WallGrid,
+    beside_wall,
+    column_cover,
+    hanging_run,
+    real_storeys,
+    thin_attachments,
+    wall_columns,
+)
 from app.enrich.wall_runs import run_walls
-
-
-class StoreyLike(Protocol):
-    """What the wall stage reads of a storey (``app.enrich.storeys.Storey`` satisfies it)."""
-
-    @property
-    def number(self) -> int: ...
-
-    @property
-    def floor_z_m(self) -> float: ...
-
-    @property
-    def ceiling_z_m(self) -> float: ...
-
-    @property
-    def landing(self) -> bool: ...
+from app.frame import OctreeFrame
+from app.protocols import StoreyLike
 
 
 @dataclass(frozen=True)
@@ -83,8 +77,8 @@ class WallResult:
 
 
 def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
-                 storeys: tuple[StoreyLike, ...], available: np.ndarray, *, leaf_size_m: float,
-                 cfg: WallConfig, origin_z_m: float = 0.0) -> WallResult:
+                 storeys: tuple[StoreyLike, ...], available: np.ndarray, *, frame: OctreeFrame,
+                 cfg: WallConfig) -> WallResult:
     """Label the wall and pillar leaves of every storey (landings are skipped).
 
     Parameters
@@ -99,11 +93,9 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         With local-frame ``floor_z_m`` and ``ceiling_z_m``.
     available : (n,) bool
         Leaves still to classify: not floor or ceiling. The others give each column its floor and ceiling.
-    leaf_size_m : float
-        Edge of a leaf [m].
+    frame : OctreeFrame
+        The octree's frame (leaf size, origin of cell row k = 0).
     cfg : WallConfig
-    origin_z_m : float
-        Local-frame z of the bottom of cell row k = 0 (``OctreeFrame.origin[2]``) [m].
 
     Returns
     -------
@@ -123,50 +115,51 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
         raise ValueError(f"detect_walls needs ijk (n, 3) and (n,) orientation/leaf_storey/available; got "
                          f"{ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
     # the runs need no storey: they hold where a storey, its floor or its ceiling went undetected
-    is_wall = run_walls(ijk, orientation, available, leaf_size_m=leaf_size_m, cfg=cfg)
+    is_wall = run_walls(ijk, orientation, available, frame=frame, cfg=cfg)
     no_lines = np.zeros((0, 2, 2), np.int64)
-    real = sorted((s for s in storeys if not s.landing), key=lambda s: s.floor_z_m)
+    real = real_storeys(storeys)
     if n == 0 or not real:
         none = tuple(no_lines for _ in storeys)
         return WallResult(is_wall, none, tuple(np.zeros(0, CANDIDATE_DTYPE) for _ in storeys), none)
-    # per axis: numpy's axis-0 reduction of an (n, 3) int32 array is an order of magnitude slower
-    lo = np.array([ijk[:, 0].min(), ijk[:, 1].min(), 0], dtype=np.int64)
-    shape = (int(ijk[:, 0].max() - lo[0]) + 1, int(ijk[:, 1].max() - lo[1]) + 1)
-    k_top = int(ijk[:, 2].max())
-    slab_leaves = np.flatnonzero(~available)
-    slab_k = ijk[slab_leaves, 2]
+    grid = WallGrid.of(ijk, available)
     lines = {}
-    for s, above in zip(real, [*real[1:], None], strict=True):
+    for s, above in real:
         mine = np.flatnonzero((leaf_storey == s.number) & available)
-        cells = ijk.take(mine, axis=0).astype(np.int64) - lo
-        upright = orientation[mine] != ORIENT_HORIZONTAL
-        height_cells = max(1, round((s.ceiling_z_m - s.floor_z_m) / leaf_size_m))
-        # the floor's cells, dropped ceilings and the slab underside, up to the next storey's floor
-        k_floor = int(np.floor((s.floor_z_m - origin_z_m) / leaf_size_m))
-        k_next = int(np.floor((above.floor_z_m - origin_z_m) / leaf_size_m)) if above else k_top + 1
-        in_storey = slab_leaves[(slab_k >= k_floor - 1) & (slab_k < k_next)]
-        slab = ijk.take(in_storey, axis=0).astype(np.int64) - lo
-        cover = column_cover(cells[upright], slab, shape, k_floor, height_cells, leaf_size_m, cfg)
-        occupied = np.zeros(shape, dtype=bool)
-        occupied[cells[:, 0], cells[:, 1]] = True
-        columns, lintel = wall_columns(cover, occupied, leaf_size_m, cfg)
-        in_wall = columns[cells[:, 0], cells[:, 1]] | is_wall[mine]
-        # a handrail flush on a face, seen along either axis of the grid
-        for a in (0, 1):
-            pick = np.flatnonzero(in_wall)
-            in_wall[pick] &= ~thin_attachments(cells[pick], cells[~in_wall], a)
-        in_wall |= beside_wall(cells, in_wall, columns)
-        in_wall |= lintel[cells[:, 0], cells[:, 1]] & hanging_run(cells, cover.ceiling)
-        is_wall[mine] = in_wall
-        lines[s.number] = wall_segments(columns, leaf_size_m, cfg) + lo[:2]
+        rows = StoreyRows.of(s, above, frame, grid.k_top)
+        is_wall[mine], columns = _storey_walls(grid.cells(ijk, mine), orientation[mine] != ORIENT_HORIZONTAL,
+                                               is_wall[mine], rows.slab(grid, ijk), grid.shape, rows,
+                                               frame=frame, cfg=cfg)
+        lines[s.number] = wall_segments(columns, frame=frame, cfg=cfg) + grid.lo[:2]
     axis_wall, axis_lines, candidates = detect_axis_walls(ijk, orientation, leaf_storey, storeys, available,
-                                                          leaf_size_m=leaf_size_m, cfg=cfg,
-                                                          origin_z_m=origin_z_m)
+                                                          frame=frame, cfg=cfg)
     return WallResult(is_wall | axis_wall, axis_lines, candidates,
                       tuple(lines.get(s.number, no_lines) if not s.landing else no_lines for s in storeys))
 
 
-def wall_segments(columns: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> np.ndarray:
+def _storey_walls(cells: np.ndarray, upright: np.ndarray, on_run: np.ndarray, slab: np.ndarray,
+                  shape: tuple[int, int], rows: StoreyRows, *, frame: OctreeFrame, cfg: WallConfig
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The wall leaves among one storey's available leaves and its wall columns.
+
+    ``cells`` (m, 3) int64 are the leaves in grid cells, ``upright`` (m,) bool those not horizontal,
+    ``on_run`` (m,) bool those already wall from the vertical runs, ``slab`` the storey's floor and ceiling
+    cells (:meth:`StoreyRows.slab`). Returns the (m,) bool wall leaves and the (shape) bool wall columns.
+    """
+    cover = column_cover(cells[upright], slab, shape, rows, frame=frame, cfg=cfg)
+    occupied = np.zeros(shape, dtype=bool)
+    occupied[cells[:, 0], cells[:, 1]] = True
+    columns, lintel = wall_columns(cover, occupied, frame=frame, cfg=cfg)
+    in_wall = columns[cells[:, 0], cells[:, 1]] | on_run
+    # a handrail flush on a face, seen along either axis of the grid
+    for a in (0, 1):
+        pick = np.flatnonzero(in_wall)
+        in_wall[pick] &= ~thin_attachments(cells[pick], cells[~in_wall], a)
+    in_wall |= beside_wall(cells, in_wall, columns)
+    in_wall |= lintel[cells[:, 0], cells[:, 1]] & hanging_run(cells, cover.ceiling)
+    return in_wall, columns
+
+
+def wall_segments(columns: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig) -> np.ndarray:
     """(m, 2, 2) int64 straight segments along the connected wall columns, (i, j) endpoints.
 
     Each 8-connected group of columns is cut along its principal direction into pieces of
@@ -177,7 +170,8 @@ def wall_segments(columns: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> n
     --------
     >>> image = np.zeros((30, 5), bool)
     >>> image[2:28, 2] = True
-    >>> wall_segments(image, 0.1, WallConfig(min_wall_length_m=1.0)).tolist()
+    >>> frame = OctreeFrame(origin=np.zeros(3), leaf_size_m=0.1, depth=5)
+    >>> wall_segments(image, frame=frame, cfg=WallConfig(min_wall_length_m=1.0)).tolist()
     [[[2, 2], [11, 2]], [[12, 2], [21, 2]], [[22, 2], [27, 2]]]
     """
     labels, count = ndimage.label(columns, structure=np.ones((3, 3), bool))
@@ -189,7 +183,7 @@ def wall_segments(columns: np.ndarray, leaf_size_m: float, cfg: WallConfig) -> n
     t = i * axis[group, 0] + j * axis[group, 1]
     t0 = np.full(count, np.inf)
     np.minimum.at(t0, group, t)
-    piece_cells = max(1.0, cfg.min_wall_length_m / leaf_size_m)
+    piece_cells = max(1.0, frame.in_cells(cfg.min_wall_length_m))
     piece = np.floor((t - t0[group]) / piece_cells).astype(np.int64)
     _, key = np.unique(group * (piece.max() + 1) + piece, return_inverse=True)
     m = int(key.max()) + 1
