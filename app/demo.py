@@ -48,7 +48,7 @@ def exit_points(result: pipeline.ProcessResult) -> np.ndarray:
     from app.outputs.exits import find_exits
 
     frame, full = result.octree.frame, result.octree.full
-    occupied_centres = frame.origin + (full.ijk + 0.5) * frame.leaf_size_m
+    occupied_centres = frame.centres(full.ijk)
     exits = find_exits(result.graph, occupied_centres)
     return result.frame.to_input(exits.xyz_m) if len(exits) else np.zeros((0, 3))
 

@@ -20,8 +20,9 @@ import psycopg
 from psycopg import sql
 
 from app.constants import NO_STOREY, LeafClass
+from app.frame import OctreeFrame
 from app.octree.morton import node_bounds
-from app.octree.types import Octree, OctreeFrame
+from app.octree.types import Octree
 
 COPY_HEADER = b"PGCOPY\n\xff\r\n\x00" + (0).to_bytes(4, "big") + (0).to_bytes(4, "big")
 COPY_TRAILER = (-1).to_bytes(2, "big", signed=True)

@@ -12,10 +12,11 @@ import numpy as np
 from app.config import OctreeConfig
 from app.constants import MAX_OCTREE_DEPTH
 from app.errors import InvalidConfig, InvalidPointCloud
+from app.frame import OctreeFrame
 from app.octree.empty import empty_leaves
 from app.octree.morton import decode, encode, sort_codes
 from app.octree.neighbours import full_face_neighbours
-from app.octree.types import FullLeaves, Octree, OctreeFrame, index_dtype
+from app.octree.types import FullLeaves, Octree, index_dtype
 
 OUTER_PRODUCT_AXES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 """Axis pairs of ``FullLeaves.sum_outer`` columns: xx, xy, xz, yy, yz, zz."""
@@ -114,16 +115,13 @@ def _point_codes(xyz_local: np.ndarray, frame: OctreeFrame) -> np.ndarray:
     codes = np.empty(xyz_local.shape[0], dtype=np.int64)
 
     for start in range(0, xyz_local.shape[0], POINT_CHUNK):
-        cells = xyz_local[start : start + POINT_CHUNK] - frame.origin
-        np.divide(cells, frame.leaf_size_m, out=cells)
-        np.floor(cells, out=cells)
-        np.clip(cells, 0, last_cell, out=cells)
+        ijk = frame.cells_of(xyz_local[start : start + POINT_CHUNK])
+        np.clip(ijk, 0, last_cell, out=ijk)
         block = codes[start : start + POINT_CHUNK]
         if tables is None:
-            block[:] = encode(cells.astype(np.int64))
+            block[:] = encode(ijk)
             continue
         # three lookups in cache-sized tables instead of the bit spreading of morton.encode (3x faster)
-        ijk = cells.astype(np.intp)
         np.take(tables[0], ijk[:, 0], out=block)
         block |= tables[1][ijk[:, 1]]
         block |= tables[2][ijk[:, 2]]

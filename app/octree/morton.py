@@ -14,7 +14,7 @@ import numpy as np
 
 from app.constants import MAX_OCTREE_DEPTH
 from app.errors import InvalidPointCloud
-from app.octree.types import OctreeFrame
+from app.frame import OctreeFrame
 
 BITS_PER_LEVEL = 3
 """Bits one octree level adds to a code (one octant digit)."""

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.config import OctreeConfig
+from app.frame import cells_containing
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ def surface_density(xyz: np.ndarray, *, probe_m: float, max_samples: int) -> flo
         return 0.0
     stride = max(1, math.ceil(n / max_samples))
     sample = np.asarray(xyz[::stride], np.float64)
-    cells = np.floor((sample - sample.min(axis=0)) / probe_m).astype(np.int64)
+    cells = cells_containing(sample, sample.min(axis=0), probe_m)
     dims = cells.max(axis=0) + 1
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
     _, counts = np.unique(keys, return_counts=True)

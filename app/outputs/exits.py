@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from app.frame import cells_containing, cells_covering, length_in_cells
 from app.graph.types import NODE_FLOOR, ClearanceRaster, NavGraph
 
 _CROSS = ndimage.generate_binary_structure(2, 1)
@@ -56,7 +57,7 @@ def _grid(
     blocked = np.zeros_like(walkable)
     floor_z = float(np.nanmedian(raster.surface_z_m[raster.clearance_m > 0]))
     in_band = (blocker_xyz_m[:, 2] >= floor_z + band_m[0]) & (blocker_xyz_m[:, 2] <= floor_z + band_m[1])
-    ij = np.floor((blocker_xyz_m[in_band, :2] - raster.origin_xy_m) / raster.cell_m).astype(np.int64) + pad
+    ij = cells_containing(blocker_xyz_m[in_band, :2], raster.origin_xy_m, raster.cell_m) + pad
     inside = np.all((ij >= 0) & (ij < np.array(walkable.shape)), axis=1)
     blocked[ij[inside, 0], ij[inside, 1]] = True
     return walkable, blocked & ~walkable
@@ -107,7 +108,7 @@ def find_exits(
         if raster.kind != NODE_FLOOR or not (raster.clearance_m > 0).any():
             continue
         cell = raster.cell_m
-        radius, depth = max_door_m / 2 / cell, max(1, math.ceil(max_wall_m / cell))
+        radius, depth = length_in_cells(max_door_m / 2, cell), max(1, cells_covering(max_wall_m, cell))
         pad = math.ceil(radius) + depth + 2
         walkable, blocked = _grid(raster, pad, blocker_xyz_m, band_m)
         outside = _outside(walkable | blocked, radius)
@@ -115,8 +116,8 @@ def find_exits(
         openings = free & ndimage.binary_dilation(outside, _CROSS)
         labels, n_openings = ndimage.label(openings, _SQUARE)
         layer_nodes = np.flatnonzero(floor & (graph.node_layer == layer))
-        node_ij = (graph.node_xyz[layer_nodes, :2] - raster.origin_xy_m) / cell + pad
-        half = graph.node_size_m[layer_nodes].astype(np.float64) / cell / 2
+        node_ij = length_in_cells(graph.node_xyz[layer_nodes, :2] - raster.origin_xy_m, cell) + pad
+        half = length_in_cells(graph.node_size_m[layer_nodes].astype(np.float64), cell) / 2
         for index, piece in enumerate(ndimage.find_objects(labels), start=1):
             mask = labels[piece] == index
             extent = np.array([s.stop - s.start for s in piece])

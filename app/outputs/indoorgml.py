@@ -23,6 +23,7 @@ from lxml import etree
 from scipy import ndimage
 from skimage.measure import approximate_polygon, find_contours
 
+from app.frame import cells_containing
 from app.graph.types import NODE_FLOOR, NavGraph
 
 CORE_NS = "http://www.opengis.net/indoorgml/1.0/core"
@@ -94,7 +95,7 @@ def cell_regions(graph: NavGraph, min_area_m2: float = 0.25) -> tuple[list[Regio
     for layer, raster in enumerate(graph.clearance_rasters):
         labels, _ = ndimage.label(raster.clearance_m > 0)
         on_layer = np.flatnonzero(graph.node_layer == layer)
-        ij = np.floor((graph.node_xyz[on_layer, :2] - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        ij = cells_containing(graph.node_xyz[on_layer, :2], raster.origin_xy_m, raster.cell_m)
         ij = np.clip(ij, 0, np.array(raster.shape) - 1)
         label_of_node = labels[ij[:, 0], ij[:, 1]]
         first = len(regions)

@@ -39,8 +39,7 @@ def z_histogram(d: Diagnostics) -> Figure:
 
 def _cell_m(d: Diagnostics, index: np.ndarray | list[int], axis: int) -> np.ndarray:
     """Local-frame coordinate of the centre of deepest-level cell ``index`` along ``axis``."""
-    frame = d.octree.frame
-    return frame.origin[axis] + (np.asarray(index) + 0.5) * frame.leaf_size_m
+    return d.octree.frame.centre_along(index, axis)
 
 
 def walls(d: Diagnostics, storey: int) -> Figure:
@@ -90,10 +89,10 @@ def stairs(d: Diagnostics, band: int) -> Figure:
     """Walking surfaces that are no level (their height) and the accepted staircases with their boxes."""
     e = d.enrichment.stairs
     grids = e.responses[band]
-    leaf = d.octree.frame.leaf_size_m
     shape = grids["height"].shape
     x0, y0 = e.grid_origin_m
-    extent = (x0, x0 + shape[0] * leaf, y0, y0 + shape[1] * leaf)
+    frame = d.octree.frame
+    extent = (x0, x0 + frame.length_m(shape[0]), y0, y0 + frame.length_m(shape[1]))
     fig = Figure(figsize=(12, 5), layout="constrained")
     axes = fig.subplots(1, 2, sharex=True, sharey=True)
     shown = axes[0].imshow(np.ma.masked_invalid(grids["height"]).T, origin="lower", extent=extent,

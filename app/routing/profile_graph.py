@@ -8,6 +8,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from app.frame import count_cells, nearest_grid_lines
 from app.graph.types import EDGE_FLOOR, EDGE_STAIR, NODE_FLOOR, ClearanceRaster, NavGraph
 from app.profiles import ActorProfile
 from app.routing.search import SearchGraph, landmark_distances
@@ -151,8 +152,8 @@ def _paint(graph: NavGraph, nodes: np.ndarray, raster: ClearanceRaster) -> np.nd
     sizes = graph.node_size_m[nodes].astype(np.float64)
     for size in np.unique(sizes):  # one stencil per octree level
         of_size = nodes[sizes == size]
-        k = max(1, int(round(size / raster.cell_m)))
-        corner = np.round((graph.node_xyz[of_size, :2] - size / 2 - raster.origin_xy_m) / raster.cell_m)
+        k = count_cells(size, raster.cell_m, minimum=1)
+        corner = nearest_grid_lines(graph.node_xyz[of_size, :2] - size / 2, raster.origin_xy_m, raster.cell_m)
         a, b = (g.ravel() for g in np.meshgrid(np.arange(k), np.arange(k), indexing="ij"))
         ix = (corner[:, 0, None].astype(np.int64) + a).ravel()
         iy = (corner[:, 1, None].astype(np.int64) + b).ravel()

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.frame import cell_centres, cell_span, cells_containing
 from app.graph.types import NavGraph
 from app.profiles import ActorProfile
 from app.routing.closures import Closure, closure_arrays
@@ -111,7 +112,7 @@ class Sight:
         """Whether ``profile`` fits on the layer's raster cell under ``xy`` (2,): walkable, clearance at
         least width / 2, headroom at least the height. False off the raster."""
         raster = self.graph.clearance_rasters[raster_id]
-        i, j = np.floor((np.asarray(xy)[:2] - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        i, j = cells_containing(np.asarray(xy)[:2], raster.origin_xy_m, raster.cell_m)
         inside = 0 <= i < raster.shape[0] and 0 <= j < raster.shape[1]
         return bool(inside and self.fits(raster_id, profile)[i, j])
 
@@ -121,11 +122,11 @@ class Sight:
         """(m, 2) centres of the layer's cells where ``profile`` fits within ``within_m`` of ``xy`` (2,),
         nearest first (a point the body does not fit at moves no farther than it must)."""
         raster = self.graph.clearance_rasters[raster_id]
-        lo = np.floor((np.asarray(xy)[:2] - within_m - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
-        hi = np.ceil((np.asarray(xy)[:2] + within_m - raster.origin_xy_m) / raster.cell_m).astype(np.int64)
+        lo, hi = cell_span(np.asarray(xy)[:2] - within_m, np.asarray(xy)[:2] + within_m, raster.origin_xy_m,
+                           raster.cell_m)
         lo, hi = np.maximum(lo, 0), np.minimum(hi, raster.shape)
         ix, iy = np.nonzero(self.fits(raster_id, profile)[lo[0] : hi[0], lo[1] : hi[1]])
-        centres = raster.origin_xy_m + (np.column_stack([ix + lo[0], iy + lo[1]]) + 0.5) * raster.cell_m
+        centres = cell_centres(np.column_stack([ix + lo[0], iy + lo[1]]), raster.origin_xy_m, raster.cell_m)
         distance = np.linalg.norm(centres - np.asarray(xy)[:2], axis=1)
         order = np.argsort(distance, kind="stable")
         return centres[order[distance[order] <= within_m]]
@@ -141,7 +142,7 @@ class Sight:
         raster); ``raster_id`` and ``fallback_z`` are scalars or (m,)."""
         rid = _per_line(raster_id, len(xy))
         shape = self._shape[rid]
-        ij = np.floor((xy - self._origin[rid]) / self._cell[rid, None]).astype(np.int64)
+        ij = cells_containing(xy, self._origin[rid], self._cell[rid, None])
         inside = np.all((ij >= 0) & (ij < shape), axis=1)
         cell_index = np.where(inside, self._offset[rid] + ij[:, 0] * shape[:, 1] + ij[:, 1], 0)
         z = np.where(inside, self._surface.take(cell_index), np.nan) if len(self._surface) else np.full(

@@ -16,7 +16,7 @@ import numpy as np
 
 from app.constants import NO_STOREY, STOREY_DIMENSION, LeafClass
 from app.errors import NotFound
-from app.frame import LocalFrame
+from app.frame import LocalFrame, cell_centres, cells_containing
 from app.io.las import LAZ_BACKENDS
 from app.viewer import MAX_CELLS_PER_CLASS
 
@@ -108,14 +108,14 @@ def aggregate_cells(xyz_m: np.ndarray, storey: np.ndarray, *, grid_origin_m: np.
     >>> c.round(2).tolist(), s.tolist(), n.tolist()
     ([[0.05, 0.05, 0.05], [0.15, 0.05, 0.05], [0.05, 0.05, 0.05]], [0, 0, 1], [2, 1, 1])
     """
-    ijk = np.floor((xyz_m - grid_origin_m) / cell_m).astype(np.int64)
+    ijk = cells_containing(xyz_m, grid_origin_m, cell_m)
     if ijk.size and ijk.min() < 0:
         raise ValueError("aggregate_cells: a point lies below grid_origin_m")
     shape = (int(storey.max(initial=0)) - NO_STOREY + 1, *(int(d) + 1 for d in ijk.max(axis=0, initial=0)))
     key = np.ravel_multi_index((storey.astype(np.int64) - NO_STOREY, *ijk.T), shape)
     unique_key, point_count = np.unique(key, return_counts=True)
     s_index, i, j, k = np.unravel_index(unique_key, shape)
-    centres = grid_origin_m + (np.column_stack([i, j, k]) + 0.5) * cell_m
+    centres = cell_centres(np.column_stack([i, j, k]), grid_origin_m, cell_m)
     return centres, (s_index + NO_STOREY).astype(np.int16), point_count.astype(np.int64)
 
 
