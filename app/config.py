@@ -1,7 +1,9 @@
 """The one frozen pipeline configuration (Recast ``rcConfig`` style).
 
-Every field carries its unit and limit in its docstring. World-to-cell conversions happen once, in the
-``*_cells`` helpers, never scattered through the stages. Stages receive only the fields they need.
+Every field carries its unit and limit in its docstring; lengths are in metres. The leaf size is only known
+once the scan's spacing is measured, so metres become cells in the stages, through the one frame object
+(:class:`app.frame.OctreeFrame`, ``frame.cells(cfg.max_opening_m)``) and its documented rounding rules, never
+as arithmetic scattered through the stages. Stages receive only the fields they need.
 """
 
 from __future__ import annotations
