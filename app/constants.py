@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import IntEnum
 
 
@@ -25,6 +26,32 @@ NO_STOREY = -1
 
 #: deepest octree level whose Morton code still fits a signed 64-bit integer (3 bits per level)
 MAX_OCTREE_DEPTH = 21
+
+@dataclass(frozen=True)
+class Direction:
+    """A straight flight's ascent (run) direction along an axis of the local frame, named ``+x``, ``-y``..."""
+
+    name: str
+    axis: int
+    """0 for x, 1 for y."""
+    sign: int
+    """+1 up the axis, -1 down it."""
+
+    @property
+    def unit_xy(self) -> tuple[int, int]:
+        """The unit run vector (dx, dy) in the local frame.
+
+        >>> DIRECTIONS["-y"].unit_xy, DIRECTIONS["+x"].axis
+        ((0, -1), 0)
+        """
+        return (self.sign, 0) if self.axis == 0 else (0, self.sign)
+
+
+#: the four ascent directions of straight flights by name (``Flight.direction``, ``summary.json``)
+DIRECTIONS: dict[str, Direction] = {
+    d.name: d
+    for d in (Direction("+x", 0, 1), Direction("-x", 0, -1), Direction("+y", 1, 1), Direction("-y", 1, -1))
+}
 
 #: Dutch Bouwbesluit 2012 staircase limits (thesis Table 3.1, "other" buildings)
 MAX_RISER_M = 0.21

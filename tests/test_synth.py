@@ -9,11 +9,10 @@ import laspy
 import numpy as np
 import pytest
 
-from app.constants import LeafClass
+from app.constants import DIRECTIONS, LeafClass
 from app.errors import InvalidConfig
 from app.synth import SUITE, BuildingSpec, SyntheticScan, generate, large_spec, write_scan
 from app.synth.geometry import CEILING_PANEL, LANDING, OBSTACLE, SLAB, STEP, WALL
-from app.synth.spec import DIRECTIONS
 
 SPARSE = 40.0  # points per m2: enough for every surface, fast
 
@@ -93,7 +92,7 @@ def test_flight_rises_in_its_direction(direction: str) -> None:
     spec = BuildingSpec(stair_directions=(direction,), density_per_m2=SPARSE, noise_m=0.0, seed=1)
     scan = scan_of(spec)
     local = scan.model.to_local(scan.points[scan.truth_class == LeafClass.STAIR])
-    dx, dy = DIRECTIONS[direction]
+    dx, dy = DIRECTIONS[direction].unit_xy
     run = local[:, 0] * dx + local[:, 1] * dy
     slope = np.polyfit(run, local[:, 2], 1)[0]
     flight = scan.model.flights[0]

@@ -10,16 +10,13 @@ import numpy as np
 
 import app
 from app.config import PipelineConfig
-from app.constants import CLASS_NAMES
+from app.constants import CLASS_NAMES, DIRECTIONS
 
 if TYPE_CHECKING:
     from app.frame import LocalFrame
     from app.io.las import PointCloud
     from app.octree.types import Octree
     from app.pipeline import Enrichment
-
-#: unit vectors of the local-frame ascent directions
-_DIRECTIONS = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
 
 
 def _round(values: Any, digits: int = 3) -> Any:
@@ -34,7 +31,7 @@ def stair_records(enrichment: Enrichment, frame: LocalFrame) -> list[dict[str, A
         x0, y0, x1, y1 = flight.footprint_m
         corners = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0], [x0, y0, 0.0]])
         ring = frame.to_input(corners)[:, :2]
-        dx, dy = _DIRECTIONS[flight.direction]
+        dx, dy = DIRECTIONS[flight.direction].unit_xy
         azimuth = math.degrees(math.atan2(dy, dx) + frame.rotation_rad) % 360.0
         records.append(
             {

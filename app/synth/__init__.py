@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.constants import LeafClass
+from app.constants import DIRECTIONS, LeafClass
 from app.errors import InvalidConfig
 from app.synth.geometry import EXTERIOR_WALL_M
 from app.synth.model import BuildingModel, build_model
 from app.synth.sampling import box_faces, floor_hole_mask, sample_faces
-from app.synth.spec import DIRECTIONS, SUITE, BuildingSpec
+from app.synth.spec import SUITE, BuildingSpec
 from app.synth.stairs import Flight, Run
 from app.synth.trajectory import walking_trajectory
 from app.synth.writer import write_scan

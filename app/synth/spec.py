@@ -5,10 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from app.constants import DIRECTIONS
 from app.errors import InvalidConfig
-
-#: the four straight-flight directions, as the unit run vector in the building's local frame
-DIRECTIONS: dict[str, tuple[int, int]] = {"+x": (1, 0), "-x": (-1, 0), "+y": (0, 1), "-y": (0, -1)}
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.constants import DIRECTIONS
 from app.synth.geometry import LANDING, OBSTACLE, STEP, BoxList, Rect
-from app.synth.spec import DIRECTIONS
 
 CLOSED_STEP_WAIST_M = 0.15  # solid step depth below the riser's foot, so risers join without gaps
 OPEN_TREAD_THICKNESS_M = 0.04
@@ -58,7 +58,7 @@ class Flight:
 
 def _canonical_map(direction: str) -> np.ndarray:
     """2x2 matrix taking canonical (u, v) to local (x, y) for a run direction (a rotation)."""
-    dx, dy = DIRECTIONS[direction]
+    dx, dy = DIRECTIONS[direction].unit_xy
     return np.array([[dx, -dy], [dy, dx]], float)
 
 
@@ -179,7 +179,7 @@ def add_hole_railing(boxes: BoxList, flight: Flight, hall: Rect) -> None:
     """
     x0, y0, x1, y1 = flight.footprint
     last = flight.runs[-1]
-    dx, dy = DIRECTIONS[last.direction]
+    dx, dy = DIRECTIONS[last.direction].unit_xy
     storey, z = flight.storey + 1, flight.z_top
     # (edge runs along x, its fixed coordinate, span start, span end, outward sign, hall walls there)
     edges = [(True, y0, x0, x1, -1, hall[1]), (True, y1, x0, x1, 1, hall[3]),
