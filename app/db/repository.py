@@ -23,6 +23,7 @@ from app.db.connection import transaction
 from app.db.copy import INT8, CopyColumn, copy_binary, leaf_batches
 from app.db.graph_repository import copy_graph, graph_batches
 from app.errors import NotFound
+from app.frame import OctreeFrame
 from app.graph.types import NavGraph
 from app.octree.types import Octree
 from app.timing import BuildContext
@@ -282,40 +283,18 @@ def save_building(
     _expect_shape("leaf_class", leaf_class, (n_full,))
     _expect_shape("leaf_storey", leaf_storey, (n_full,))
     _expect_shape("leaf_normals", leaf_normals, (n_full, 3))
-    frame = octree.frame
     values = {
         "name": name,
         "organisation": organisation,
         "source_sha256": source_sha256,
         "status": "ready",
         "point_count": int(point_count),
-        "origin_x": float(origin_xyz[0]),
-        "origin_y": float(origin_xyz[1]),
-        "origin_z": float(origin_xyz[2]),
-        "rotation_deg": float(rotation_deg),
-        "leaf_size_m": float(frame.leaf_size_m),
-        "depth": int(frame.depth),
-        "root_x": float(frame.origin[0]),
-        "root_y": float(frame.origin[1]),
-        "root_z": float(frame.origin[2]),
+        **_frame_columns(origin_xyz, rotation_deg, octree.frame),
         "srid": srid,
         "georeference": _jsonable(georeference),
         "summary": _jsonable(summary),
     }
-    # the id is reserved before the transaction (the leaves are staged under it); an existing row keeps its id
-    insert_building = pg_insert(tables.buildings).values({**values, "id": bindparam("id")})
-    upsert = insert_building.on_conflict_do_update(
-        constraint="buildings_organisation_source_key",
-        # a re-processed building keeps the georeference set on it unless the caller brings a new one
-        set_={
-            **{
-                key: insert_building.excluded[key]
-                for key in values
-                if not (key in ("srid", "georeference") and values[key] is None)
-            },
-            "updated_at": func.now(),
-        },
-    ).returning(tables.buildings.c.id)
+    upsert = _upsert_building(values)
     batches = leaf_batches(
         0, octree, leaf_class=leaf_class, leaf_storey=leaf_storey, leaf_normals=leaf_normals
     )
@@ -332,6 +311,40 @@ def save_building(
             continue
         return building_id
     raise AssertionError("unreachable")
+
+
+def _frame_columns(origin_xyz: Sequence[float], rotation_deg: float, frame: OctreeFrame) -> dict[str, Any]:
+    """The buildings row's frame columns: local origin and rotation, leaf size, depth and octree root."""
+    return {
+        "origin_x": float(origin_xyz[0]),
+        "origin_y": float(origin_xyz[1]),
+        "origin_z": float(origin_xyz[2]),
+        "rotation_deg": float(rotation_deg),
+        "leaf_size_m": float(frame.leaf_size_m),
+        "depth": int(frame.depth),
+        "root_x": float(frame.origin[0]),
+        "root_y": float(frame.origin[1]),
+        "root_z": float(frame.origin[2]),
+    }
+
+
+def _upsert_building(values: dict[str, Any]) -> Any:
+    """INSERT of the buildings row ``values`` under a bound ``id`` that updates the row of the same
+    organisation and source instead, returning the id."""
+    # the id is reserved before the transaction (the leaves are staged under it); an existing row keeps its id
+    insert_building = pg_insert(tables.buildings).values({**values, "id": bindparam("id")})
+    return insert_building.on_conflict_do_update(
+        constraint="buildings_organisation_source_key",
+        # a re-processed building keeps the georeference set on it unless the caller brings a new one
+        set_={
+            **{
+                key: insert_building.excluded[key]
+                for key in values
+                if not (key in ("srid", "georeference") and values[key] is None)
+            },
+            "updated_at": func.now(),
+        },
+    ).returning(tables.buildings.c.id)
 
 
 def _save_staged(
