@@ -7,6 +7,7 @@ Nothing else chains stages.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import threading
@@ -342,16 +343,11 @@ def process(
         background = open_input.enter_context(ExitStack())
         with ctx.stage("labels"):
             if out_dir is not None:
-                out_dir.mkdir(parents=True, exist_ok=True)
-                classification, storey = per_point_labels(octree.point_leaf, enrichment)
-                background.enter_context(
-                    source.writing_labelled(out_dir / "labelled.laz", classification, storey)
-                )
-                del classification, storey
+                _start_labelled(source, out_dir, octree, enrichment, background)
 
         # Step 9: the navigation graph on walkable space (profiles filter it at query time).
         with ctx.stage("graph"):
-            from app.graph import build_graph, save_npz
+            from app.graph import build_graph
 
             graph = build_graph(
                 octree,
@@ -379,43 +375,84 @@ def process(
                 graph_nodes=len(graph.node_xyz),
                 surface_density_per_m2=spacing.density_per_m2,
             )
-            # the database save runs on the server while this process writes the graph and waits for
-            # labelled.laz
-            with ThreadPoolExecutor(max_workers=1) as pool:
-                saved = (
-                    pool.submit(
-                        save_to_database,
-                        database_url,
-                        name or input_path.stem,
-                        organisation,
-                        cloud,
-                        frame,
-                        octree,
-                        enrichment,
-                        graph,
-                        summary,
-                    )
-                    if database_url is not None
-                    else None
-                )
-                if out_dir is not None:
-                    save_npz(graph, out_dir / GRAPH_FILE)
-                background.close()
-                building_id = saved.result() if saved is not None else None
-            if building_id is not None:
-                summary["building_id"] = building_id
-        summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
-        decoder_pid = source.decoder_pid
-        summary["memory"] = ctx.memory_summary(
-            int(cloud.header.point_count), other_peak_b=peak_rss_bytes(decoder_pid) if decoder_pid else None
+            built = ProcessResult(
+                summary=summary,
+                building_id=None,
+                octree=octree,
+                enrichment=enrichment,
+                graph=graph,
+                frame=frame,
+            )
+            target = _Target(out_dir, database_url, name or input_path.stem, organisation)
+            result = _save(built, target, cloud, background)
+        _finish_summary(result.summary, ctx, cloud, source.decoder_pid, out_dir)
+        return result
+
+
+@dataclass(frozen=True)
+class _Target:
+    """Where one run's results go: files in ``out_dir``, rows in the database at ``database_url``."""
+
+    out_dir: Path | None
+    database_url: str | None
+    name: str
+    organisation: str
+
+
+def _start_labelled(
+    source: las.PointCloudReader, out_dir: Path, octree: Octree, enrichment: Enrichment, background: ExitStack
+) -> None:
+    """Hand the per-point labels to the LAZ decoder child, which writes ``labelled.laz`` in the background
+    (``background`` waits for it on close, or ends it on an error)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    classification, storey = per_point_labels(octree.point_leaf, enrichment)
+    background.enter_context(source.writing_labelled(out_dir / "labelled.laz", classification, storey))
+
+
+def _save(
+    result: ProcessResult, target: _Target, cloud: las.PointCloud, background: ExitStack
+) -> ProcessResult:
+    """``result`` saved: the database rows on the server while this process writes ``graph.npz`` and waits
+    for ``labelled.laz`` (``background``); the summary and the result carry the building id."""
+    from app.graph import save_npz
+
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        saved = (
+            pool.submit(
+                save_to_database,
+                target.database_url,
+                target.name,
+                target.organisation,
+                cloud,
+                result.frame,
+                result.octree,
+                result.enrichment,
+                result.graph,
+                result.summary,
+            )
+            if target.database_url is not None
+            else None
         )
-        if out_dir is not None:
-            (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        return ProcessResult(
-            summary=summary,
-            building_id=building_id,
-            octree=octree,
-            enrichment=enrichment,
-            graph=graph,
-            frame=frame,
-        )
+        if target.out_dir is not None:
+            save_npz(result.graph, target.out_dir / GRAPH_FILE)
+        background.close()
+        building_id = saved.result() if saved is not None else None
+    if building_id is not None:
+        result.summary["building_id"] = building_id
+    return dataclasses.replace(result, building_id=building_id)
+
+
+def _finish_summary(
+    summary: dict[str, Any],
+    ctx: BuildContext,
+    cloud: las.PointCloud,
+    decoder_pid: int | None,
+    out_dir: Path | None,
+) -> None:
+    """Add the stage timings and memory to ``summary`` and write ``summary.json`` into ``out_dir``."""
+    summary["timings_s"] = {k: round(v, 4) for k, v in ctx.timings_s.items()}
+    summary["memory"] = ctx.memory_summary(
+        int(cloud.header.point_count), other_peak_b=peak_rss_bytes(decoder_pid) if decoder_pid else None
+    )
+    if out_dir is not None:
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
