@@ -54,7 +54,7 @@ from app.enrich.wall_columns import (
     wall_columns,
 )
 from app.enrich.wall_runs import run_walls
-from app.frame import OctreeFrame
+from app.frame import OctreeFrame, cells_containing
 from app.protocols import StoreyLike
 
 
@@ -184,7 +184,7 @@ def wall_segments(columns: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig) -
     t0 = np.full(count, np.inf)
     np.minimum.at(t0, group, t)
     piece_cells = max(1.0, frame.in_cells(cfg.min_wall_length_m))
-    piece = np.floor((t - t0[group]) / piece_cells).astype(np.int64)
+    piece = cells_containing(t, t0[group], piece_cells)
     _, key = np.unique(group * (piece.max() + 1) + piece, return_inverse=True)
     m = int(key.max()) + 1
     axis = _principal_axes(key, m, i, j)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.frame import cells_containing
 from app.routing.jit import compiled
 
 #: edge of the plan grid that buckets node centres [m]
@@ -37,7 +38,7 @@ class NodeGrid:
         """The grid of nodes at ``node_xyz`` (n, 3) with square footprints of side ``node_size_m`` (n,)."""
         xyz = np.ascontiguousarray(node_xyz, np.float64)
         origin = xyz[:, :2].min(axis=0) if len(xyz) else np.zeros(2)
-        ij = np.floor((xyz[:, :2] - origin) / BUCKET_M).astype(np.int64)
+        ij = cells_containing(xyz[:, :2], origin, BUCKET_M)
         shape = (int(ij[:, 0].max(initial=0)) + 1, int(ij[:, 1].max(initial=0)) + 1)
         bucket = ij[:, 0] * shape[1] + ij[:, 1]
         order = np.argsort(bucket, kind="stable")
