@@ -130,20 +130,45 @@ def detect_storeys(
     judge = LevelJudge(ijk, orientation, frame, trajectory_local, cfg)
     use_votes = trajectory_local is not None
     threshold = float(np.percentile(judge.counts[judge.counts > 0], cfg.peak_percentile))
-    # levels: peaks of all leaves above the percentile, and peaks of the non-wall leaves that stand out by a
-    # landing's area (a coarse leaf gives so few z bins that the percentile may exceed the lowest floor)
-    landing_leaves = frame.leaves_in_area(cfg.min_landing_area_m2)
-    surface_peaks = _peaks(judge.surface_counts, 0.0, prominence=landing_leaves)
     levels = judge.levels(judge.counts, _peaks(judge.counts, threshold))
-    extra = [lv for lv in judge.levels(judge.surface_counts, surface_peaks)
-             if not any(o.lo <= lv.peak <= o.hi or lv.lo <= o.peak <= lv.hi for o in levels)]
-    voted = judge.share_votes(sorted(levels + extra, key=lambda lv: lv.z_m))
+    voted = _voted_levels(judge, levels, frame=frame, cfg=cfg)
     # a level with more space free below (and not above) than free above is seen from below: a ceiling,
     # whatever the votes of stair treads next to it say (a platform open on both sides may be a floor)
     seen_from_above = [lv for lv in voted if 0 < lv.walkable_m2 >= lv.below_only_m2]
     floors = [lv for lv in seen_from_above if (
         lv.votes >= cfg.min_trajectory_points if use_votes else lv.walkable_m2 >= cfg.min_floor_area_m2)]
     storey_levels = _storey_levels(floors, judge, use_votes, cfg)
+    landing_levels = _landing_levels(judge, voted, seen_from_above, storey_levels, use_votes, frame=frame,
+                                     cfg=cfg)
+    ceilings = _ceiling_levels(judge, levels, storey_levels, landing_levels, frame=frame, cfg=cfg)
+    is_floor, is_ceiling = _surface_leaves(judge, ijk.shape[0], storey_levels, landing_levels, ceilings)
+    return StoreyResult(
+        storeys=_storey_records(storey_levels, landing_levels, ceilings, judge.top_z, cfg),
+        leaf_storey=_leaf_storey(judge.fine.kb, is_ceiling, storey_levels, ceilings, cfg),
+        is_floor=is_floor,
+        is_ceiling=is_ceiling,
+        histogram=ZHistogram(judge.bin_z, judge.counts, np.array([lv.peak for lv in levels], np.int64),
+                             threshold),
+    )
+
+
+def _voted_levels(judge: LevelJudge, levels: list[Level], *, frame: OctreeFrame, cfg: StoreyConfig
+                  ) -> list[Level]:
+    """Step 1-2: ``levels`` (the peaks of all leaves above the percentile) and the peaks of the non-wall
+    leaves that stand out by a landing's area, by height, with the trajectory votes shared out."""
+    # a coarse leaf gives so few z bins that the percentile may exceed the lowest floor
+    landing_leaves = frame.leaves_in_area(cfg.min_landing_area_m2)
+    surface_peaks = _peaks(judge.surface_counts, 0.0, prominence=landing_leaves)
+    extra = [lv for lv in judge.levels(judge.surface_counts, surface_peaks)
+             if not any(o.lo <= lv.peak <= o.hi or lv.lo <= o.peak <= lv.hi for o in levels)]
+    return judge.share_votes(sorted(levels + extra, key=lambda lv: lv.z_m))
+
+
+def _landing_levels(judge: LevelJudge, voted: list[Level], seen_from_above: list[Level],
+                    storey_levels: list[Level], use_votes: bool, *, frame: OctreeFrame, cfg: StoreyConfig
+                    ) -> list[Level]:
+    """Step 4: the landings, by height: levels seen from above that are no storey, and flat peaks in no
+    band of ``voted``, between storeys with a landing's area (and votes, with a trajectory)."""
     storey_z = [lv.z_m for lv in storey_levels]
     taken = {row for lv in voted for row in range(lv.lo, lv.hi + 1)}
     flat_peaks = _peaks(judge.surface_counts, frame.leaves_in_area(cfg.min_landing_area_m2))
@@ -151,10 +176,15 @@ def detect_storeys(
     flat = judge.levels(judge.surface_counts, flat_peaks)
     candidates = [lv for lv in seen_from_above if lv not in storey_levels] + [
         lv for lv in flat if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
-    landing_levels = sorted({lv for lv in candidates if _between_storeys(lv.z_m, storey_z, cfg)
-                             and lv.walkable_m2 >= cfg.min_landing_area_m2
-                             and (lv.votes >= cfg.min_trajectory_points or not use_votes)},
-                            key=lambda lv: lv.z_m)
+    return sorted({lv for lv in candidates if _between_storeys(lv.z_m, storey_z, cfg)
+                   and lv.walkable_m2 >= cfg.min_landing_area_m2
+                   and (lv.votes >= cfg.min_trajectory_points or not use_votes)},
+                  key=lambda lv: lv.z_m)
+
+
+def _ceiling_levels(judge: LevelJudge, levels: list[Level], storey_levels: list[Level],
+                    landing_levels: list[Level], *, frame: OctreeFrame, cfg: StoreyConfig) -> list[Level]:
+    """Step 5: the ceilings among ``levels`` and the dropped ceilings, none of them a floor."""
     taken = {row for lv in levels for row in range(lv.lo, lv.hi + 1)}
     floor_set = set(storey_levels) | set(landing_levels)
     # The dropped ceilings of a few rooms can stay under the all-leaf threshold of a many-storey building
@@ -167,27 +197,24 @@ def detect_storeys(
                if taken.isdisjoint(range(lv.lo, lv.hi + 1))]
     # with no floor in the scan (a capture aimed at the ceiling), a surface with nothing under it is seen
     # from below; in a scan with a floor, that is the floor itself or furniture on its holes
-    ceilings = [lv for lv in levels + dropped if lv not in floor_set and (
+    return [lv for lv in levels + dropped if lv not in floor_set and (
         lv.ceiling_m2 + (0.0 if storey_levels else lv.nothing_below_m2) >= cfg.min_ceiling_area_m2)]
 
-    is_floor = np.zeros(ijk.shape[0], bool)
+
+def _surface_leaves(judge: LevelJudge, n: int, storey_levels: list[Level], landing_levels: list[Level],
+                    ceilings: list[Level]) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6: (n,) bool floor and ceiling leaves of the storeys, landings and ceilings."""
+    is_floor = np.zeros(n, bool)
     for lv in storey_levels:
         is_floor[judge.floor_leaves(lv, judge.clearance_rows)] = True
     for lv in landing_levels:
         # a landing shares its height with whatever else stands there (shelves, sills): headroom needed
         is_floor[judge.floor_leaves(lv, judge.headroom_rows)] = True
-    is_ceiling = np.zeros(ijk.shape[0], bool)
+    is_ceiling = np.zeros(n, bool)
     for lv in ceilings:
         is_ceiling[judge.ceiling_leaves(lv)] = True
     is_ceiling &= ~is_floor
-    return StoreyResult(
-        storeys=_storey_records(storey_levels, landing_levels, ceilings, judge.top_z, cfg),
-        leaf_storey=_leaf_storey(judge.fine.kb, is_ceiling, storey_levels, ceilings, cfg),
-        is_floor=is_floor,
-        is_ceiling=is_ceiling,
-        histogram=ZHistogram(judge.bin_z, judge.counts, np.array([lv.peak for lv in levels], np.int64),
-                             threshold),
-    )
+    return is_floor, is_ceiling
 
 
 def _peaks(counts: np.ndarray, height: float, prominence: float | None = None) -> np.ndarray:
