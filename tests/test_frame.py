@@ -104,3 +104,19 @@ def test_raster_lookups_match_their_inline_formulas(xyz, within, leaf):
     assert np.array_equal(stop, np.ceil((xy + within - origin) / leaf).astype(np.int64))
     corner = xy - leaf / 2
     assert np.array_equal(nearest_grid_lines(corner, origin, leaf), np.round((corner - origin) / leaf))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-20.0, 20.0), st.floats(0.0, 6.0), st.floats(0.5, 6.0), origins, leaf_sizes)
+def test_storey_rows_match_the_inline_formulas(floor_z, height, above_gap, origin, leaf):
+    from app.enrich.storeys import Storey
+    from app.enrich.wall_columns import StoreyRows
+
+    storey = Storey(0, floor_z, floor_z + height, False, 10.0)
+    above = Storey(1, floor_z + height + above_gap, floor_z + 2 * height + above_gap, False, 10.0)
+    frame = frame_of(origin, leaf)
+    rows = StoreyRows.of(storey, above, frame, k_top=10**6)
+    assert rows.height_cells == max(1, round((storey.ceiling_z_m - storey.floor_z_m) / leaf))
+    assert rows.k_floor == int(np.floor((storey.floor_z_m - origin[2]) / leaf))
+    assert rows.k_next == int(np.floor((above.floor_z_m - origin[2]) / leaf))
+    assert StoreyRows.of(storey, None, frame, k_top=41).k_next == 42
