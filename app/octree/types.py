@@ -1,4 +1,7 @@
-"""Array containers of the linear octree (shapes and dtypes are part of the contract)."""
+"""Array containers of the linear octree (shapes and dtypes are part of the contract).
+
+:class:`OctreeFrame` is defined with the other frame conversions in :mod:`app.frame` and re-exported here.
+"""
 
 from __future__ import annotations
 
