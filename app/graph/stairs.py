@@ -202,7 +202,8 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
 
 
 def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarray:
-    """The median height of each walkable cell's 3 x 3 walkable neighbourhood: the tread a cell stands on.
+    """The median height of each walkable cell's 3 x 3 walkable neighbourhood, the cell itself counted
+    twice: the tread a cell stands on.
 
     A leaf's mean height on a sparse flight is that of the few points it holds, which may lie on the riser
     below its tread or the nosing above, so neighbouring cells would differ by two risers where the walker
@@ -215,12 +216,20 @@ def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarra
     >>> z[1, 3] = 0.51                                  # one cell holding points of the nosing above
     >>> _walking_surface(z, np.ones(z.shape, bool))[1].astype(float).round(2).tolist()
     [0.0, 0.0, 0.17, 0.17, 0.34, 0.34]
+    >>> top = np.repeat([[0.0, 0.17, 0.34]], 3, axis=0).astype(np.float32)   # the flight's last row
+    >>> _walking_surface(top, np.ones(top.shape, bool))[1].astype(float).round(2).tolist()
+    [0.0, 0.17, 0.34]
     """
     nx, ny = surface_z_m.shape
     padded = np.pad(np.where(walkable, surface_z_m, np.nan), 1, constant_values=np.nan)
-    windows = np.stack([padded[dx:dx + nx, dy:dy + ny] for dx in range(3) for dy in range(3)])
+    # the cell itself counts twice: at the last row of treads (three cells of its level, three a riser
+    # below, none beyond) the median keeps the row's own height
+    windows = np.stack([padded[dx:dx + nx, dy:dy + ny] for dx in range(3) for dy in range(3)]
+                       + [padded[1:-1, 1:-1]])
     median = surface_z_m.copy()
-    median[walkable] = np.nanmedian(windows[:, walkable], axis=0)  # never empty: the cell itself counts
+    around = np.sort(windows[:, walkable], axis=0)  # NaN last; never empty: the cell itself counts
+    lower = (np.isfinite(around).sum(axis=0) - 1) // 2  # the lower median: no half-riser averages
+    median[walkable] = np.take_along_axis(around, lower[None, :], axis=0)[0]
     return median.astype(np.float32)
 
 
