@@ -472,7 +472,8 @@ def _pct(value: float | None) -> str:
 def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     """The bench's tables as Markdown (for the README)."""
     lines = [
-        f"{meta['buildings']} buildings ({meta['random']} random plans, {meta['ifc']} IFC scans, "
+        f"{meta['buildings']} buildings ({meta['random']} random plans of seeds {meta.get('seeds', '-')}, "
+        f"{meta['ifc']} IFC scans, "
         f"{meta['real']} real captures), {meta['seconds'] / 60:.1f} min on {meta['jobs']} processes; "
         f"{len(summary['errors'])} cases failed to run.",
         "",
@@ -535,6 +536,11 @@ def main() -> int:
     parser.add_argument("--smoke", action="store_true", help="six small cases (what the test suite runs)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     parser.add_argument("--limit", type=int, help="run only the first N cases (development)")
+    parser.add_argument(
+        "--seeds",
+        help="run only the random plans with seeds in START:STOP (the IFC models and real captures still "
+        "run); the report names the range, so a partial run is never taken for the whole list",
+    )
     parser.add_argument("--out", type=Path, default=RESULTS, help="folder for the JSON and Markdown results")
     parser.add_argument(
         "--scan-cache",
@@ -549,6 +555,9 @@ def main() -> int:
     from app.progress import step_progress
 
     cases = all_cases(args.smoke)[: args.limit]
+    if args.seeds:
+        start, stop = (int(v) for v in args.seeds.split(":"))
+        cases = [c for c in cases if c.kind != "random" or start <= c.seed < stop]
     console = Console(width=220, stderr=True)
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
@@ -570,6 +579,7 @@ def main() -> int:
     summary = summarise(rows)
     targets = check_targets(summary)
     meta = {
+        "seeds": args.seeds or f"{SEEDS[0]}:{SEEDS[-1] + 1}",
         "buildings": len(rows),
         "random": sum(r["kind"] == "random" for r in rows),
         "ifc": sum(r["kind"] == "ifc" for r in rows),
