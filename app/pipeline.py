@@ -181,7 +181,9 @@ def enrich(
             cfg=config.walls,
         )
     with ctx.stage("stairs"):
-        available = available & ~wall_result.is_wall
+        # the stair stage sees the swept leaves too: the walker climbed the flight, so the body swept along
+        # it holds the risers and strings the staircase is made of
+        available = ~(storey_result.is_floor | storey_result.is_ceiling | wall_result.is_wall)
         stair_result = stairs.detect_stairs(
             full.ijk,
             orientation,
@@ -211,6 +213,8 @@ def enrich(
             is_stair=stair_result.is_stair,
             leaf_storey=storey_result.leaf_storey,
         )
+        # a staircase's structure (risers, strings) the walker climbed past stays stair
+        transient = transient & ~stair_result.is_stair
         leaf_class[transient] = LeafClass.UNCLASSIFIED
     return Enrichment(
         leaf_class=leaf_class,

@@ -2,8 +2,7 @@
 
 The laser room must give one storey at the annotated heights and its walls as wall; the iPad captures,
 aimed at the ceiling with almost no floor, their ceilings as ceiling and a plain statement that no walkable
-floor was found. Expectations the pipeline does not meet yet are strict xfails: they fail the suite the
-day they start to pass, so the marker cannot outlive the fix.
+floor was found; at least 80 % of the annotated points must carry their class.
 """
 
 from __future__ import annotations
