@@ -18,7 +18,17 @@ A cell ``i`` of edge ``cell_m`` covers ``origin + cell_m * [i, i + 1)``.
 Where a stage needs another rule it says so through a named function, never through inline arithmetic:
 
 * :func:`cells_covering` (``ceil``): the fewest whole cells that span at least the length: a headroom or a
-  slab thickness that must be cleared in full.
+  slab thickness that must be cleared in full. With ``whole_exact=True`` a length a hair (1e-9 cells) above
+  a whole number of cells counts as that number: a tolerance that is a whole number of leaves must not
+  grow by one from float error.
+* :func:`power_of_two_cells_within`: the largest power of two of whole cells that fits in the length (the
+  same tolerance): the block of an octree level no larger than a configured node size.
+* :func:`cells_centred_in`: the cells whose *centre* lies in a range of positions (``ceil(x - 0.5)`` to
+  ``floor(x - 0.5)``): the rows of leaves a height band holds, the cells of a footprint.
+* :func:`first_line_at_or_above`: the first grid line at or above a position (``ceil``, with the same
+  tolerance): the first row of cells that starts at or above a height.
+* :func:`cell_corners`, :func:`length_of_cells`: a cell index to its minimum corner, a number of cells to
+  metres (exact, no rounding).
 * :func:`cells_within` (``floor``, with 1e-9 of tolerance for lengths that are whole cells up to float
   error): the most whole cells that fit inside the length: a gap that may be bridged must not get longer.
 * :func:`length_in_cells`: the length as a fraction of cells, for thresholds compared with counts or
@@ -103,6 +113,53 @@ def cell_centres(cells: Any, origin_m: Any, cell_m: Any) -> np.ndarray:
     return origin_m + (np.asarray(cells) + 0.5) * cell_m
 
 
+def cell_corners(cells: Any, origin_m: Any, cell_m: Any) -> np.ndarray:
+    """(..., d) float64 minimum corner of each cell index [m]: ``origin + cells * cell_m``.
+
+    >>> cell_corners(np.array([0, 3]), 1.0, 0.5).tolist()
+    [1.0, 2.5]
+    """
+    return origin_m + np.asarray(cells) * cell_m
+
+
+def cells_centred_in(lo_m: Any, hi_m: Any, origin_m: Any, cell_m: Any) -> tuple[np.ndarray, np.ndarray]:
+    """First cell and the end (exclusive) of the cells whose centre lies in ``[lo_m, hi_m]`` (int64 each).
+
+    A centre on either bound counts as inside. Where no centre lies in the range, ``stop <= first``.
+
+    Parameters
+    ----------
+    lo_m, hi_m : (..., d) float
+        Bounds of the range [m].
+    origin_m : (d,) or broadcastable float
+        Minimum corner of cell 0 [m].
+    cell_m : float
+        Cell edge [m], > 0.
+
+    Returns
+    -------
+    first, stop : (..., d) int64
+
+    Examples
+    --------
+    >>> [v.tolist() for v in cells_centred_in(np.array([0.25, 0.3]), np.array([1.25, 1.2]), 0.0, 0.5)]
+    [[0, 1], [3, 2]]
+    """
+    first = np.ceil((np.asarray(lo_m) - origin_m) / cell_m - 0.5).astype(np.int64)
+    stop = np.floor((np.asarray(hi_m) - origin_m) / cell_m - 0.5).astype(np.int64) + 1
+    return first, stop
+
+
+def first_line_at_or_above(position_m: Any, origin_m: Any, cell_m: Any) -> np.ndarray:
+    """int64 index of the first grid line at or above each position (``ceil``; a position a hair above a
+    line from float error counts as on it): the first cell that starts at or above the position.
+
+    >>> first_line_at_or_above(np.array([0.3, 0.31, 0.3000000000001]), 0.0, 0.1).tolist()
+    [3, 4, 3]
+    """
+    return np.ceil((np.asarray(position_m) - origin_m) / cell_m - WHOLE_CELL_TOLERANCE).astype(np.int64)
+
+
 def cell_span(lo_m: Any, hi_m: Any, origin_m: Any, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
     """First cell and the end (exclusive) of the cells that meet the box ``[lo_m, hi_m]`` (int64 each).
 
@@ -133,13 +190,29 @@ def count_cells(length_m: float, cell_m: float, *, minimum: int = 0) -> int:
     return max(minimum, round(float(length_m / cell_m)))
 
 
-def cells_covering(length_m: float, cell_m: float) -> int:
-    """The fewest whole cells that span at least ``length_m`` (``ceil``).
+def cells_covering(length_m: Any, cell_m: float, *, whole_exact: bool = False) -> Any:
+    """The fewest whole cells that span at least ``length_m`` (``ceil``): an int for a scalar length, int64
+    for an array. With ``whole_exact``, a length a hair above a whole number of cells from float error counts
+    as that number.
 
-    >>> cells_covering(0.21, 0.1), cells_covering(0.2, 0.1)
-    (3, 2)
+    >>> cells_covering(0.21, 0.1), cells_covering(0.2, 0.1), cells_covering(np.array([0, 0.31]), 0.1).tolist()
+    (3, 2, [0, 4])
+    >>> cells_covering(1.05, 0.15), cells_covering(1.05, 0.15, whole_exact=True)   # 1.05 / 0.15 = 7 + 1e-15
+    (8, 7)
     """
-    return math.ceil(length_m / cell_m)
+    ratio = np.asarray(length_m) / cell_m
+    cells = np.ceil(ratio - WHOLE_CELL_TOLERANCE if whole_exact else ratio).astype(np.int64)
+    return int(cells) if cells.ndim == 0 else cells
+
+
+def power_of_two_cells_within(length_m: float, cell_m: float) -> int | float:
+    """The largest power of two of whole cells that fits in ``length_m`` (a length a hair below it from float
+    error counts as reaching it); a fraction (1/2, 1/4...) where ``length_m`` is shorter than a cell.
+
+    >>> [power_of_two_cells_within(length_m, 0.1) for length_m in (0.8, 0.79, 0.05)]
+    [8, 4, 0.5]
+    """
+    return 2 ** math.floor(math.log2(length_m / cell_m) + WHOLE_CELL_TOLERANCE)
 
 
 def cells_within(length_m: float, cell_m: float) -> int:
@@ -155,6 +228,11 @@ def cells_within(length_m: float, cell_m: float) -> int:
 def length_in_cells(length_m: Any, cell_m: float) -> Any:
     """``length_m`` in cells, unrounded (a threshold compared with counts of cells)."""
     return length_m / cell_m
+
+
+def length_of_cells(cells: Any, cell_m: float) -> Any:
+    """The length of ``cells`` cells in metres (any real number of cells)."""
+    return cells * cell_m
 
 
 @dataclass(frozen=True)
@@ -200,6 +278,30 @@ class OctreeFrame:
         """Local-frame height of the centre of cell row(s) ``k`` [m]."""
         return cell_centres(k, self.origin[2], self.leaf_size_m)
 
+    def rows_centred_in(self, z_lo_m: float, z_hi_m: float) -> tuple[int, int]:
+        """First row and the end (exclusive) of the rows whose centre lies in ``[z_lo_m, z_hi_m]``
+        (:func:`cells_centred_in`).
+
+        >>> OctreeFrame(np.zeros(3), 0.1, 4).rows_centred_in(0.05, 0.3)
+        (0, 3)
+        """
+        first, stop = cells_centred_in(z_lo_m, z_hi_m, self.origin[2], self.leaf_size_m)
+        return int(first), int(stop)
+
+    def cells_centred_in(self, lo_m: Any, hi_m: Any, axes: slice | int) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`cells_centred_in` of the cells along ``axes`` (an axis or a slice of them)."""
+        return cells_centred_in(lo_m, hi_m, self.origin[axes], self.leaf_size_m)
+
+    def row_at_or_above(self, z_m: float) -> int:
+        """The first row that starts at or above the local-frame height ``z_m``
+        (:func:`first_line_at_or_above`).
+
+        >>> frame = OctreeFrame(np.zeros(3), 0.05, 4)
+        >>> frame.row_at_or_above(1.1), frame.row_at_or_above(1.11)
+        (22, 23)
+        """
+        return int(first_line_at_or_above(z_m, self.origin[2], self.leaf_size_m))
+
     def centre_along(self, index: Any, axis: int) -> np.ndarray:
         """Local-frame coordinate along ``axis`` of the centre of cell(s) ``index`` [m]."""
         return cell_centres(index, self.origin[axis], self.leaf_size_m)
@@ -208,9 +310,18 @@ class OctreeFrame:
         """:func:`count_cells` of a length: the nearest whole number of leaves, at least ``minimum``."""
         return count_cells(length_m, self.leaf_size_m, minimum=minimum)
 
-    def cells_covering(self, length_m: float) -> int:
+    def cells_covering(self, length_m: float, *, whole_exact: bool = False) -> int:
         """:func:`cells_covering`: the fewest whole leaves that span at least ``length_m``."""
-        return cells_covering(length_m, self.leaf_size_m)
+        return int(cells_covering(length_m, self.leaf_size_m, whole_exact=whole_exact))
+
+    def power_of_two_cells_within(self, length_m: float) -> int | float:
+        """:func:`power_of_two_cells_within`: the largest power of two of whole leaves that fits in
+        ``length_m`` (the edge, in leaves, of the largest octree node no longer than ``length_m``)."""
+        return power_of_two_cells_within(length_m, self.leaf_size_m)
+
+    def leaves_covering_area(self, area_m2: float) -> int:
+        """The fewest whole leaf faces that cover at least ``area_m2`` (``ceil``)."""
+        return int(cells_covering(area_m2, self.leaf_area_m2))
 
     def in_cells(self, length_m: Any) -> Any:
         """:func:`length_in_cells`: ``length_m`` in leaves, unrounded."""
@@ -218,7 +329,7 @@ class OctreeFrame:
 
     def length_m(self, cells: Any) -> Any:
         """A length of ``cells`` leaves in metres (any real number of leaves)."""
-        return cells * self.leaf_size_m
+        return length_of_cells(cells, self.leaf_size_m)
 
     def leaves_in_area(self, area_m2: float) -> float:
         """How many leaf faces ``area_m2`` holds, unrounded."""

@@ -11,13 +11,18 @@ from hypothesis import strategies as st
 from app.frame import (
     OctreeFrame,
     cell_centres,
+    cell_corners,
     cell_span,
+    cells_centred_in,
     cells_containing,
     cells_covering,
     cells_within,
     count_cells,
+    first_line_at_or_above,
     length_in_cells,
+    length_of_cells,
     nearest_grid_lines,
+    power_of_two_cells_within,
 )
 
 leaf_sizes = st.floats(0.005, 1.0, allow_nan=False)
@@ -120,3 +125,65 @@ def test_storey_rows_match_the_inline_formulas(floor_z, height, above_gap, origi
     assert rows.k_floor == int(np.floor((storey.floor_z_m - origin[2]) / leaf))
     assert rows.k_next == int(np.floor((above.floor_z_m - origin[2]) / leaf))
     assert StoreyRows.of(storey, None, frame, k_top=41).k_next == 42
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, st.floats(0.0, 5.0), origins, leaf_sizes)
+def test_cells_centred_in_a_range_match_the_inline_formulas(xyz, half, origin, leaf):
+    lo, hi = xyz - half, xyz + half
+    first, stop = cells_centred_in(lo, hi, origin, leaf)
+    assert np.array_equal(first, np.ceil((lo - origin) / leaf - 0.5).astype(np.int64))
+    assert np.array_equal(stop, np.floor((hi - origin) / leaf - 0.5).astype(np.int64) + 1)
+    frame = frame_of(origin, leaf)
+    z_lo, z_hi = float(lo[0, 2]), float(hi[0, 2])
+    k_first, k_stop = frame.rows_centred_in(z_lo, z_hi)
+    assert k_first == math.ceil((z_lo - origin[2]) / leaf - 0.5)
+    assert k_stop - 1 == math.floor((z_hi - origin[2]) / leaf - 0.5)
+    xy_first, xy_stop = frame.cells_centred_in(lo[:, :2], hi[:, :2], slice(0, 2))
+    assert np.array_equal(xy_first, first[:, :2]) and np.array_equal(xy_stop, stop[:, :2])
+    centres = cell_centres(np.arange(k_first, k_stop), origin[2], leaf)
+    assert np.all((centres >= z_lo - 1e-9) & (centres <= z_hi + 1e-9))
+
+
+@settings(max_examples=300, deadline=None)
+@given(lengths, leaf_sizes, st.integers(0, 30))
+def test_tolerant_ceilings_match_the_inline_formulas(length, leaf, whole):
+    for value in (length, whole * leaf):
+        assert cells_covering(value, leaf, whole_exact=True) == math.ceil(value / leaf - 1e-9)
+        assert cells_covering(value, leaf) == math.ceil(value / leaf)
+        assert frame_of(np.zeros(3), leaf).cells_covering(value, whole_exact=True) == math.ceil(
+            value / leaf - 1e-9
+        )
+    assert cells_covering(whole * leaf, leaf, whole_exact=True) == whole
+    array = np.array([length, whole * leaf])
+    assert np.array_equal(cells_covering(array, leaf), np.ceil(array / leaf).astype(np.int64))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.01, 50.0), leaf_sizes, st.integers(0, 12))
+def test_power_of_two_cells_match_the_inline_formula(length, leaf, exponent):
+    for value in (length, 2**exponent * leaf):
+        expected = 2 ** int(math.floor(math.log2(value / leaf) + 1e-9))
+        assert power_of_two_cells_within(value, leaf) == expected
+        assert frame_of(np.zeros(3), leaf).power_of_two_cells_within(value) == expected
+    assert power_of_two_cells_within(2**exponent * leaf, leaf) == 2**exponent
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-20.0, 20.0), st.floats(0.0, 1.0), origins, leaf_sizes, st.integers(-50, 50))
+def test_first_row_at_or_above_matches_the_inline_formula(floor_z, offset, origin, leaf, row):
+    frame = frame_of(origin, leaf)
+    for z in (floor_z + offset, origin[2] + row * leaf):
+        assert frame.row_at_or_above(z) == math.ceil((z - origin[2]) / leaf - 1e-9)
+        assert first_line_at_or_above(z, origin[2], leaf) == frame.row_at_or_above(z)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.integers(-1000, 1000), min_size=1, max_size=6).map(np.array), st.floats(0.0, 40.0),
+       coordinates, leaf_sizes)
+def test_corners_lengths_and_areas_match_the_inline_formulas(cells, area, origin, leaf):
+    assert np.array_equal(cell_corners(cells, origin, leaf), origin + cells * leaf)
+    assert np.array_equal(length_of_cells(cells, leaf), cells * leaf)
+    frame = frame_of(np.zeros(3), leaf)
+    assert frame.leaves_covering_area(area) == math.ceil(area / leaf**2)
+    assert np.array_equal(frame.length_m(cells), cells * leaf)
