@@ -310,6 +310,17 @@ class OctreeFrame:
         """:func:`count_cells` of a length: the nearest whole number of leaves, at least ``minimum``."""
         return count_cells(length_m, self.leaf_size_m, minimum=minimum)
 
+    def window_cells(self, length_m: float) -> int:
+        """The odd number of leaves of a window about ``length_m`` wide that is centred on its cell: the
+        nearest whole number (:meth:`cells`, at least 1), an even one made odd by one more.
+
+        >>> frame = OctreeFrame(np.zeros(3), 0.1, 4)
+        >>> frame.window_cells(0.3), frame.window_cells(0.4), frame.window_cells(0.01)
+        (3, 5, 1)
+        """
+        cells = self.cells(length_m, minimum=1)
+        return cells + 1 - cells % 2
+
     def cells_covering(self, length_m: float, *, whole_exact: bool = False) -> int:
         """:func:`cells_covering`: the fewest whole leaves that span at least ``length_m``."""
         return int(cells_covering(length_m, self.leaf_size_m, whole_exact=whole_exact))

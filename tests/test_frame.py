@@ -187,3 +187,10 @@ def test_corners_lengths_and_areas_match_the_inline_formulas(cells, area, origin
     frame = frame_of(np.zeros(3), leaf)
     assert frame.leaves_covering_area(area) == math.ceil(area / leaf**2)
     assert np.array_equal(frame.length_m(cells), cells * leaf)
+
+
+@settings(max_examples=300, deadline=None)
+@given(lengths, leaf_sizes)
+def test_window_cells_match_the_inline_formula(length, leaf):
+    cells = max(1, round(length / leaf))
+    assert frame_of(np.zeros(3), leaf).window_cells(length) == cells + 1 - cells % 2

@@ -10,13 +10,13 @@ most ``max_step_m`` (so storeys connect through their flights). Edge lengths are
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
 
 from app.config import GraphConfig, check_graph_config
+from app.frame import cell_corners
 from app.graph.clearance import layer_clearances
 from app.graph.cover import floor_nodes
 from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
@@ -165,9 +165,9 @@ def build_graph(
     check_graph_config(cfg, leaf)
     if np.shape(leaf_class) != (len(octree.full),):
         raise ValueError(f"leaf_class must have shape ({len(octree.full)},), got {np.shape(leaf_class)}")
-    block_cells = 2 ** int(math.floor(math.log2(cfg.max_node_size_m / leaf) + 1e-9))
+    block_cells = frame.power_of_two_cells_within(cfg.max_node_size_m)
     layers, joinable = _layers(octree, leaf_class, storeys, flights, landings, block_cells, cfg, transient)
-    min_cells = math.ceil(cfg.min_region_m2 / leaf**2)
+    min_cells = frame.leaves_covering_area(cfg.min_region_m2)
     standables = [drop_pockets(layer.standable(cfg.min_headroom_m), min_cells=min_cells) for layer in layers]
     clearances = layer_clearances(
         layers,
@@ -214,9 +214,9 @@ def build_graph(
             corner[:, 0], corner[:, 1]
         ]
         parts["xyz"].append(
-            np.column_stack([frame.origin[:2] + centre_cells * leaf, surface.astype(np.float64)])
+            np.column_stack([cell_corners(centre_cells, frame.origin[:2], leaf), surface.astype(np.float64)])
         )
-        parts["size"].append(size * leaf)
+        parts["size"].append(frame.length_m(size))
         parts["clear"].append(clear)
         parts["head"].append(head)
         parts["layer"].append(np.full(n, index))
@@ -226,7 +226,7 @@ def build_graph(
             ClearanceRaster(
                 storey=layer.storey,
                 kind=layer.kind,
-                origin_xy_m=frame.origin[:2] + np.asarray(layer.origin_cell) * leaf,
+                origin_xy_m=cell_corners(layer.origin_cell, frame.origin[:2], leaf),
                 cell_m=leaf,
                 clearance_m=clearance,
                 surface_z_m=np.where(standable, layer.surface_z_m, np.nan).astype(np.float32),

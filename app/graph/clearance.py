@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import ndimage
 
+from app.frame import count_cells, length_in_cells
 from app.graph.types import NODE_FLOOR
 from app.graph.walkable import Layer
 
@@ -168,9 +169,11 @@ def narrow_lines(
     -------
     (nx, ny) bool
     """
-    reach = round(below_m / cell_m)
+    reach = count_cells(below_m, cell_m)
     centre = clearance_m(free, cell_m=cell_m)
-    middles = passage_middles(free, max_width_cells=2 * reach, clearance_cells=centre / cell_m)
+    middles = passage_middles(
+        free, max_width_cells=2 * reach, clearance_cells=length_in_cells(centre, cell_m)
+    )
     middles &= centre >= min_clearance_m - 1e-6
     if not middles.any():
         return middles

@@ -9,7 +9,6 @@ few large nodes and only surroundings of obstacles are detailed.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,7 +65,7 @@ def cut_row(
     >>> cut_row(1.0, f, body_bottom_m=0.1, multiple=8, max_multiple=32)   # 32 divides by 32
     32
     """
-    first = math.ceil((floor_z_m + body_bottom_m - frame.origin[2]) / frame.leaf_size_m - 1e-9)
+    first = frame.row_at_or_above(floor_z_m + body_bottom_m)
     row = -(-first // multiple) * multiple
     if max_multiple is None or max_multiple <= multiple:
         return row
@@ -138,14 +137,12 @@ def floor_layer(
     lo = (ij.min(axis=0).astype(np.int64) // block_cells) * block_cells
     hi = -(-(ij.max(axis=0).astype(np.int64) + 1) // block_cells) * block_cells
     shape = (int(hi[0] - lo[0]), int(hi[1] - lo[1]))
-    window = max(1, round(cfg.support_window_m / columns.frame.leaf_size_m))
-    hole_window = max(1, round(cfg.hole_window_m / columns.frame.leaf_size_m))
     holes = HoleRule(
         min_headroom_m=cfg.min_headroom_m,
         slab_thickness_m=cfg.slab_thickness_m,
-        window_cells=hole_window + 1 - hole_window % 2,
+        window_cells=columns.frame.window_cells(cfg.hole_window_m),
         min_share=cfg.hole_min_share,
-        span_cells=round(cfg.hole_span_m / columns.frame.leaf_size_m),
+        span_cells=columns.frame.cells(cfg.hole_span_m),
     )
     return measure_layer(
         columns,
@@ -158,7 +155,7 @@ def floor_layer(
         flat=True,
         body_bottom_m=cfg.body_bottom_m,
         headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=window + 1 - window % 2,
+        support_window_cells=columns.frame.window_cells(cfg.support_window_m),
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
         holes=holes,

@@ -16,19 +16,16 @@ further onto those floors, but not past its sides.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
 
 from app.config import GraphConfig
+from app.constants import DIRECTIONS
 from app.errors import InvalidConfig
 from app.graph.types import NODE_STAIR
 from app.graph.walkable import Layer, LeafColumns, measure_layer
-
-ASCENT = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1)}
-"""Direction of ascent -> (run axis, sign)."""
 
 
 class FlightLike(Protocol):
@@ -68,17 +65,10 @@ class LandingLike(Protocol):
 
 def footprint_cells(footprint_m: tuple[float, float, float, float], columns: LeafColumns) -> np.ndarray:
     """Deepest-level cell box ``[[i0, i1), [j0, j1)]`` ((2, 2) int64) of cells whose centre is inside."""
-    frame = columns.frame
-    lo = np.array(footprint_m[:2], dtype=np.float64) - frame.origin[:2]
-    hi = np.array(footprint_m[2:], dtype=np.float64) - frame.origin[:2]
-    first = np.ceil(lo / frame.leaf_size_m - 0.5).astype(np.int64)
-    stop = np.floor(hi / frame.leaf_size_m - 0.5).astype(np.int64) + 1
+    first, stop = columns.frame.cells_centred_in(
+        np.array(footprint_m[:2], dtype=np.float64), np.array(footprint_m[2:], dtype=np.float64), slice(0, 2)
+    )
     return np.stack([first, np.maximum(stop, first)], axis=1)
-
-
-def _support_window(cfg: GraphConfig, leaf_size_m: float) -> int:
-    cells = max(1, round(cfg.support_window_m / leaf_size_m))
-    return cells + 1 - cells % 2  # odd, so the window is centred on its cell
 
 
 def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
@@ -98,13 +88,13 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
     surface = getattr(flight, "surface_z_m", None)
     if surface is not None and np.isfinite(surface).any():
         return _surface_layer(flight, np.asarray(surface, dtype=np.float32), columns, cfg)
-    if flight.direction not in ASCENT:
-        raise InvalidConfig(f"stair direction must be one of {sorted(ASCENT)}, got {flight.direction!r}")
-    axis, sign = ASCENT[flight.direction]
-    leaf = columns.frame.leaf_size_m
+    if flight.direction not in DIRECTIONS:
+        raise InvalidConfig(f"stair direction must be one of {sorted(DIRECTIONS)}, got {flight.direction!r}")
+    axis, sign = DIRECTIONS[flight.direction].axis, DIRECTIONS[flight.direction].sign
+    frame = columns.frame
     box = footprint_cells(flight.footprint_m, columns)
-    margin = math.ceil(cfg.stair_margin_m / leaf)
-    tolerance = math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9)
+    margin = frame.cells_covering(cfg.stair_margin_m)
+    tolerance = frame.cells_covering(cfg.stair_end_tolerance_m, whole_exact=True)
     window = box.copy()
     window[axis] += (-margin, margin)
     shape = tuple(int(v) for v in window[:, 1] - window[:, 0])
@@ -132,7 +122,7 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
         flat=False,
         body_bottom_m=cfg.body_bottom_m,
         headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=_support_window(cfg, leaf),
+        support_window_cells=frame.window_cells(cfg.support_window_m),
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
         known_surface=along_run(~beyond).copy(),
@@ -154,10 +144,10 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
     clearance window reaches ``stair_margin_m`` beyond, and the floors it joins count as open space only
     within a join height of its bottom and top."""
-    leaf = columns.frame.leaf_size_m
+    frame = columns.frame
     box = footprint_cells(flight.footprint_m, columns)
-    margin = math.ceil(cfg.stair_margin_m / leaf)
-    tolerance = max(1, math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9))
+    margin = frame.cells_covering(cfg.stair_margin_m)
+    tolerance = max(1, frame.cells_covering(cfg.stair_end_tolerance_m, whole_exact=True))
     window = box + np.array([-margin, margin])
     shape = (int(window[0, 1] - window[0, 0]), int(window[1, 1] - window[1, 0]))
     measured = np.full(shape, np.nan, dtype=np.float32)
@@ -165,7 +155,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     sy = min(surface_z_m.shape[1], shape[1] - 2 * margin)
     measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
     seen = np.isfinite(measured)
-    known = _bridge_gaps(seen, gap_cells=cfg.stair_gap_m / leaf)
+    known = _bridge_gaps(seen, gap_cells=frame.in_cells(cfg.stair_gap_m))
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
     own = ndimage.binary_dilation(known, iterations=tolerance)
@@ -180,7 +170,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
         flat=False,
         body_bottom_m=cfg.body_bottom_m,
         headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=_support_window(cfg, leaf),
+        support_window_cells=frame.window_cells(cfg.support_window_m),
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
         known_surface=known,
@@ -311,10 +301,10 @@ def _enclosed_holes(known: np.ndarray, *, max_cells: int) -> np.ndarray:
 
 def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
     """The layer of one flat landing; its clearance takes in the flights it meets on every side."""
-    leaf = columns.frame.leaf_size_m
+    frame = columns.frame
     box = footprint_cells(landing.footprint_m, columns)
-    margin = math.ceil(cfg.stair_margin_m / leaf)
-    tolerance = math.ceil(cfg.stair_end_tolerance_m / leaf - 1e-9)
+    margin = frame.cells_covering(cfg.stair_margin_m)
+    tolerance = frame.cells_covering(cfg.stair_end_tolerance_m, whole_exact=True)
     window = box + np.array([-margin, margin])
     shape = tuple(int(v) for v in window[:, 1] - window[:, 0])
     own = np.zeros(shape, dtype=bool)
@@ -334,7 +324,7 @@ def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) 
         flat=False,
         body_bottom_m=cfg.body_bottom_m,
         headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=_support_window(cfg, leaf),
+        support_window_cells=frame.window_cells(cfg.support_window_m),
         support_fraction=cfg.support_fraction,
         blocked_below_m=cfg.min_headroom_m,
         known_surface=footprint,

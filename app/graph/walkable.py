@@ -17,13 +17,13 @@ a landing. Per cell:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
 from app.constants import LeafClass
+from app.frame import cell_centres, cell_corners
 from app.graph.holes import HoleRule, drop_specks, seen_free_holes
 from app.octree.types import FullLeaves, OctreeFrame
 
@@ -42,18 +42,16 @@ class LeafColumns:
     ) -> np.ndarray:
         """Indices of the leaves in the xy window ``lo_ij + [0, shape)`` whose centre lies in ``[z_lo_m,
         z_hi_m]`` (int64; the z test runs first, on the int32 rows, as it discards most leaves)."""
-        leaf, oz = self.frame.leaf_size_m, self.frame.origin[2]
+        first, stop = self.frame.rows_centred_in(z_lo_m, z_hi_m)
         ijk = self.full.ijk
         k = ijk[:, 2]
-        rows = np.flatnonzero(
-            (k >= math.ceil((z_lo_m - oz) / leaf - 0.5)) & (k <= math.floor((z_hi_m - oz) / leaf - 0.5))
-        )
+        rows = np.flatnonzero((k >= first) & (k < stop))
         i, j = ijk[rows, 0] - lo_ij[0], ijk[rows, 1] - lo_ij[1]
         return rows[(i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])]
 
     def centre_z_m(self, idx: np.ndarray) -> np.ndarray:
         """(m,) float64, local-frame z of the leaf centres [m]."""
-        return self.frame.origin[2] + (self.full.ijk[idx, 2] + 0.5) * self.frame.leaf_size_m
+        return self.frame.centre_z(self.full.ijk[idx, 2])
 
     def mean_m(self, idx: np.ndarray, axes: slice | int) -> np.ndarray:
         """Local-frame mean of the leaves' point coordinates along ``axes`` [m] (finer than the leaf grid)."""
@@ -195,7 +193,7 @@ def _close_seen_free(
     nx, ny = own.shape
     floor_z = float(surface.reshape(-1)[0])
     leaf = columns.frame.leaf_size_m
-    top = columns.frame.origin[2] + (2**columns.frame.depth + 1) * leaf
+    top = cell_corners(2**columns.frame.depth + 1, columns.frame.origin[2], leaf)
 
     def occupied(z_lo: float, z_hi: float) -> tuple[np.ndarray, np.ndarray]:
         idx = columns.select(origin_cell, (nx, ny), z_lo, z_hi)
@@ -319,8 +317,8 @@ def measure_layer(
     headroom = np.clip(lowest - surface, 0.0, headroom_cap_m).astype(np.float32)
     bounding = above[bottom == lowest[cell[above]]]
     obstacle = np.full((nx * ny, 2), np.nan, dtype=np.float32)
-    centres = columns.frame.origin[:2] + (ij[bounding] + 0.5) * leaf
-    obstacle[cell[bounding]] = (columns.mean_m(idx[bounding], slice(0, 2)) - centres) / leaf
+    centres = cell_centres(ij[bounding], columns.frame.origin[:2], leaf)
+    obstacle[cell[bounding]] = columns.frame.in_cells(columns.mean_m(idx[bounding], slice(0, 2)) - centres)
 
     has_surface = has_surface.reshape(nx, ny)
     supported = (
