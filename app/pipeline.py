@@ -161,9 +161,9 @@ def enrich(
     with ctx.stage("walked"):
         transient = walked.swept_leaves(
             full,
-            frame,
             trajectory_local,
             storey_result.storeys,
+            frame=frame,
             min_height_m=config.storeys.trajectory_height_min_m,
             max_height_m=config.storeys.trajectory_height_max_m,
             cfg=config.walked,
@@ -188,8 +188,7 @@ def enrich(
             storey_result.leaf_storey,
             storey_result.storeys,
             available,
-            leaf_size_m=frame.leaf_size_m,
-            origin_m=frame.origin,
+            frame=frame,
             cfg=config.stairs,
             mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
             floor=storey_result.is_floor,

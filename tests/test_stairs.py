@@ -14,6 +14,7 @@ from app.enrich.normals import classify_orientation, leaf_normals
 from app.enrich.stair_treads import components, filled_below, open_above, riser_count, surface_pairs
 from app.enrich.stairs import detect_stairs
 from app.errors import InvalidConfig
+from app.frame import OctreeFrame
 from app.octree.build import build_full_leaves, frame_for
 from app.octree.neighbours import full_face_neighbours
 
@@ -102,7 +103,7 @@ def _run(scene: Scene, direction: str, floors_z: list[float], *, noise_m=0.0, cf
     frame, ijk, orientation, leaf_label, mean_z = _leaves(xyz, labels)
     storeys = tuple(FakeStorey(i, z, z + 2.7) for i, z in enumerate(floors_z))
     result = detect_stairs(ijk, orientation, np.zeros(len(ijk), np.int16), storeys, leaf_label != FLOOR,
-                           leaf_size_m=LEAF, origin_m=frame.origin, cfg=cfg or StairConfig(),
+                           frame=frame, cfg=cfg or StairConfig(),
                            mean_z_m=mean_z, floor=leaf_label == FLOOR)
     return result, leaf_label
 
@@ -217,7 +218,7 @@ def test_landing_the_storey_stage_took_for_a_floor_is_claimed_back():
     xyz, labels = scene.points("-x", 0.005)
     frame, ijk, orientation, leaf_label, mean_z = _leaves(xyz, labels)
     result = detect_stairs(ijk, orientation, np.zeros(len(ijk), np.int16), tuple(storeys),
-                           leaf_label != FLOOR, leaf_size_m=LEAF, origin_m=frame.origin, cfg=StairConfig(),
+                           leaf_label != FLOOR, frame=frame, cfg=StairConfig(),
                            mean_z_m=mean_z, floor=leaf_label == FLOOR)
     assert len(result.flights) == 1
     assert (result.flights[0].bottom_storey, result.flights[0].top_storey) == (0, 2)
@@ -237,7 +238,7 @@ def test_top_treads_the_storey_stage_took_for_ceiling_are_treads():
     storeys = (FakeStorey(0, 0.0, 2.7), FakeStorey(1, height, 2.7))
     def run(ceiling_mask):
         return detect_stairs(ijk, orientation, np.zeros(len(ijk), np.int16), storeys,
-                             (leaf_label != FLOOR) & ~ceiling, leaf_size_m=LEAF, origin_m=frame.origin,
+                             (leaf_label != FLOOR) & ~ceiling, frame=frame,
                              cfg=StairConfig(), mean_z_m=mean_z, floor=leaf_label == FLOOR,
                              ceiling=ceiling_mask)
 
@@ -262,7 +263,7 @@ def test_sparse_scan_with_coarse_leaves():
     leaf_label = votes.argmax(1)
     result = detect_stairs(full.ijk, np.zeros(len(full), np.int8), np.zeros(len(full), np.int16),
                            (FakeStorey(0, 0.0, 2.7), FakeStorey(1, height, 2.7)), leaf_label != FLOOR,
-                           leaf_size_m=leaf, origin_m=frame.origin, cfg=StairConfig(),
+                           frame=frame, cfg=StairConfig(),
                            mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
                            floor=leaf_label == FLOOR)
     assert len(result.flights) == 1 and result.flights[0].n_risers == 14
@@ -329,22 +330,22 @@ def test_no_storeys_and_nothing_available():
     xyz, labels = scene.points("+x")
     frame, ijk, orientation, _, mean_z = _leaves(xyz, labels)
     n = len(ijk)
-    result = detect_stairs(ijk, orientation, np.zeros(n, np.int16), (), np.ones(n, bool), leaf_size_m=LEAF,
-                           origin_m=frame.origin, cfg=StairConfig(), mean_z_m=mean_z)
+    result = detect_stairs(ijk, orientation, np.zeros(n, np.int16), (), np.ones(n, bool), frame=frame,
+                           cfg=StairConfig(), mean_z_m=mean_z)
     assert len(result.flights) == 1 and result.flights[0].bottom_storey == -1
     assert result.flights[0].n_risers == 9
-    result = detect_stairs(ijk, orientation, np.zeros(n, np.int16), (), np.zeros(n, bool), leaf_size_m=LEAF,
-                           origin_m=frame.origin, cfg=StairConfig())
+    result = detect_stairs(ijk, orientation, np.zeros(n, np.int16), (), np.zeros(n, bool), frame=frame,
+                           cfg=StairConfig())
     assert result.flights == () and result.responses == {}
 
 
 def test_bad_input_raises():
     with pytest.raises(ValueError):
         detect_stairs(np.zeros((3, 3), np.int32), np.zeros(2, np.int8), np.zeros(3, np.int16), (),
-                      np.ones(3, bool), leaf_size_m=LEAF, origin_m=np.zeros(3), cfg=StairConfig())
+                      np.ones(3, bool), frame=OctreeFrame(np.zeros(3), LEAF, 8), cfg=StairConfig())
     with pytest.raises(InvalidConfig):
         detect_stairs(np.zeros((3, 3), np.int32), np.zeros(3, np.int8), np.zeros(3, np.int16), (),
-                      np.ones(3, bool), leaf_size_m=LEAF, origin_m=np.zeros(3),
+                      np.ones(3, bool), frame=OctreeFrame(np.zeros(3), LEAF, 8),
                       cfg=dataclasses.replace(StairConfig(), level_tolerance_m=0.1))
 
 
@@ -373,7 +374,7 @@ def test_sparse_wall_stands_below_its_leaves_and_is_no_stair():
     high = (leaf_label == OTHER) & (mean_z > 1.2)
     assert np.median(share[high]) >= 0.5  # the wall stands below its upper leaves
     result = detect_stairs(ijk, vertical, np.zeros(len(ijk), np.int16), (FakeStorey(0, 0.0, 2.7),),
-                           leaf_label != FLOOR, leaf_size_m=LEAF, origin_m=frame.origin, cfg=StairConfig(),
+                           leaf_label != FLOOR, frame=frame, cfg=StairConfig(),
                            mean_z_m=mean_z, floor=leaf_label == FLOOR)
     assert result.flights == () and not result.is_stair.any()
 

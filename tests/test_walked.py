@@ -35,7 +35,7 @@ def _corridor_with_a_ghost():
 def _swept(octree, cfg=None, walk=WALK):
     limits = StoreyConfig()
     return swept_leaves(
-        octree.full, octree.frame, walk, [STOREY], min_height_m=limits.trajectory_height_min_m,
+        octree.full, walk, [STOREY], frame=octree.frame, min_height_m=limits.trajectory_height_min_m,
         max_height_m=limits.trajectory_height_max_m, cfg=cfg or WalkedConfig(),
     )
 
@@ -101,7 +101,7 @@ def test_treads_the_walker_climbs_are_not_swept():
     limits = StoreyConfig()
     kwargs = {"min_height_m": limits.trajectory_height_min_m, "max_height_m": limits.trajectory_height_max_m,
               "cfg": WalkedConfig()}
-    careless = swept_leaves(octree.full, octree.frame, climb, [STOREY], **kwargs)
+    careless = swept_leaves(octree.full, climb, [STOREY], frame=octree.frame, **kwargs)
     assert careless[up].any()  # without knowing which surfaces face up, the first treads would go
-    swept = swept_leaves(octree.full, octree.frame, climb, [STOREY], standable=up, **kwargs)
+    swept = swept_leaves(octree.full, climb, [STOREY], frame=octree.frame, standable=up, **kwargs)
     assert not swept[up].any()

@@ -18,6 +18,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from app.frame import cells_covering, length_of_cells
+
 #: surfaces up to this many cells apart in plan are neighbours: a sparse scan leaves about every other
 #: cell of a tread without a surface leaf, so cells one apart still belong to one surface
 REACH = 2
@@ -130,7 +132,7 @@ def surface_pairs(ijk: np.ndarray, z_m: np.ndarray, *, max_step_m: float,
     if ijk.shape[0] == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
-    k_reach = int(np.ceil(max_step_m / leaf_size_m)) + 1
+    k_reach = cells_covering(max_step_m, leaf_size_m) + 1
     lo = ijk.min(axis=0) - np.array([0, REACH, k_reach])
     span = ijk.max(axis=0) - lo + 1 + np.array([REACH, REACH, k_reach])
     rel = ijk - lo
@@ -296,7 +298,8 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     share = (np.bincount(jump_comp[whole], minlength=n_comp)
              / np.maximum(np.bincount(jump_comp, minlength=n_comp), 1))
     ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m) & (share >= min_riser_share)
-          & (riser_edges * leaf_size_m >= min_riser_length_m) & (count >= max(min_surfaces, min_steps)))
+          & (length_of_cells(riser_edges, leaf_size_m) >= min_riser_length_m)
+          & (count >= max(min_surfaces, min_steps)))
     out: list[Staircase] = []
     for c in np.flatnonzero(ok):
         nodes = np.flatnonzero(label == c)

@@ -32,6 +32,7 @@ from app.constants import NO_STOREY
 from app.enrich.normals import ORIENT_VERTICAL
 from app.enrich.stair_treads import Staircase, filled_below, find_staircases, open_above
 from app.enrich.storeys import Storey
+from app.frame import OctreeFrame, cell_corners
 
 #: share of the height variance of a staircase one plane explains when it is a straight flight
 STRAIGHT_FIT = 0.9
@@ -97,8 +98,8 @@ class StairResult:
 
 
 def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
-                  storeys: tuple[Storey, ...], available: np.ndarray, *, leaf_size_m: float,
-                  origin_m: np.ndarray, cfg: StairConfig, mean_z_m: np.ndarray | None = None,
+                  storeys: tuple[Storey, ...], available: np.ndarray, *, frame: OctreeFrame,
+                  cfg: StairConfig, mean_z_m: np.ndarray | None = None,
                   floor: np.ndarray | None = None, ceiling: np.ndarray | None = None) -> StairResult:
     """Find the staircases (any heading and turn, with or without risers) and label their leaves.
 
@@ -120,10 +121,8 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         Bottom-up; real storeys bound the bands, every storey gives flight ends a storey number.
     available : (n,) bool
         Leaves not yet labelled floor, ceiling or wall.
-    leaf_size_m : float
-        Edge of a leaf [m].
-    origin_m : (3,) float
-        Local-frame coordinates of the minimum corner of cell (0, 0, 0) [m].
+    frame : OctreeFrame
+        Where cell (0, 0, 0) sits in the local frame and the leaf size.
     cfg : StairConfig
     mean_z_m : (n,) float, optional
         Mean point height of each leaf (local frame) [m], finer than the leaf; the leaf centre without.
@@ -152,7 +151,6 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         raise ValueError(f"detect_stairs needs ijk (n, 3) and (n,) orientation/leaf_storey/available; got "
                          f"{ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
     check_stair_config(cfg)  # stages may be called without a PipelineConfig around them
-    origin = np.asarray(origin_m, dtype=np.float64).reshape(3)
     is_stair = np.zeros(n, dtype=bool)
     free = np.asarray(available, dtype=bool)
     floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
@@ -161,28 +159,29 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         walkable = walkable | np.asarray(ceiling, dtype=bool)
     pick = walkable
     if not pick.any():
-        return StairResult(is_stair, (), (), {}, (float(origin[0]), float(origin[1])))
+        return StairResult(is_stair, (), (), {}, (float(frame.origin[0]), float(frame.origin[1])))
     cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
     lo = np.array([int(c.min()) for c in cols[:2]], dtype=np.int64)
     shape = (int(cols[0].max() - lo[0] + 1), int(cols[1].max() - lo[1] + 1))
-    grid_origin = origin[:2] + lo * leaf_size_m
-    centre_z = origin[2] + (cols[2] + 0.5) * leaf_size_m
+    grid_origin = cell_corners(lo, frame.origin[:2], frame.leaf_size_m)
+    centre_z = frame.centre_z(cols[2])
     z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
-    clear = max(1, math.ceil(cfg.clear_above_m / leaf_size_m))
+    clear = max(1, frame.cells_covering(cfg.clear_above_m))
     # a leaf with a vertical normal is a surface only where no wall stands under it
     vertical = pick & (orientation == ORIENT_VERTICAL)
-    below = filled_below(ijk, vertical, math.ceil(cfg.clear_above_m / leaf_size_m),
-                         math.ceil(2 * cfg.clear_above_m / leaf_size_m))
+    below = filled_below(ijk, vertical, frame.cells_covering(cfg.clear_above_m),
+                         frame.cells_covering(2 * cfg.clear_above_m))
     surface = np.flatnonzero(open_above(ijk, pick & (~vertical | (below < WALL_BELOW)), clear))
     real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
     found, level = find_staircases(
-        ijk[surface], z_m[surface], real_floors, leaf_size_m=leaf_size_m,
+        ijk[surface], z_m[surface], real_floors, leaf_size_m=frame.leaf_size_m,
         max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
         level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
-        max_landing_cells=cfg.max_landing_area_m2 / leaf_size_m**2, min_riser_length_m=cfg.min_riser_length_m,
+        max_landing_cells=frame.leaves_in_area(cfg.max_landing_area_m2),
+        min_riser_length_m=cfg.min_riser_length_m,
         riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share,
         min_partial_rise_m=cfg.min_partial_rise_m,
-        min_surfaces=FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m / leaf_size_m**2,
+        min_surfaces=frame.leaves_in_area(FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m),
     )
     flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
     flights: list[StairFlight] = []
@@ -195,7 +194,7 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
                                    (stair.bottom_z_m, stair.top_z_m), shape, cfg)
         is_stair[leaves] = True
         flights.append(_flight_record(stair, cols[0][nodes] - lo[0], cols[1][nodes] - lo[1], z_m[nodes],
-                                      grid_origin, leaf_size_m, storeys, int(leaves.size)))
+                                      grid_origin, frame, storeys, int(leaves.size)))
     height = np.full(size, np.nan)
     top = surface[~level]
     np.fmax.at(height, flat_idx[top], z_m[top])
@@ -247,7 +246,7 @@ def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.nd
 
 
 def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarray, grid_origin_m: np.ndarray,
-                   leaf_size_m: float, storeys: tuple[Storey, ...], n_leaves: int) -> StairFlight:
+                   frame: OctreeFrame, storeys: tuple[Storey, ...], n_leaves: int) -> StairFlight:
     """The record of a staircase: bounding box, end heights and storeys, main ascent direction, steps.
 
     The direction is that of the steepest axis of the least-squares plane through its surfaces; the width
@@ -264,16 +263,16 @@ def _flight_record(stair: Staircase, ci: np.ndarray, cj: np.ndarray, z: np.ndarr
     grid[~np.isfinite(grid)] = np.nan
     # the plan with a sparse scan's holes closed; its width is twice the largest distance to its edge
     plan = ndimage.binary_closing(np.pad(np.isfinite(grid), 2), iterations=2)
-    width = max(2.0 * float(ndimage.distance_transform_edt(plan).max()) - 1.0, 1.0) * leaf_size_m
+    width = frame.length_m(max(2.0 * float(ndimage.distance_transform_edt(plan).max()) - 1.0, 1.0))
     residual = z - design @ coef
     explained = 1.0 - float(residual.var()) / max(float(z.var()), 1e-12)
-    slope = math.hypot(coef[1], coef[2]) / leaf_size_m
+    slope = math.hypot(coef[1], coef[2]) / frame.length_m(1)  # rise per cell over a cell's length
     if explained >= STRAIGHT_FIT and slope > 0:  # one plane: a straight flight, whose pitch gives the going
         tread = stair.riser_m / slope
     else:  # turning: the walking length (plan area over width) over the treads
-        tread = float(plan.sum()) * leaf_size_m**2 / width / max(stair.n_risers - 1, 1)
+        tread = frame.area_m2(float(plan.sum())) / width / max(stair.n_risers - 1, 1)
     fallback = _snap(stair.bottom_z_m, stair.riser_m, storeys, NO_STOREY)
-    return StairFlight(footprint_m=_box_m(box, grid_origin_m, leaf_size_m), bottom_z_m=stair.bottom_z_m,
+    return StairFlight(footprint_m=_box_m(box, grid_origin_m, frame.leaf_size_m), bottom_z_m=stair.bottom_z_m,
                        top_z_m=stair.top_z_m, bottom_storey=fallback,
                        top_storey=_snap(stair.top_z_m, stair.riser_m, storeys, fallback), direction=direction,
                        riser_m=stair.riser_m, tread_m=tread, width_m=width,
@@ -296,5 +295,6 @@ def _snap(z: float, riser_m: float, storeys: tuple[Storey, ...], band_storey: in
 def _box_m(cells: tuple[int, int, int, int], grid_origin_m: np.ndarray,
            leaf_size_m: float) -> tuple[float, float, float, float]:
     i0, i1, j0, j1 = cells
-    gx, gy = float(grid_origin_m[0]), float(grid_origin_m[1])
-    return (gx + i0 * leaf_size_m, gy + j0 * leaf_size_m, gx + i1 * leaf_size_m, gy + j1 * leaf_size_m)
+    x0, y0 = cell_corners(np.array([i0, j0]), grid_origin_m, leaf_size_m).tolist()
+    x1, y1 = cell_corners(np.array([i1, j1]), grid_origin_m, leaf_size_m).tolist()
+    return (x0, y0, x1, y1)

@@ -24,22 +24,19 @@ little of it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from app.config import WalkedConfig
+from app.frame import cells_containing, cells_covering
 from app.octree.types import FullLeaves, OctreeFrame
+from app.protocols import StoreyLike
 
 #: nearest walked samples looked at per leaf: a line passes a leaf within ``radius_m`` a handful of times
 #: at the sample spacing used (a quarter of the radius), so loops and storeys above one another fit
 NEIGHBOURS = 48
-
-
-class StoreyFloor(Protocol):
-    floor_z_m: float
 
 
 def walked_samples(trajectory_local: np.ndarray, *, spacing_m: float, max_gap_m: float) -> np.ndarray:
@@ -68,7 +65,7 @@ def walked_samples(trajectory_local: np.ndarray, *, spacing_m: float, max_gap_m:
         return path.copy()
     step = np.diff(path, axis=0)
     length = np.linalg.norm(step, axis=1)
-    pieces = np.where(length <= max_gap_m, np.ceil(length / spacing_m).astype(np.int64), 0)
+    pieces = np.where(length <= max_gap_m, cells_covering(length, spacing_m), 0)
     pieces = np.maximum(pieces, 0)
     segment = np.repeat(np.arange(len(step)), pieces)
     first = np.repeat(np.cumsum(pieces) - pieces, pieces)
@@ -102,19 +99,19 @@ def body_band(head_z_m: np.ndarray, floors_z_m: np.ndarray, *, min_height_m: flo
     return lo + cfg.foot_clearance_m, top
 
 
-def swept_leaves(full: FullLeaves, frame: OctreeFrame, trajectory_local: np.ndarray | None,
-                 storeys: Sequence[StoreyFloor], *, min_height_m: float, max_height_m: float,
-                 cfg: WalkedConfig, standable: np.ndarray | None = None) -> np.ndarray:
+def swept_leaves(full: FullLeaves, trajectory_local: np.ndarray | None, storeys: Sequence[StoreyLike], *,
+                 frame: OctreeFrame, min_height_m: float, max_height_m: float, cfg: WalkedConfig,
+                 standable: np.ndarray | None = None) -> np.ndarray:
     """Full leaves inside the body swept along the trajectory (see the module docstring).
 
     Parameters
     ----------
     full : FullLeaves
-    frame : OctreeFrame
     trajectory_local : (m, 3) float or None
         Scanner head positions in walking order, local frame [m]; None: nothing is swept.
-    storeys : sequence of Storey
-        Storeys with ``floor_z_m`` (local frame).
+    storeys : sequence of StoreyLike
+        Storeys (only their ``floor_z_m`` is read, local frame).
+    frame : OctreeFrame
     min_height_m, max_height_m : float
         Carrying height of the scanner above the floor walked on (``StoreyConfig.trajectory_height_*``) [m].
     cfg : WalkedConfig
@@ -128,14 +125,13 @@ def swept_leaves(full: FullLeaves, frame: OctreeFrame, trajectory_local: np.ndar
     swept = np.zeros(len(full), dtype=bool)
     if trajectory_local is None or not cfg.enabled or cfg.radius_m <= 0 or len(full) == 0:
         return swept
-    leaf = frame.leaf_size_m
     samples = walked_samples(trajectory_local, spacing_m=cfg.radius_m / 4, max_gap_m=cfg.max_sample_gap_m)
     if len(samples) == 0:
         return swept
     lo, hi = body_band(samples[:, 2], np.array([s.floor_z_m for s in storeys], dtype=np.float64),
                        min_height_m=min_height_m, max_height_m=max_height_m, cfg=cfg)
     centroid = frame.origin + full.sum_xyz / full.counts[:, None]
-    reach = cfg.radius_m + 0.5 * leaf
+    reach = cfg.radius_m + frame.length_m(0.5)
     # only leaves whose column lies near the line are looked up
     near = _near_columns(full.ijk[:, :2], samples[:, :2], frame, reach)
     near &= (centroid[:, 2] >= lo.min()) & (centroid[:, 2] <= hi.max())
@@ -159,13 +155,12 @@ def swept_leaves(full: FullLeaves, frame: OctreeFrame, trajectory_local: np.ndar
 def _near_columns(leaf_ij: np.ndarray, samples_xy: np.ndarray, frame: OctreeFrame,
                   reach_m: float) -> np.ndarray:
     """Leaves whose (i, j) column lies within ``reach_m`` (plus a cell) of a walked sample, by a raster."""
-    leaf = frame.leaf_size_m
-    cells = np.floor((samples_xy - frame.origin[:2]) / leaf).astype(np.int64)
+    cells = cells_containing(samples_xy, frame.origin[:2], frame.leaf_size_m)
     lo = np.minimum(cells.min(axis=0), leaf_ij.min(axis=0)) - 1
     shape = tuple(int(v) for v in np.maximum(cells.max(axis=0), leaf_ij.max(axis=0)) - lo + 2)
     raster = np.zeros(shape, dtype=bool)
     raster[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] = True
-    radius = int(np.ceil(reach_m / leaf)) + 1
+    radius = frame.cells_covering(reach_m) + 1
     disk = np.hypot(*np.mgrid[-radius:radius + 1, -radius:radius + 1]) <= radius
     raster = ndimage.binary_dilation(raster, structure=disk)
     ij = leaf_ij.astype(np.int64) - lo

@@ -11,7 +11,6 @@ most ``max_step_m`` (so storeys connect through their flights). Edge lengths are
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 
@@ -30,21 +29,9 @@ from app.graph.types import (
 )
 from app.graph.walkable import Layer, drop_pockets, leaf_columns
 from app.octree.types import FullLeaves, Octree
+from app.protocols import StoreyLike
 
 _FACE_OFFSETS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
-
-
-class StoreyLike(Protocol):
-    """What the graph reads of a storey (``app.enrich.storeys.Storey`` satisfies it)."""
-
-    @property
-    def number(self) -> int: ...
-
-    @property
-    def floor_z_m(self) -> float: ...
-
-    @property
-    def landing(self) -> bool: ...
 
 
 def _layers(
