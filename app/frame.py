@@ -205,14 +205,24 @@ def cells_covering(length_m: Any, cell_m: float, *, whole_exact: bool = False) -
     return int(cells) if cells.ndim == 0 else cells
 
 
-def power_of_two_cells_within(length_m: float, cell_m: float) -> int | float:
+def power_of_two_cells_within(length_m: float, cell_m: float) -> int:
     """The largest power of two of whole cells that fits in ``length_m`` (a length a hair below it from float
-    error counts as reaching it); a fraction (1/2, 1/4...) where ``length_m`` is shorter than a cell.
+    error counts as reaching it).
 
-    >>> [power_of_two_cells_within(length_m, 0.1) for length_m in (0.8, 0.79, 0.05)]
-    [8, 4, 0.5]
+    Raises
+    ------
+    ValueError
+        If ``length_m`` is shorter than a cell.
+
+    Examples
+    --------
+    >>> [power_of_two_cells_within(length_m, 0.1) for length_m in (0.8, 0.79, 0.1)]
+    [8, 4, 1]
     """
-    return 2 ** math.floor(math.log2(length_m / cell_m) + WHOLE_CELL_TOLERANCE)
+    exponent = math.floor(math.log2(length_m / cell_m) + WHOLE_CELL_TOLERANCE)
+    if exponent < 0:
+        raise ValueError(f"no whole cell of {cell_m} m fits in {length_m} m")
+    return int(2**exponent)
 
 
 def cells_within(length_m: float, cell_m: float) -> int:
@@ -325,7 +335,7 @@ class OctreeFrame:
         """:func:`cells_covering`: the fewest whole leaves that span at least ``length_m``."""
         return int(cells_covering(length_m, self.leaf_size_m, whole_exact=whole_exact))
 
-    def power_of_two_cells_within(self, length_m: float) -> int | float:
+    def power_of_two_cells_within(self, length_m: float) -> int:
         """:func:`power_of_two_cells_within`: the largest power of two of whole leaves that fits in
         ``length_m`` (the edge, in leaves, of the largest octree node no longer than ``length_m``)."""
         return power_of_two_cells_within(length_m, self.leaf_size_m)

@@ -160,9 +160,9 @@ def test_tolerant_ceilings_match_the_inline_formulas(length, leaf, whole):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(0.01, 50.0), leaf_sizes, st.integers(0, 12))
-def test_power_of_two_cells_match_the_inline_formula(length, leaf, exponent):
-    for value in (length, 2**exponent * leaf):
+@given(st.floats(1.0, 200.0), leaf_sizes, st.integers(0, 12))
+def test_power_of_two_cells_match_the_inline_formula(cells, leaf, exponent):
+    for value in (cells * leaf, 2**exponent * leaf):
         expected = 2 ** int(math.floor(math.log2(value / leaf) + 1e-9))
         assert power_of_two_cells_within(value, leaf) == expected
         assert frame_of(np.zeros(3), leaf).power_of_two_cells_within(value) == expected

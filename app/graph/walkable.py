@@ -193,7 +193,7 @@ def _close_seen_free(
     nx, ny = own.shape
     floor_z = float(surface.reshape(-1)[0])
     leaf = columns.frame.leaf_size_m
-    top = cell_corners(2**columns.frame.depth + 1, columns.frame.origin[2], leaf)
+    top = float(cell_corners(2**columns.frame.depth + 1, columns.frame.origin[2], leaf))
 
     def occupied(z_lo: float, z_hi: float) -> tuple[np.ndarray, np.ndarray]:
         idx = columns.select(origin_cell, (nx, ny), z_lo, z_hi)
