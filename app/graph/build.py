@@ -17,8 +17,8 @@ import numpy as np
 from app.config import GraphConfig, check_graph_config
 from app.frame import cell_corners
 from app.graph.clearance import layer_clearances
-from app.graph.cover import floor_nodes
-from app.graph.cut import cut_blocks, cut_row, empty_boxes, floor_layer
+from app.graph.cover import FloorNodes, floor_nodes
+from app.graph.cut import EmptyBoxes, cut_blocks, cut_row, empty_boxes, floor_layer
 from app.graph.stairs import FlightLike, LandingLike, flight_layer, landing_layer
 from app.graph.types import (
     NODE_FLOOR,
@@ -28,7 +28,7 @@ from app.graph.types import (
     assemble_graph,
 )
 from app.graph.walkable import Layer, drop_pockets, leaf_columns
-from app.octree.types import FullLeaves, Octree
+from app.octree.types import FullLeaves, Octree, OctreeFrame
 from app.protocols import StoreyLike
 
 _FACE_OFFSETS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
@@ -169,63 +169,54 @@ def build_graph(
         min_clearance_m=cfg.min_actor_half_width_m,
     )
     boxes = empty_boxes(octree.empty, frame.depth) if any(x.kind == NODE_FLOOR for x in layers) else None
-
-    parts: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("xyz", "size", "clear", "head", "layer", "kind", "storey")
-    }
-    labels, rasters, n_nodes = [], [], 0
-    for index, (layer, standable, (clearance, middles)) in enumerate(
-        zip(layers, standables, clearances, strict=True)
-    ):
-        if layer.kind == NODE_FLOOR:
-            assert boxes is not None
-            k_cut = cut_row(
-                float(layer.ref_z_m.flat[0]),
-                frame,
-                body_bottom_m=cfg.body_bottom_m,
-                multiple=cfg.cut_multiple,
-                max_multiple=block_cells,
-            )
-            corner, size = cut_blocks(boxes, k_cut, layer.origin_cell, layer.shape, block_cells)
-            nodes = floor_nodes(corner, size, standable, clearance, layer.headroom_m, middles, cfg)
-            corner, size, clear, head = nodes.corner, nodes.size, nodes.clearance_m, nodes.headroom_m
-        else:
-            corner = np.argwhere(standable).astype(np.int64)
-            size = np.ones(corner.shape[0], dtype=np.int64)
-            clear, head = clearance[standable], layer.headroom_m[standable]
-        n = corner.shape[0]
-        labels.append(_paint(layer.shape, corner, size, np.arange(n_nodes, n_nodes + n)))
+    nodes = [
+        _layer_nodes(layer, standable, clearance, middles, boxes, octree.frame, block_cells, cfg)
+        for layer, standable, (clearance, middles) in zip(layers, standables, clearances, strict=True)
+    ]
+    labels, n_nodes = [], 0
+    for layer, own in zip(layers, nodes, strict=True):
+        n = own.corner.shape[0]
+        labels.append(_paint(layer.shape, own.corner, own.size, np.arange(n_nodes, n_nodes + n)))
         n_nodes += n
-        centre_cells = np.asarray(layer.origin_cell) + corner + size[:, None] / 2.0
-        surface = (layer.ref_z_m if layer.kind == NODE_FLOOR else layer.surface_z_m)[
-            corner[:, 0], corner[:, 1]
-        ]
-        parts["xyz"].append(
-            np.column_stack([cell_corners(centre_cells, frame.origin[:2], leaf), surface.astype(np.float64)])
-        )
-        parts["size"].append(frame.length_m(size))
-        parts["clear"].append(clear)
-        parts["head"].append(head)
-        parts["layer"].append(np.full(n, index))
-        parts["kind"].append(np.full(n, layer.kind))
-        parts["storey"].append(np.full(n, layer.storey))
-        rasters.append(
-            ClearanceRaster(
-                storey=layer.storey,
-                kind=layer.kind,
-                origin_xy_m=cell_corners(layer.origin_cell, frame.origin[:2], leaf),
-                cell_m=leaf,
-                clearance_m=clearance,
-                surface_z_m=np.where(standable, layer.surface_z_m, np.nan).astype(np.float32),
-                headroom_m=np.where(standable, layer.headroom_m, 0).astype(np.float32),
-            )
-        )
+    src, dst = _unique_edges(_layer_pairs(layers, labels), n_nodes)
+    rasters = tuple(
+        _clearance_raster(layer, standable, clearance, frame)
+        for layer, standable, (clearance, _) in zip(layers, standables, clearances, strict=True)
+    )
+    return _assemble(layers, nodes, src, dst, rasters, frame, cfg)
 
-    def cat(key: str, dtype: type) -> np.ndarray:
-        return np.concatenate(parts[key]).astype(dtype) if parts[key] else np.zeros(0, dtype=dtype)
 
-    xyz = cat("xyz", np.float64).reshape(-1, 3)
-    kind, clear, head = cat("kind", np.int8), cat("clear", np.float32), cat("head", np.float32)
+def _layer_nodes(
+    layer: Layer,
+    standable: np.ndarray,
+    clearance: np.ndarray,
+    middles: np.ndarray,
+    boxes: EmptyBoxes | None,
+    frame: OctreeFrame,
+    block_cells: int,
+    cfg: GraphConfig,
+) -> FloorNodes:
+    """The nodes of one layer (step 3): a floor's from the octree cut and the squares over the rest, a stair
+    layer's one per standable cell."""
+    if layer.kind != NODE_FLOOR:
+        corner = np.argwhere(standable).astype(np.int64)
+        size = np.ones(corner.shape[0], dtype=np.int64)
+        return FloorNodes(corner, size, clearance[standable], layer.headroom_m[standable])
+    assert boxes is not None
+    k_cut = cut_row(
+        float(layer.ref_z_m.flat[0]),
+        frame,
+        body_bottom_m=cfg.body_bottom_m,
+        multiple=cfg.cut_multiple,
+        max_multiple=block_cells,
+    )
+    corner, size = cut_blocks(boxes, k_cut, layer.origin_cell, layer.shape, block_cells)
+    return floor_nodes(corner, size, standable, clearance, layer.headroom_m, middles, cfg)
+
+
+def _layer_pairs(layers: Sequence[Layer], labels: Sequence[np.ndarray]) -> np.ndarray:
+    """(m, 2) int64 node pairs whose footprints share an xy face (step 4), within each layer and between a
+    stair layer and the floors and later stair layers it meets (repeats included)."""
     pairs = [np.zeros((0, 2), dtype=np.int64)]
     for a, layer in enumerate(layers):
         pairs.append(_adjacent_pairs(labels[a]))
@@ -235,20 +226,71 @@ def build_graph(
                 for b, other in enumerate(layers)
                 if b != a and (other.kind == NODE_FLOOR or b > a)
             ]
-    src, dst = _unique_edges(np.concatenate(pairs), n_nodes)
+    return np.concatenate(pairs)
+
+
+def _clearance_raster(
+    layer: Layer, standable: np.ndarray, clearance: np.ndarray, frame: OctreeFrame
+) -> ClearanceRaster:
+    """The clearance raster of one layer as the graph stores it (nothing off its standable cells)."""
+    return ClearanceRaster(
+        storey=layer.storey,
+        kind=layer.kind,
+        origin_xy_m=cell_corners(layer.origin_cell, frame.origin[:2], frame.leaf_size_m),
+        cell_m=frame.leaf_size_m,
+        clearance_m=clearance,
+        surface_z_m=np.where(standable, layer.surface_z_m, np.nan).astype(np.float32),
+        headroom_m=np.where(standable, layer.headroom_m, 0).astype(np.float32),
+    )
+
+
+def _assemble(
+    layers: Sequence[Layer],
+    nodes: Sequence[FloorNodes],
+    src: np.ndarray,
+    dst: np.ndarray,
+    rasters: tuple[ClearanceRaster, ...],
+    frame: OctreeFrame,
+    cfg: GraphConfig,
+) -> NavGraph:
+    """The graph of the layers' nodes (local-frame centres on their surfaces) and the node pairs."""
+    parts: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("xyz", "size", "clear", "head", "layer", "kind", "storey")
+    }
+    for index, (layer, own) in enumerate(zip(layers, nodes, strict=True)):
+        n = own.corner.shape[0]
+        centre_cells = np.asarray(layer.origin_cell) + own.corner + own.size[:, None] / 2.0
+        surface = (layer.ref_z_m if layer.kind == NODE_FLOOR else layer.surface_z_m)[
+            own.corner[:, 0], own.corner[:, 1]
+        ]
+        parts["xyz"].append(
+            np.column_stack(
+                [cell_corners(centre_cells, frame.origin[:2], frame.leaf_size_m), surface.astype(np.float64)]
+            )
+        )
+        parts["size"].append(frame.length_m(own.size))
+        parts["clear"].append(own.clearance_m)
+        parts["head"].append(own.headroom_m)
+        parts["layer"].append(np.full(n, index))
+        parts["kind"].append(np.full(n, layer.kind))
+        parts["storey"].append(np.full(n, layer.storey))
+
+    def cat(key: str, dtype: type) -> np.ndarray:
+        return np.concatenate(parts[key]).astype(dtype) if parts[key] else np.zeros(0, dtype=dtype)
+
     return assemble_graph(
-        node_xyz=xyz,
+        node_xyz=cat("xyz", np.float64).reshape(-1, 3),
         node_storey=cat("storey", np.int16),
-        node_kind=kind,
+        node_kind=cat("kind", np.int8),
         node_size_m=cat("size", np.float32),
-        node_clearance_m=clear,
-        node_headroom_m=head,
+        node_clearance_m=cat("clear", np.float32),
+        node_headroom_m=cat("head", np.float32),
         node_layer=cat("layer", np.int16),
         pair_a=src,
         pair_b=dst,
         max_step_m=cfg.max_step_m,
-        clearance_rasters=tuple(rasters),
-        leaf_size_m=float(leaf),
+        clearance_rasters=rasters,
+        leaf_size_m=float(frame.leaf_size_m),
     )
 
 
