@@ -288,38 +288,9 @@ def measure_layer(
     ij = columns.full.ijk[idx, :2]
     cell = (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1])
     z = columns.centre_z_m(idx)
-    near_ref = np.abs(z - ref.ravel()[cell]) <= band_m
-    in_band = columns.is_surface[idx] & near_ref
-
-    has_surface = np.zeros(nx * ny, dtype=bool)
-    has_surface[cell[in_band]] = True
-    if flat:
-        surface = ref.ravel().copy()
-    else:
-        # Any leaf near the expected surface can be trodden on: the wall stage may claim a riser that lines up
-        # with a slab edge, which must not turn the step above it into an obstacle.
-        highest = np.full(nx * ny, -np.inf)
-        np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
-        has_top = np.isfinite(highest).reshape(nx, ny)
-        surface = (
-            _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
-            .ravel()
-            .astype(np.float32)
-        )
-
-    # Headroom: the lowest occupied leaf clearly above the surface bounds the free column, at the mean height
-    # of its points: the underside of a lintel or a soffit, seen from below, lies there and not at the leaf's
-    # lower face, which would cost a door up to a leaf of its height.
-    above = np.flatnonzero(z > surface[cell] + body_bottom_m)
-    bottom = columns.mean_m(idx[above], 2)
-    lowest = np.full(nx * ny, np.inf)
-    np.minimum.at(lowest, cell[above], bottom)
-    headroom = np.clip(lowest - surface, 0.0, headroom_cap_m).astype(np.float32)
-    bounding = above[bottom == lowest[cell[above]]]
-    obstacle = np.full((nx * ny, 2), np.nan, dtype=np.float32)
-    centres = cell_centres(ij[bounding], columns.frame.origin[:2], leaf)
-    obstacle[cell[bounding]] = columns.frame.in_cells(columns.mean_m(idx[bounding], slice(0, 2)) - centres)
-
+    has_surface, surface = _surface(columns, idx, cell, z, ref, band_m=band_m, flat=flat)
+    headroom, obstacle = _headroom(columns, idx, cell, z, surface, body_bottom_m=body_bottom_m,
+                                   headroom_cap_m=headroom_cap_m)
     has_surface = has_surface.reshape(nx, ny)
     supported = (
         tolerate_holes(
@@ -351,3 +322,52 @@ def measure_layer(
         headroom_m=headroom,
         obstacle_offset=obstacle.reshape(nx, ny, 2),
     )
+
+
+def _surface(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.ndarray, ref: np.ndarray, *,
+             band_m: float, flat: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Which window cells hold a surface leaf within ``band_m`` of ``ref`` ((nx * ny,) bool), and the
+    surface height of every cell ((nx * ny,) float32; ``ref`` itself where ``flat``), for the leaves ``idx``
+    in window cells ``cell`` (flat index) with centre heights ``z``."""
+    nx, ny = ref.shape
+    near_ref = np.abs(z - ref.ravel()[cell]) <= band_m
+    in_band = columns.is_surface[idx] & near_ref
+    has_surface = np.zeros(nx * ny, dtype=bool)
+    has_surface[cell[in_band]] = True
+    if flat:
+        return has_surface, ref.ravel().copy()
+    # Any leaf near the expected surface can be trodden on: the wall stage may claim a riser that lines up
+    # with a slab edge, which must not turn the step above it into an obstacle.
+    highest = np.full(nx * ny, -np.inf)
+    np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
+    has_top = np.isfinite(highest).reshape(nx, ny)
+    surface = (
+        _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
+        .ravel()
+        .astype(np.float32)
+    )
+    return has_surface, surface
+
+
+def _headroom(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.ndarray, surface: np.ndarray,
+              *, body_bottom_m: float, headroom_cap_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Headroom above ``surface`` of every window cell ((n,) float32, capped) and the xy offset of the
+    leaf that bounds it from its cell's centre ((n, 2) float32 [cells], NaN where none does), for the leaves
+    ``idx`` in window cells ``cell`` (flat index) with centre heights ``z``.
+
+    The lowest occupied leaf clearly above the surface bounds the free column, at the mean height of its
+    points: the underside of a lintel or a soffit, seen from below, lies there and not at the leaf's lower
+    face, which would cost a door up to a leaf of its height.
+    """
+    n = surface.shape[0]
+    above = np.flatnonzero(z > surface[cell] + body_bottom_m)
+    bottom = columns.mean_m(idx[above], 2)
+    lowest = np.full(n, np.inf)
+    np.minimum.at(lowest, cell[above], bottom)
+    headroom = np.clip(lowest - surface, 0.0, headroom_cap_m).astype(np.float32)
+    bounding = above[bottom == lowest[cell[above]]]
+    obstacle = np.full((n, 2), np.nan, dtype=np.float32)
+    frame = columns.frame
+    centres = cell_centres(columns.full.ijk[idx[bounding], :2], frame.origin[:2], frame.leaf_size_m)
+    obstacle[cell[bounding]] = frame.in_cells(columns.mean_m(idx[bounding], slice(0, 2)) - centres)
+    return headroom, obstacle
