@@ -184,18 +184,23 @@ def enrich(
         # the stair stage sees the swept leaves too: the walker climbed the flight, so the body swept along
         # it holds the risers and strings the staircase is made of
         available = ~(storey_result.is_floor | storey_result.is_ceiling | wall_result.is_wall)
-        stair_result = stairs.detect_stairs(
-            full.ijk,
-            orientation,
-            storey_result.leaf_storey,
-            storey_result.storeys,
-            available,
-            frame=frame,
-            cfg=config.stairs,
-            mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
-            floor=storey_result.is_floor,
-            ceiling=storey_result.is_ceiling,
-        )
+        # a staircase leads between walkable levels: a scan with no storey floor (a capture aimed at the
+        # ceiling) has none to join, and what rises in it is a shelf or the slope of a roof
+        if not storey_result.storeys:
+            stair_result = stairs.no_staircases(len(full), frame)
+        else:
+            stair_result = stairs.detect_stairs(
+                full.ijk,
+                orientation,
+                storey_result.leaf_storey,
+                storey_result.storeys,
+                available,
+                frame=frame,
+                cfg=config.stairs,
+                mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
+                floor=storey_result.is_floor,
+                ceiling=storey_result.is_ceiling,
+            )
     with ctx.stage("obstacles"):
         # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle
         in_slab = storeys.slab_leaves(

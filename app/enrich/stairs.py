@@ -97,6 +97,12 @@ class StairResult:
     """Local-frame (x, y) of the minimum corner of cell [0, 0] of every response grid."""
 
 
+def no_staircases(n_leaves: int, frame: OctreeFrame) -> StairResult:
+    """The result of a building without staircases (``n_leaves`` full leaves, none stair)."""
+    origin = (float(frame.origin[0]), float(frame.origin[1]))
+    return StairResult(np.zeros(n_leaves, dtype=bool), (), (), {}, origin)
+
+
 def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
                   storeys: tuple[Storey, ...], available: np.ndarray, *, frame: OctreeFrame,
                   cfg: StairConfig, mean_z_m: np.ndarray | None = None,
@@ -159,7 +165,7 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         walkable = walkable | np.asarray(ceiling, dtype=bool)
     pick = walkable
     if not pick.any():
-        return StairResult(is_stair, (), (), {}, (float(frame.origin[0]), float(frame.origin[1])))
+        return no_staircases(n, frame)
     cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
     lo = np.array([int(c.min()) for c in cols[:2]], dtype=np.int64)
     shape = (int(cols[0].max() - lo[0] + 1), int(cols[1].max() - lo[1] + 1))
