@@ -71,6 +71,28 @@ def footprint_cells(footprint_m: tuple[float, float, float, float], columns: Lea
     return np.stack([first, np.maximum(stop, first)], axis=1)
 
 
+def _measure_flight(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig, window: np.ndarray, *,
+                    own: np.ndarray, ref_z_m: np.ndarray, known_surface: np.ndarray) -> Layer:
+    """:func:`measure_layer` of a flight over its raster ``window`` ((2, 2) cells): a stair surface within a
+    riser and the surface band of ``ref_z_m``, support known on ``known_surface``."""
+    return measure_layer(
+        columns,
+        kind=NODE_STAIR,
+        storey=int(flight.bottom_storey),
+        origin_cell=(int(window[0, 0]), int(window[1, 0])),
+        own=own,
+        ref_z_m=ref_z_m,
+        band_m=abs(flight.riser_m) + cfg.surface_band_m,
+        flat=False,
+        body_bottom_m=cfg.body_bottom_m,
+        headroom_cap_m=cfg.headroom_cap_m,
+        support_window_cells=columns.frame.window_cells(cfg.support_window_m),
+        support_fraction=cfg.support_fraction,
+        blocked_below_m=cfg.min_headroom_m,
+        known_surface=known_surface,
+    )
+
+
 def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
     """The layer of one straight flight and where other layers may count as open space in its clearance.
 
@@ -111,22 +133,9 @@ def flight_layer(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig) -> 
         return np.broadcast_to(values[:, None] if axis == 0 else values[None, :], shape)
 
     own = along_run(in_run).copy()
-    layer = measure_layer(
-        columns,
-        kind=NODE_STAIR,
-        storey=int(flight.bottom_storey),
-        origin_cell=(int(window[0, 0]), int(window[1, 0])),
-        own=own,
-        ref_z_m=along_run(ramp.astype(np.float32)).copy(),
-        band_m=abs(flight.riser_m) + cfg.surface_band_m,
-        flat=False,
-        body_bottom_m=cfg.body_bottom_m,
-        headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=frame.window_cells(cfg.support_window_m),
-        support_fraction=cfg.support_fraction,
-        blocked_below_m=cfg.min_headroom_m,
-        known_surface=along_run(~beyond).copy(),
-    )
+    layer = _measure_flight(flight, columns, cfg, window, own=own,
+                            ref_z_m=along_run(ramp.astype(np.float32)).copy(),
+                            known_surface=along_run(~beyond).copy())
     # beyond the first and last riser the foot stands on the floor: a cell there that holds the edge of a
     # riser must not lift the node onto the step it has not reached
     past_ends = along_run(beyond)
@@ -159,22 +168,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
     own = ndimage.binary_dilation(known, iterations=tolerance)
-    layer = measure_layer(
-        columns,
-        kind=NODE_STAIR,
-        storey=int(flight.bottom_storey),
-        origin_cell=(int(window[0, 0]), int(window[1, 0])),
-        own=own,
-        ref_z_m=ref,
-        band_m=abs(flight.riser_m) + cfg.surface_band_m,
-        flat=False,
-        body_bottom_m=cfg.body_bottom_m,
-        headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=frame.window_cells(cfg.support_window_m),
-        support_fraction=cfg.support_fraction,
-        blocked_below_m=cfg.min_headroom_m,
-        known_surface=known,
-    )
+    layer = _measure_flight(flight, columns, cfg, window, own=own, ref_z_m=ref, known_surface=known)
     # Two neighbouring cells more than a join height apart are the two sides of a railing or of the well of
     # a U-stair: neither is room for the body of someone on the other, so both bound the clearance.
     # Only measured cells count: a gap filled from the nearest tread on either side would make a cliff.
