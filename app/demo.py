@@ -14,6 +14,8 @@ from app.db.settings import database_url
 from app.errors import OctonavError
 from app.graph.types import NODE_FLOOR
 from app.outputs.route_geojson import route_from_dir
+from app.profiles import BUILTIN_PROFILES
+from app.routing.profile_graph import filter_for_profile, with_corner_edges
 
 #: the demo building: two furnished storeys joined by a straight flight, entered from outside at storey 0
 DEMO_SPEC = "simple"
@@ -24,8 +26,11 @@ DEMO_PROFILES = ("person", "firefighter", "wheelchair")
 def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
     """Start on the lowest storey and goal on the highest, both in input coordinates.
 
-    The points are chosen from the processed building itself (never from the generator's truth): the
-    roomiest floor node of each storey, the start the one farthest from the goal.
+    The points are chosen from the processed building itself (never from the generator's truth): the goal
+    is the roomiest floor node of the highest storey; the start, among the roomiest of the lowest storey
+    that the widest built-in profile allowed on stairs (the firefighter) reaches from the goal, the one
+    farthest from it, so the demo shows a route for every actor the building admits. Without such a node
+    the start is the farthest of the roomiest.
     """
     graph = result.graph
     floor = graph.node_kind == NODE_FLOOR
@@ -36,7 +41,13 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
         return pick[graph.node_clearance_m[pick] >= np.quantile(graph.node_clearance_m[pick], 0.9)]
 
     goal_nodes, start_nodes = roomiest(highest), roomiest(lowest)
-    goal = graph.node_xyz[goal_nodes[np.argmax(graph.node_clearance_m[goal_nodes])]]
+    goal_node = goal_nodes[np.argmax(graph.node_clearance_m[goal_nodes])]
+    widest = max((p for p in BUILTIN_PROFILES.values() if p.stairs_allowed), key=lambda p: p.radius_m)
+    component = filter_for_profile(graph, with_corner_edges(graph), widest).component
+    reached = start_nodes[component[start_nodes] == component[goal_node]]
+    if component[goal_node] >= 0 and reached.size:
+        start_nodes = reached
+    goal = graph.node_xyz[goal_node]
     start = graph.node_xyz[
         start_nodes[np.argmax(np.linalg.norm(graph.node_xyz[start_nodes, :2] - goal[:2], axis=1))]
     ]

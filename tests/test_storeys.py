@@ -97,6 +97,20 @@ def test_two_slabs_make_two_storeys(with_trajectory):
     assert not (result.is_floor | result.is_ceiling)[kind == "wall"].any()
 
 
+def test_a_slab_whose_faces_share_one_band_gives_its_top_as_the_floor():
+    # at a coarse leaf both faces of a thin slab fall in one band of rows; the underside, seen densely from
+    # the storey below, must not pull the floor a row down: a third of the top's cells hold no leaf
+    building = Building().storeys([0, 30], slab_rows=1)
+    ijk, orientation, kind = building.arrays()
+    rng = np.random.default_rng(3)
+    sparse_top = (ijk[:, 2] == 30) & (kind == "floor") & (rng.random(len(ijk)) < 0.35)
+    keep = ~sparse_top
+    result = detect_storeys(ijk[keep], orientation[keep], frame=FRAME, trajectory_local=None,
+                            cfg=StoreyConfig())
+    assert [s.number for s in result.storeys] == [0, 1]
+    assert result.storeys[1].floor_z_m == pytest.approx(3.05, abs=0.02)
+
+
 def test_leaves_belong_to_the_storey_whose_floor_slab_they_are_in():
     result, ijk, kind = detect(Building().storeys([0, 30]))
     k = ijk[:, 2]

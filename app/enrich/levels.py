@@ -29,6 +29,9 @@ class Level:
     below_only_m2: float
     nothing_below_m2: float
     votes: int
+    floor_z_m: float = float("nan")
+    """Height of the band's surface one stands on [m]: :attr:`z_m` of its leaves with free space above
+    them; the band's centroid ``z_m`` where none has."""
 
 
 class LevelJudge:
@@ -91,7 +94,24 @@ class LevelJudge:
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
         return Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
-                      below_only_m2, nothing_below_m2, votes)
+                      below_only_m2, nothing_below_m2, votes, self._open_top_z(lo, hi, float(z_m)))
+
+    def _open_top_z(self, lo: int, hi: int, centroid_m: float) -> float:
+        """Centroid of the band's surface leaves with a body's headroom free above them in their 2 x 2-leaf
+        column, else ``centroid_m``.
+
+        At a coarse leaf one band may hold both faces of a slab (0.2-0.35 m thick, two leaf rows of
+        16 cm): its underside, seen from the storey below, would pull the floor a leaf or two below the top
+        one stands on. The underside has the top's leaves straight above it in most 2 x 2 columns, even
+        where a sparse scan left its own column without one.
+        """
+        band = self.fine.band_leaves(lo, hi)
+        surface = band[self.surface[band]]
+        gap = self.coarse.gap_above(self.coarse.col[surface], self.coarse.kb[surface])
+        top = surface[gap >= self.headroom_rows]
+        if top.size == 0:
+            return centroid_m
+        return float(np.mean(self.bin_z[self.fine.kb[top]]))
 
     def share_votes(self, levels: list[Level]) -> list[Level]:
         """``levels`` with each row's trajectory votes given to the nearest peak whose reach (band, one row

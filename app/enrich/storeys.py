@@ -271,7 +271,7 @@ def _storey_records(
                               key=lambda pair: pair[0].z_m):
         above = [z for z in ceiling_z if z >= lv.z_m + cfg.min_headroom_m]
         number = int(np.searchsorted(storey_z, lv.z_m + 1e-9)) - 1
-        records.append(Storey(number, lv.z_m, above[0] if above else top_z, landing, lv.walkable_m2))
+        records.append(Storey(number, lv.floor_z_m, above[0] if above else top_z, landing, lv.walkable_m2))
     return tuple(records)
 
 

@@ -163,6 +163,9 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     sx = min(surface_z_m.shape[0], shape[0] - 2 * margin)
     sy = min(surface_z_m.shape[1], shape[1] - 2 * margin)
     measured[margin:margin + sx, margin:margin + sy] = surface_z_m[:sx, :sy]
+    # a cell whose measured surface lies a riser and a band below the tread around it is the floor under
+    # the flight seen through an open riser or a gap between treads: a gap in the flight, not a pit in it
+    measured[_seen_through(measured, depth_m=abs(flight.riser_m) + cfg.surface_band_m)] = np.nan
     seen = np.isfinite(measured)
     known = _bridge_gaps(seen, gap_cells=frame.in_cells(cfg.stair_gap_m))
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
@@ -217,6 +220,24 @@ def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarra
     return median.astype(np.float32)
 
 
+def _seen_through(surface_z_m: np.ndarray, *, depth_m: float) -> np.ndarray:
+    """Measured cells more than ``depth_m`` below the tread their neighbourhood stands on
+    (:func:`_walking_surface` of the measured cells): a lower surface seen through the flight.
+
+    Examples
+    --------
+    >>> z = np.repeat([[0.34, 0.34, 0.51, 0.51, 0.68, 0.68]], 3, axis=0).astype(np.float32)
+    >>> z[1, 3] = 0.02                         # the floor under an open riser, amid the third tread
+    >>> z[1, 0] = 0.17                         # the edge of the tread below: one riser down is a tread
+    >>> _seen_through(z, depth_m=0.27).astype(int).tolist()[1]
+    [0, 0, 0, 1, 0, 0]
+    """
+    seen = np.isfinite(surface_z_m)
+    tread = _walking_surface(np.where(seen, surface_z_m, np.nan).astype(np.float32), seen)
+    with np.errstate(invalid="ignore"):
+        return seen & (surface_z_m < tread - depth_m)
+
+
 def _height_jumps(surface_z_m: np.ndarray, walkable: np.ndarray, max_jump_m: float) -> np.ndarray:
     """Walkable cells with a walkable face neighbour more than ``max_jump_m`` higher or lower.
 
@@ -240,9 +261,10 @@ def _height_jumps(surface_z_m: np.ndarray, walkable: np.ndarray, max_jump_m: flo
 
 def _bridge_gaps(seen: np.ndarray, *, gap_cells: float) -> np.ndarray:
     """The measured walking surface with its unseen gaps up to ``gap_cells`` across closed: the treads a
-    sparse scan saw no point on, between treads it saw. A morphological closing with a disk of that
-    diameter, which bridges gaps and notches no wider than the disk but never grows the surface past its
-    outer edge; then the small holes it encloses (:func:`_enclosed_holes`).
+    sparse scan saw no point on, between treads it saw. A morphological closing with a disk, which bridges
+    gaps and notches up to twice its radius wide but never grows the surface past its outer edge (the
+    radius whose bridged width is nearest ``gap_cells``); then the small holes it encloses
+    (:func:`_enclosed_holes`).
 
     Examples
     --------
@@ -252,7 +274,8 @@ def _bridge_gaps(seen: np.ndarray, *, gap_cells: float) -> np.ndarray:
     >>> _bridge_gaps(seen, gap_cells=1.0).astype(int).tolist()[1]
     [1, 1, 1, 0, 0, 1, 1, 1, 1]
     """
-    radius = int(np.floor(gap_cells / 2 + 1e-9))
+    # at 16 cm leaves a 0.3 m foot bridges gaps of two cells, not none
+    radius = int(np.floor(gap_cells / 2 + 0.5 - 1e-9))
     closed = seen.copy()
     if radius >= 1:
         disk = np.hypot(*np.mgrid[-radius:radius + 1, -radius:radius + 1]) <= radius
