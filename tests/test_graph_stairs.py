@@ -55,3 +55,43 @@ def test_without_a_measured_surface_the_flight_is_straight():
     straight = build_graph(octree, leaf_class, storeys, [flight], cfg=CFG)
     unmeasured = build_graph(octree, leaf_class, storeys, [empty], cfg=CFG)
     assert straight.n_nodes == unmeasured.n_nodes
+
+
+def _flight_beside_a_wall(*, wall: bool, unseen_m: float):
+    """The straight flight of ``stair_scene("+x")`` with the ``unseen_m`` of its treads next to y0 unscanned
+    (a hand-held scanner's shadow) and, with ``wall``, a wall along that side."""
+    from graph_scenes import FLIGHT_ACROSS_M, FLIGHT_START_M, SIDE_M, WIDTH_M, scene
+
+    from app.constants import LeafClass
+    from app.enrich.storeys import Storey
+
+    y0, y1 = FLIGHT_ACROSS_M
+    run_end = FLIGHT_START_M + (RISERS - 1) * TREAD_M
+    boxes = [((0, 0, -0.05), (SIDE_M, WIDTH_M, 0), LeafClass.FLOOR),
+             ((run_end, 0, STOREY_M - 0.05), (SIDE_M, WIDTH_M, STOREY_M), LeafClass.FLOOR)]
+    for step in range(1, RISERS):
+        x = FLIGHT_START_M + (step - 1) * TREAD_M
+        boxes.append(((x, y0 + unseen_m, 0), (x + TREAD_M, y1, step * RISER_M), LeafClass.STAIR))
+    if wall:
+        boxes.append(((FLIGHT_START_M, y0 - 0.1, 0), (run_end, y0, STOREY_M + 0.5), LeafClass.WALL))
+    octree, leaf_class = scene(boxes)
+    _, _, _, flight = stair_scene("+x")
+    measured = _measured(flight, octree)
+    frame = octree.frame
+    y = frame.origin[1] + (np.arange(measured.shape[1]) + np.ceil((y0 - frame.origin[1]) / frame.leaf_size_m
+                                                                  - 0.5) + 0.5) * frame.leaf_size_m
+    measured[:, y < y0 + unseen_m] = np.nan  # the stair stage measures only what the scan saw
+    storeys = [Storey(0, 0.0, 2.7, False, 10.0), Storey(1, STOREY_M, STOREY_M + 2.7, False, 10.0)]
+    return build_graph(octree, leaf_class, storeys, [dataclasses.replace(flight, surface_z_m=measured)], cfg=CFG)
+
+
+def test_an_unseen_strip_between_a_flight_and_its_wall_is_tread():
+    # a 1 m flight of which the 0.5 m along its wall holds no point: its treads run to the wall, so a
+    # firefighter (0.8 m) climbs it; with the side open (no wall) nothing says the treads go on, and the
+    # 0.5 m seen is all the flight there is
+    for wall, climbs in ((True, True), (False, False)):
+        graph = _flight_beside_a_wall(wall=wall, unseen_m=0.5)
+        firefighter = usable(graph, width_m=0.8, height_m=2.0, max_step_m=0.21)
+        bottom, top = nearest_node(graph, 0.4, 1.0, 0), nearest_node(graph, 5.75, 1.0, 1)
+        assert (firefighter.has_node(bottom) and firefighter.has_node(top)
+                and nx.has_path(firefighter, bottom, top)) == climbs, f"wall={wall}"

@@ -6,7 +6,8 @@ and ``body_top_m`` above its surface; walls, furniture, a table top and a low so
 opening under its lintel is not. Layers meet where a flight starts and ends: the first treads are open space
 for someone on the floor in front of them and the floor is open space for someone on the flight, so each
 layer's free mask takes in the free cells of the layers it meets within ``join_height_m`` of its own expected
-surface (a flight only beyond its run ends: the sides of a flight are its edges).
+surface (a flight only beyond its measured surface near its two ends: elsewhere the sides of a flight are
+its edges).
 """
 
 from __future__ import annotations

@@ -170,6 +170,9 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     known = _bridge_gaps(seen, gap_cells=frame.in_cells(cfg.stair_gap_m))
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
+    known |= _unseen_to_the_edge(columns, window, ref, known, band_m=abs(flight.riser_m) + cfg.surface_band_m,
+                                 body_bottom_m=cfg.body_bottom_m, body_top_m=cfg.body_top_m,
+                                 span_cells=frame.cells(cfg.hole_span_m))
     own = ndimage.binary_dilation(known, iterations=tolerance)
     layer = _measure_flight(flight, columns, cfg, window, own=own, ref_z_m=ref, known_surface=known)
     # Two neighbouring cells more than a join height apart are the two sides of a railing or of the well of
@@ -185,7 +188,69 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     # off the floor it reaches, where the last tread found is the first of the next flight)
     reach = cfg.join_height_m
     at_end = (np.abs(ref - flight.bottom_z_m) <= reach) | (np.abs(ref - flight.top_z_m) <= reach)
-    return layer, ~ndimage.binary_dilation(known) & at_end
+    return layer, ~known & at_end
+
+
+def _unseen_to_the_edge(columns: LeafColumns, window: np.ndarray, ref_z_m: np.ndarray, known: np.ndarray, *,
+                        band_m: float, body_bottom_m: float, body_top_m: float, span_cells: int) -> np.ndarray:
+    """Unseen cells between a staircase's measured surface and the structure that bounds it: tread.
+
+    A hand-held scanner carried up a flight leaves a strip along one side without a single point (the
+    carrier's body, the sweep pattern), at a coarse leaf two or three cells of a 1.3 m flight. Treads run
+    to the wall, railing or string that encloses them, so a run of cells along x or y is tread where it
+    holds nothing from ``band_m`` below the expected surface up to ``body_top_m`` above it (no riser, no
+    tread at another height, no floor: nothing at all) and lies, at most ``span_cells`` long, between a
+    known surface cell on one side and a column occupied within the body's height on the other. Beyond
+    that bound nothing is added, and a run between two bounds (the well between two railings) or between
+    two surfaces is left as it is.
+
+    Parameters
+    ----------
+    columns : LeafColumns
+    window : (2, 2) int
+        Deepest-level cell box ``[[i0, i1), [j0, j1)]`` of the layer.
+    ref_z_m : (nx, ny) float32
+        Expected surface height of every window cell (that of the nearest measured cell) [m].
+    known : (nx, ny) bool
+        Cells of the measured surface (gaps bridged).
+    band_m, body_bottom_m, body_top_m : float
+        See above [m].
+    span_cells : int
+        Longest unseen run filled [cells].
+
+    Returns
+    -------
+    (nx, ny) bool
+        The cells to add.
+    """
+    nx, ny = ref_z_m.shape
+    origin = (int(window[0, 0]), int(window[1, 0]))
+    idx = columns.select(origin, (nx, ny), float(np.nanmin(ref_z_m)) - band_m,
+                         float(np.nanmax(ref_z_m)) + body_top_m)
+    ij = columns.full.ijk[idx, :2]
+    cell = (ij[:, 0] - origin[0]).astype(np.int64) * ny + (ij[:, 1] - origin[1])
+    dz = columns.centre_z_m(idx) - ref_z_m.ravel()[cell]
+    occupied = np.zeros(nx * ny, dtype=bool)
+    occupied[cell[(dz >= -band_m) & (dz <= body_top_m)]] = True
+    bound = np.zeros(nx * ny, dtype=bool)
+    bound[cell[(dz >= body_bottom_m) & (dz <= body_top_m)]] = True
+    occupied, bound = occupied.reshape(nx, ny), bound.reshape(nx, ny) & ~known
+    empty = ~occupied & ~known
+    fill = np.zeros((nx, ny), dtype=bool)
+    if span_cells <= 0:
+        return fill
+    for axis in (0, 1):
+        n = ref_z_m.shape[axis]
+        index = np.broadcast_to(np.arange(n).reshape((-1, 1) if axis == 0 else (1, -1)), (nx, ny))
+        stop = ~empty
+        last = np.maximum.accumulate(np.where(stop, index, -1), axis=axis)
+        following = np.flip(np.minimum.accumulate(np.flip(np.where(stop, index, n), axis=axis), axis=axis),
+                            axis=axis)
+        ok = empty & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
+        li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
+        at = (lambda m, k: np.take_along_axis(m, k, axis=axis))
+        fill |= ok & ((at(known, li) & at(bound, fi)) | (at(bound, li) & at(known, fi)))
+    return fill
 
 
 def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarray:
