@@ -147,7 +147,8 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
                    cfg: GraphConfig) -> tuple[Layer, np.ndarray]:
     """The layer of a staircase of any shape (straight at any heading, turning, winding, spiral) that the
     stair stage measured cell by cell: its nodes lie on the measured treads and landings, the small unseen
-    gaps they bridge (:func:`_bridge_gaps`) and the cells within ``stair_end_tolerance_m`` beyond; each
+    gaps they bridge (:func:`_bridge_gaps`), the unseen strip between them and the wall or railing that
+    bounds them (:func:`_unseen_to_the_edge`) and the cells within ``stair_end_tolerance_m`` beyond; each
     cell expects the height of the nearest measured one. A node stands at the median surface height of the
     cells around it (:func:`_walking_surface`). Measured neighbouring cells a join height apart (the two
     sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
