@@ -42,9 +42,10 @@ db: venv
 	@if [ -z "$$DATABASE_URL" ]; then $(PY) -m app.db.embedded start >/dev/null; fi
 	$(PY) -m app.db.migrate
 
-# the edit loop: unit, property and doctests, no database, no simulated scans, nothing marked slow
+# the edit loop: unit, property and doctests, no database, no simulated scans, nothing marked slow; property
+# tests run a tenth of their examples (tests/hypothesis_profiles.py)
 test-fast: venv
-	$(VENV)/bin/pytest -q -x -m "not slow and not db" --ignore-glob='tests/test_sim_*' \
+	$(VENV)/bin/pytest -q -x -m "not slow and not db" --hypothesis-profile=fast --ignore-glob='tests/test_sim_*' \
 	  --ignore=tests/test_real_captures.py --ignore=tests/test_generalization_smoke.py
 
 test: db

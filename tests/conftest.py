@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import hypothesis_profiles  # noqa: F401  (registers the ``fast`` profile of ``make test-fast``)
 import numpy as np
 import psycopg
 import pytest
@@ -23,6 +24,15 @@ from app.db.migrate import upgrade_head
 from app.octree.types import EmptyLeaves, FullLeaves, Octree, OctreeFrame
 
 TEST_DATABASE_PREFIX = "octonav_test_"
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark ``db`` every test that reaches the database through ``database_url`` (also by way of
+    ``clean_db`` or a fixture built on it) before ``-m "not db"`` selects: the edit loop needs none."""
+    for item in items:
+        if "database_url" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.db)
 
 
 def _with_database(url: str, database: str) -> str:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.align import estimate_rotation, rotate_about_z
 from app.config import AlignConfig
@@ -35,7 +36,7 @@ def box_room(rng: np.random.Generator, size=(7.0, 4.5, 2.6), density=300.0, nois
     return points + rng.normal(0.0, noise_m, points.shape)
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(st.floats(0.0, 40.0), st.integers(0, 2**16))
 def test_rotation_of_a_box_room_is_recovered(angle_deg, seed):
     rng = np.random.default_rng(seed)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.frame import (
     OctreeFrame,
@@ -36,7 +37,7 @@ def frame_of(origin: np.ndarray, leaf: float) -> OctreeFrame:
     return OctreeFrame(origin=origin, leaf_size_m=leaf, depth=16)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(points, origins, leaf_sizes)
 def test_a_position_maps_to_the_cell_that_contains_it(xyz, origin, leaf):
     frame = frame_of(origin, leaf)
@@ -48,7 +49,7 @@ def test_a_position_maps_to_the_cell_that_contains_it(xyz, origin, leaf):
         assert frame.row_of(z) == int(np.floor((z - origin[2]) / leaf))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(points, origins, leaf_sizes)
 def test_a_cell_maps_back_to_its_centre(xyz, origin, leaf):
     frame = frame_of(origin, leaf)
@@ -64,7 +65,7 @@ def test_a_cell_maps_back_to_its_centre(xyz, origin, leaf):
     assert np.array_equal(cell_centres(ijk, origin, leaf), frame.centres(ijk))
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=examples(500), deadline=None)
 @given(lengths, leaf_sizes, st.integers(0, 3))
 def test_a_length_maps_to_the_nearest_count_of_cells(length, leaf, minimum):
     frame = frame_of(np.zeros(3), leaf)
@@ -75,7 +76,7 @@ def test_a_length_maps_to_the_nearest_count_of_cells(length, leaf, minimum):
     assert frame.cells(length / 2) == int(round(length / leaf / 2))
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=examples(500), deadline=None)
 @given(lengths, leaf_sizes)
 def test_the_other_rules_are_the_named_ones(length, leaf):
     frame = frame_of(np.zeros(3), leaf)
@@ -88,7 +89,7 @@ def test_the_other_rules_are_the_named_ones(length, leaf):
     assert frame.leaf_area_m2 == leaf**2
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(lengths, leaf_sizes)
 def test_rules_bracket_the_length(length, leaf):
     covering, within = cells_covering(length, leaf), cells_within(length, leaf)
@@ -99,7 +100,7 @@ def test_rules_bracket_the_length(length, leaf):
     assert math.floor(length / leaf) <= nearest <= math.ceil(length / leaf)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(points, coordinates, leaf_sizes)
 def test_raster_lookups_match_their_inline_formulas(xyz, within, leaf):
     xy, origin = xyz[:, :2], xyz[0, :2] - 3.0
@@ -111,7 +112,7 @@ def test_raster_lookups_match_their_inline_formulas(xyz, within, leaf):
     assert np.array_equal(nearest_grid_lines(corner, origin, leaf), np.round((corner - origin) / leaf))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.floats(-20.0, 20.0), st.floats(0.0, 6.0), st.floats(0.5, 6.0), origins, leaf_sizes)
 def test_storey_rows_match_the_inline_formulas(floor_z, height, above_gap, origin, leaf):
     from app.enrich.storeys import Storey
@@ -127,7 +128,7 @@ def test_storey_rows_match_the_inline_formulas(floor_z, height, above_gap, origi
     assert StoreyRows.of(storey, None, frame, k_top=41).k_next == 42
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(points, st.floats(0.0, 5.0), origins, leaf_sizes)
 def test_cells_centred_in_a_range_match_the_inline_formulas(xyz, half, origin, leaf):
     lo, hi = xyz - half, xyz + half
@@ -145,7 +146,7 @@ def test_cells_centred_in_a_range_match_the_inline_formulas(xyz, half, origin, l
     assert np.all((centres >= z_lo - 1e-9) & (centres <= z_hi + 1e-9))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(lengths, leaf_sizes, st.integers(0, 30))
 def test_tolerant_ceilings_match_the_inline_formulas(length, leaf, whole):
     for value in (length, whole * leaf):
@@ -159,7 +160,7 @@ def test_tolerant_ceilings_match_the_inline_formulas(length, leaf, whole):
     assert np.array_equal(cells_covering(array, leaf), np.ceil(array / leaf).astype(np.int64))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.floats(1.0, 200.0), leaf_sizes, st.integers(0, 12))
 def test_power_of_two_cells_match_the_inline_formula(cells, leaf, exponent):
     for value in (cells * leaf, 2**exponent * leaf):
@@ -169,7 +170,7 @@ def test_power_of_two_cells_match_the_inline_formula(cells, leaf, exponent):
     assert power_of_two_cells_within(2**exponent * leaf, leaf) == 2**exponent
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.floats(-20.0, 20.0), st.floats(0.0, 1.0), origins, leaf_sizes, st.integers(-50, 50))
 def test_first_row_at_or_above_matches_the_inline_formula(floor_z, offset, origin, leaf, row):
     frame = frame_of(origin, leaf)
@@ -178,7 +179,7 @@ def test_first_row_at_or_above_matches_the_inline_formula(floor_z, offset, origi
         assert first_line_at_or_above(z, origin[2], leaf) == frame.row_at_or_above(z)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.lists(st.integers(-1000, 1000), min_size=1, max_size=6).map(np.array), st.floats(0.0, 40.0),
        coordinates, leaf_sizes)
 def test_corners_lengths_and_areas_match_the_inline_formulas(cells, area, origin, leaf):
@@ -189,7 +190,7 @@ def test_corners_lengths_and_areas_match_the_inline_formulas(cells, area, origin
     assert np.array_equal(frame.length_m(cells), cells * leaf)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(lengths, leaf_sizes)
 def test_window_cells_match_the_inline_formula(length, leaf):
     cells = max(1, round(length / leaf))

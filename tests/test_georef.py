@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 from scipy.optimize import least_squares
 
 from app.errors import InvalidConfig
@@ -22,7 +23,7 @@ def _apply(xyz: np.ndarray, scale: float, angle_deg: float, shift: tuple[float, 
     return np.column_stack([xy + shift[:2], xyz[:, 2] + shift[2]])
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(
     scale=st.floats(0.5, 2.0),
     angle=st.floats(-179.0, 179.0),

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 from scipy import ndimage
 
 from app.config import GraphConfig
@@ -40,7 +41,7 @@ def floors(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return standable, clearance_m(standable, cell_m=CELL_M), np.where(standable, headroom, 0)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(floors(), st.floats(0.0, 0.3))
 def test_nodes_tile_the_standable_cells_and_are_uniform(floor, tolerance_m):
     standable, clearance, headroom = floor

@@ -7,6 +7,7 @@ from graph_scenes import LEAF_M, scene
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from hypothesis_profiles import examples
 
 from app.config import GraphConfig
 from app.constants import LeafClass
@@ -31,14 +32,14 @@ def border_and_blocked(free: np.ndarray) -> np.ndarray:
     return np.argwhere(~padded).astype(float) - 1.0
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(arrays(bool, st.tuples(st.integers(1, 9), st.integers(1, 9)), elements=st.booleans()))
 def test_clearance_equals_brute_force_distance_to_blocked_cell_centres(free):
     expected = brute_clearance(free, border_and_blocked(free)) * LEAF_M
     np.testing.assert_allclose(clearance_m(free, cell_m=LEAF_M), expected, atol=1e-6)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(arrays(bool, (7, 6), elements=st.booleans()), st.integers(0, 2**31))
 def test_clearance_to_obstacle_faces_is_bounded_by_brute_force(free, seed):
     offset = np.random.default_rng(seed).uniform(-0.5, 0.5, free.shape + (2,))

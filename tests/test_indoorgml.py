@@ -126,13 +126,16 @@ def many_rooms(count: int) -> NavGraph:
     )
 
 
-def test_the_document_streams_one_feature_at_a_time_in_bounded_memory(schema) -> None:
-    small, large = many_rooms(50), many_rooms(600)
-    document = indoorgml_document(small, lambda xyz: xyz, srs_name="local", min_area_m2=0.01)
+def test_a_document_of_many_cells_is_schema_valid(schema) -> None:
+    document = indoorgml_document(many_rooms(50), lambda xyz: xyz, srs_name="local", min_area_m2=0.01)
     schema.validate(document)
     root = etree.fromstring(document)
     assert len(root.findall(".//c:CellSpace", NS)) == 50 and len(root.findall(".//c:Transition", NS)) == 49
 
+
+@pytest.mark.slow  # 600 cells under tracemalloc
+def test_the_document_streams_one_feature_at_a_time_in_bounded_memory() -> None:
+    large = many_rooms(600)
     tracemalloc.start()
     try:
         total, largest = 0, 0

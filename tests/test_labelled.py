@@ -223,6 +223,7 @@ def test_one_reader_writes_twice_and_then_ends_its_child(tmp_path):
         child_is_running(pid)
 
 
+@pytest.mark.slow  # sleeps past the time limit of a phase
 def test_time_limit_applies_per_phase_not_to_the_wait(tmp_path):
     write_cloud(tmp_path / "in.laz")
     cfg = IngestConfig(laz_time_limit_s=2.0)

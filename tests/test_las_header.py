@@ -17,6 +17,7 @@ from hostile_files import (
 )
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.config import IngestConfig
 from app.errors import InvalidPointCloud
@@ -134,7 +135,9 @@ def test_crs_from_geokeys_vlr(tmp_path):
     assert validate_header(tmp_path / "rd.las", CFG).crs == "EPSG:28992"
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=examples(150), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(position=st.integers(0, 226), value=st.integers(0, 255))
 def test_any_header_byte_mutation_is_accepted_or_rejected_cleanly(tmp_path, position, value):
     path = write_cloud(tmp_path / "fuzz.las")

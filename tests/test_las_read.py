@@ -11,6 +11,7 @@ from hostile_files import VERSION_MINOR, cloud_xyz, patch, write_cloud
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from hypothesis_profiles import examples
 
 from app.config import IngestConfig
 from app.errors import InvalidPointCloud, InvalidTrajectory
@@ -66,7 +67,9 @@ def test_bounds_within_one_scale_step_are_accepted(tmp_path):
     assert read_point_cloud(path, CFG).xyz[:, 0].max() == pytest.approx(10.0)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(xyz=arrays(np.float64, st.tuples(st.integers(2, 300), st.just(3)),
                   elements=st.floats(-500.0, 500.0, allow_nan=False)),
        point_format=st.integers(0, 10))

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from hypothesis_profiles import examples
 
 from app.errors import InvalidPointCloud
 from app.octree.morton import (
@@ -94,7 +95,7 @@ def test_encode_checked_rejects_bad_depth_and_shape():
     assert encode_checked(np.array([[7, 7, 7]]), depth=3).tolist() == [511]
 
 
-@settings(max_examples=50)
+@settings(max_examples=examples(50))
 @given(ijk_arrays, st.integers(1, 21), st.integers(0, 2), st.sampled_from([-1, 1]))
 def test_step_equals_decode_shift_encode(ijk, level, axis, sign):
     ijk = ijk % (2**level)

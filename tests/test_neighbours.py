@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.config import OctreeConfig
 from app.octree import build_octree
@@ -46,7 +47,7 @@ def random_octree(seed: int, n_points: int, min_points: int):
     return build_octree(pts, OctreeConfig(leaf_size_m=0.05, min_points_per_leaf=min_points))
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 100_000), st.integers(1, 120), st.integers(1, 2))
 def test_face_neighbours_equal_brute_force_on_full_and_empty_leaves(seed, n_points, min_points):
     octree = random_octree(seed, n_points, min_points)
@@ -58,7 +59,7 @@ def test_face_neighbours_equal_brute_force_on_full_and_empty_leaves(seed, n_poin
     assert np.all(np.diff(edges.src) >= 0)
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(st.integers(0, 100_000))
 def test_face_neighbours_of_a_subset_of_leaves(seed):
     """Leaves that do not tile the cube (here: only the empty ones) still give exact contacts."""
@@ -69,7 +70,7 @@ def test_face_neighbours_of_a_subset_of_leaves(seed):
     assert found == brute_force_contacts(codes, levels, octree.frame.depth)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 100_000), st.integers(1, 200), st.sampled_from([0, 10**9]))
 def test_full_face_neighbours_equal_brute_force(seed, n_points, dense_max_cells):
     """Both lookups (sorted-code search and dense grid) against pairwise face contact."""
@@ -88,7 +89,7 @@ def test_root_cube_alone_has_no_neighbours():
     assert len(edges) == 0
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 100_000), st.integers(20, 400), st.integers(3, 7))
 def test_dense_lookup_in_slabs_equals_the_sorted_code_search(seed, n_points, slab_planes):
     """A box larger than the grid budget is looked up a few x-planes at a time, with the same result."""

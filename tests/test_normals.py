@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.enrich.normals import (
     ORIENT_HORIZONTAL,
@@ -74,7 +75,7 @@ def test_neighbour_sums_equal_a_direct_fit_of_the_union():
         assert planarity[leaf] == pytest.approx(expected_planarity[0], abs=1e-5)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9), st.floats(1e-4, 0.3), st.floats(-500.0, 500.0))
 def test_closed_form_matches_numpy_eigh(entries, thinness, offset):
     # a covariance with a clear smallest eigenvalue, its points centred far from the origin

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.config import OctreeConfig
 from app.errors import InvalidConfig, InvalidPointCloud
@@ -116,7 +117,7 @@ def assert_tiles_root_cube(octree) -> None:
     assert np.all(sibling_counts < 8)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.integers(0, 10_000), st.integers(1, 400), st.integers(1, 3))
 def test_full_and_empty_tile_the_root_cube_and_hold_every_point(seed, n, min_points):
     pts = random_cloud(seed, n, side_m=float(np.random.default_rng(seed).uniform(0.5, 3.0)))

@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from hypothesis_profiles import examples
 
 import app.graph
 from app import pipeline
@@ -32,6 +33,7 @@ from app.synth import SUITE, generate, write_scan
 SPEC = SUITE["minus_y_landing"].replace(rotation_deg=12.0, offset_m=(85000.0, 445000.0, 3.0))
 
 
+# the tests on ``processed`` run the whole pipeline on a simulated scan first: marked slow (``make test``)
 @pytest.fixture(scope="module")
 def processed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, pipeline.ProcessResult]:
     work = tmp_path_factory.mktemp("pipeline")
@@ -52,6 +54,7 @@ def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Complet
     )
 
 
+@pytest.mark.slow
 def test_labelled_laz_keeps_every_point_in_input_order_with_labels(processed) -> None:
     scan_path, out_dir, _ = processed
     source, labelled = laspy.read(scan_path), laspy.read(out_dir / "labelled.laz")
@@ -66,6 +69,7 @@ def test_labelled_laz_keeps_every_point_in_input_order_with_labels(processed) ->
     assert storey.dtype == np.int16 and set(np.unique(storey).tolist()) <= {-1, 0, 1}
 
 
+@pytest.mark.slow
 def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(processed) -> None:
     _, out_dir, _ = processed
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -89,6 +93,7 @@ def test_summary_reports_storeys_stairs_and_timings_in_input_coordinates(process
     assert leaf == pytest.approx(max(0.05, (2.0 / density) ** 0.5), abs=0.011)
 
 
+@pytest.mark.slow
 def test_summary_reports_the_peak_memory_of_every_stage(processed) -> None:
     scan_path, out_dir, _ = processed
     memory = json.loads((out_dir / "summary.json").read_text())["memory"]
@@ -102,6 +107,7 @@ def test_summary_reports_the_peak_memory_of_every_stage(processed) -> None:
     assert memory["bytes_per_point"] == pytest.approx(total_mb * 2**20 / points, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
     _, out_dir, result = processed
     graph = load_npz(out_dir / pipeline.GRAPH_FILE)
@@ -110,6 +116,7 @@ def test_graph_connects_the_storeys_through_the_stairs(processed) -> None:
     assert np.any(graph.node_kind == NODE_STAIR)
 
 
+@pytest.mark.slow
 def test_evaluate_scores_the_run_against_the_truth(processed) -> None:
     scan_path, out_dir, _ = processed
     report = evaluate_dir(out_dir, scan_path.with_suffix(".truth.npz"))
@@ -176,6 +183,7 @@ def test_cli_process_refuses_bad_input_and_writes_nothing(tmp_path: Path) -> Non
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_cli_process_refuses_a_bad_config_value(tmp_path: Path, processed) -> None:
     scan_path, _, _ = processed
     completed = run_cli("process", str(scan_path), "--out", str(tmp_path / "out"), "--leaf-size", "-1")
@@ -183,6 +191,7 @@ def test_cli_process_refuses_a_bad_config_value(tmp_path: Path, processed) -> No
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_cli_route_crosses_storeys_and_reports_unreachable_actors(processed) -> None:
     from app.demo import route_ends
 
@@ -207,6 +216,7 @@ def test_cli_route_crosses_storeys_and_reports_unreachable_actors(processed) -> 
     assert unknown.returncode == 2 and "astronaut" in unknown.stderr
 
 
+@pytest.mark.slow
 def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
     processed, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -242,7 +252,7 @@ def test_a_failing_stage_after_the_labels_leaves_no_output_and_no_decoder(
         os.waitpid(children[0], os.WNOHANG)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(
     xyz=arrays(np.float64, st.tuples(st.integers(1, 40_000), st.just(3)),
                elements=st.floats(-1e5, 1e5, allow_nan=False)),

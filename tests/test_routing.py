@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 from scipy import ndimage
 
 from app.errors import NoRoute, OutsideBuilding
@@ -284,7 +285,7 @@ def test_point_above_an_upper_floor_snaps_to_that_floor_not_the_one_below() -> N
     assert router.graph.node_storey[node] == 1
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(x=st.floats(2.0, 5.0), y=st.floats(0.5, 2.5), size=st.floats(0.2, 1.0))
 def test_routes_never_touch_a_random_closure(x: float, y: float, size: float) -> None:
     router = _open_router()
@@ -346,7 +347,7 @@ def test_route_from_dir_speaks_input_coordinates(tmp_path) -> None:
     assert closed["properties"]["reachable"] is False
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(
     st.integers(min_value=0, max_value=2**32 - 1),
     st.floats(min_value=0.0, max_value=0.4),
@@ -420,7 +421,7 @@ def test_a_point_the_body_does_not_fit_at_moves_only_to_the_nearest_cell_where_i
     assert wall_distance_m(layer, route.xyz[:1, :2])[0] >= FIREFIGHTER.radius_m - CELL_M
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(seed=st.integers(0, 10_000))
 def test_sight_lines_in_one_batch_match_lines_tested_one_by_one(seed: int) -> None:
     # lines of one batch must not leak into each other (a step or a wall at the seam between two lines)
@@ -468,7 +469,7 @@ def _sight_by_sample(raster: ClearanceRaster, a: np.ndarray, b: np.ndarray, prof
     return least
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(seed=st.integers(0, 10_000))
 def test_sight_lines_match_sample_by_sample_reference_near_steps(seed: int) -> None:
     # terraces of random height (some steps above a person's, some within) and pillars: the per-profile

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_routing import PERSON, Layer, cells, grid_graph, room, two_storeys
@@ -36,7 +37,7 @@ def node_under_by_brute_force(
     return int(closest.min())
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_node_grid_finds_the_node_under_a_point_like_a_scan_of_every_node(seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -58,7 +59,7 @@ def _reference_lengths(router: Router, profile: ActorProfile, start: int, keep: 
     return dijkstra(reduced, indices=start)
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_astar_with_blocked_nodes_and_on_one_layer_matches_dijkstra_on_the_reduced_graph(seed: int) -> None:
     rng = np.random.default_rng(seed)

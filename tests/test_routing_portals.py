@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 from scipy.sparse.csgraph import dijkstra
 from test_routing import CELL_M, PERSON, Layer, cells, grid_graph, two_storeys
 
@@ -65,7 +66,7 @@ def check_exact(router: Router, profile: ActorProfile, rng: np.random.Generator,
     return same
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), obstacles=st.integers(0, 4))
 def test_table_paths_are_shortest_on_random_two_storey_graphs(seed: int, obstacles: int) -> None:
     rng = np.random.default_rng(seed)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.config import OctreeConfig
 from app.octree.spacing import choose_leaf_size, surface_density
@@ -24,7 +25,7 @@ def _room(density_per_m2: float, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([sample(rng.poisson(area * density_per_m2)) for area, sample in faces])
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(density=st.floats(60.0, 4000.0), seed=st.integers(0, 2**16))
 def test_density_of_a_room_is_measured_within_a_fifth(density: float, seed: int) -> None:
     xyz = _room(density, np.random.default_rng(seed))

@@ -75,11 +75,13 @@ def test_start_up_imports_no_heavy_library(args: tuple[str, ...]) -> None:
     assert not heavy, f"imported at start-up: {sorted(heavy)}"
 
 
+@pytest.mark.slow  # a fresh interpreter imports scipy and the storeys stage
 def test_the_check_sees_a_heavy_import() -> None:
     # the parser finds what a stage module imports, so the test above can fail
     assert "scipy" in imported_modules("-c", "import app.enrich.storeys")
 
 
+@pytest.mark.slow  # a fresh interpreter imports every later stage
 def test_later_stage_modules_import_in_the_background() -> None:
     code = (
         "import sys, app.pipeline as p; t = p.import_later_stages(); t.join(120); "

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app import storage
 from app.errors import PayloadTooLarge, UnsupportedMediaType
@@ -76,7 +77,7 @@ def test_exactly_at_the_limit_is_accepted() -> None:
     assert storage.store_stream([data], max_bytes=len(data)).size_bytes == len(data)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(body=st.binary(max_size=600), chunk=st.integers(min_value=1, max_value=300))
 def test_hash_does_not_depend_on_chunking(body: bytes, chunk: int) -> None:
     data = las_bytes(6, body)

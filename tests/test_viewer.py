@@ -16,6 +16,7 @@ from api_support import public_id, running_server
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from hypothesis_profiles import examples
 from viewer_support import processed_dir, route_ends_input, xyz_text
 
 from app.constants import LeafClass
@@ -30,7 +31,7 @@ def page_payload(html: str) -> dict:
     return json.loads(found.group(1))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)), elements=st.floats(0, 3)),
        st.sampled_from([0.1, 0.2, 0.4]), st.integers(0, 2**31 - 1))
 def test_cells_match_a_brute_force_count(xyz: np.ndarray, cell_m: float, seed: int) -> None:
@@ -61,11 +62,13 @@ def test_each_class_gets_the_finest_level_within_its_budget() -> None:
     assert coarse.point_count.sum() == 5000
 
 
+# the tests on ``building`` run the whole pipeline on a simulated scan first: marked slow (``make test``)
 @pytest.fixture(scope="module")
 def building(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return processed_dir(tmp_path_factory)
 
 
+@pytest.mark.slow
 def test_standalone_page_needs_no_network_and_carries_cells_and_graph(building: Path, tmp_path: Path) -> None:
     (building / "plots").mkdir(exist_ok=True)
     (building / "plots" / "z_histogram.png").write_bytes(b"\x89PNG")
@@ -94,6 +97,7 @@ def test_standalone_page_needs_no_network_and_carries_cells_and_graph(building: 
     assert ((tmp_path / "pages" / href).resolve() == (building / "plots" / "z_histogram.png").resolve())
 
 
+@pytest.mark.slow
 def test_a_title_with_markup_is_escaped(building: Path, tmp_path: Path) -> None:
     from app.viewer.page import render_html, view_payload
 
@@ -171,6 +175,7 @@ console.log(JSON.stringify(out));
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("node") is None, reason="needs node to run the page's routing")
 def test_the_standalone_page_finds_the_servers_routes(building: Path, tmp_path: Path) -> None:
     """route.js on the page's data gives the router's graph distances, corner edges included, per profile."""

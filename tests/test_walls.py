@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis_profiles import examples
 
 from app.config import WallConfig
 from app.constants import LeafClass
@@ -195,7 +196,7 @@ def test_main_walls_outermost_repeated_and_furniture_rules():
     assert furniture.tolist() == [False, True, False, False, False]
 
 
-@settings(max_examples=5, deadline=None)
+@settings(max_examples=examples(5), deadline=None)
 @given(st.integers(0, 500), st.integers(0, 500), st.integers(0, 40), st.integers(0, 2**31 - 1))
 def test_walls_invariant_under_translation_and_leaf_order(di, dj, dk, seed):
     pillar = shell((4.0, 3.0, 0.05), (4.3, 3.3, 2.75))
@@ -237,7 +238,10 @@ def slanted_wall(start, end, t=0.2, z=(0.05, 2.75), gap=None):
     return cells, np.full(len(cells), ORIENT_VERTICAL, np.int8)
 
 
-@pytest.mark.parametrize("angle_deg", [0.0, 17.0, 30.0, 45.0, 62.0])
+# an axis-aligned and a slanted wall in the edit loop, three more angles in the whole suite
+@pytest.mark.parametrize(
+    "angle_deg", [0.0, 30.0, *(pytest.param(angle, marks=pytest.mark.slow) for angle in (17.0, 45.0, 62.0))]
+)
 def test_wall_at_any_angle_is_wall_and_its_door_stays_open(angle_deg):
     a = np.radians(angle_deg)
     start = np.array([1.5, 1.0])
@@ -273,6 +277,7 @@ def test_shelving_short_of_the_ceiling_in_a_room_is_not_wall():
     assert all(share_wall(result, label, w, orient) == 1.0 for w in range(4))
 
 
+@pytest.mark.slow
 def test_synthetic_building_wall_and_obstacle_scores():
     # ground truth is read here only, to score the labels of the whole enrichment chain
     from app.config import PipelineConfig
