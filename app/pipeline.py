@@ -126,108 +126,216 @@ def enrich(
     """Steps 4-8: normals, storeys, walls, stairs, obstacles on the full leaves of ``octree``.
 
     ``face_neighbours`` are :func:`app.octree.neighbours.full_face_neighbours` of the full leaves when
-    already known (the octree build finds them alongside); found here otherwise.
-    """
-    from app.enrich import obstacles, stairs, storeys, walked, walls
+    already known (the octree build finds them alongside); found here otherwise. Each step is one function
+    below, timed as its stage.
 
-    full, frame = octree.full, octree.frame
+    Raises
+    ------
+    InvalidPointCloud
+        The cloud holds no storey and not even a floor's worth of horizontal surface.
+    """
+    # loaded before the first stage's timer (the background import of app.pipeline may still be on them)
+    from app.enrich import obstacles, stairs, storeys, walked, walls  # noqa: F401
+
     with ctx.stage("normals"):
-        face = face_neighbours if face_neighbours is not None else neighbours.full_face_neighbours(full.codes)
-        leaf_normals, planarity = normals_stage.leaf_normals(
-            full.counts, full.sum_xyz, full.sum_outer, face, min_points=config.normals.min_points
-        )
-        orientation = normals_stage.classify_orientation(
-            leaf_normals,
-            planarity > 0,
-            horizontal_tolerance_deg=config.normals.horizontal_tolerance_deg,
-            vertical_tolerance_deg=config.normals.vertical_tolerance_deg,
-        )
+        oriented = _orient_leaves(octree, config, face_neighbours)
     with ctx.stage("storeys"):
-        storey_result = storeys.detect_storeys(
-            full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
-        )
-        horizontal = np.count_nonzero(orientation == normals_stage.ORIENT_HORIZONTAL)
-        horizontal_m2 = frame.area_m2(horizontal)
-        if not any(not storey.landing for storey in storey_result.storeys) and (
-            horizontal_m2 < config.storeys.min_floor_area_m2
-        ):
-            # not even a floor's worth of horizontal surface: no building part, not an empty "ready" result;
-            # a capture with a ceiling but no floor goes on (its ceiling and walls are labelled, a warning
-            # says that no walkable floor was found)
-            raise InvalidPointCloud(
-                f"no storey found in {int(full.counts.sum())} points ({len(full.ijk)} occupied leaves): the "
-                "cloud is too small, too sparse or too flat to hold a floor with headroom above it"
-            )
+        storey_result = _find_storeys(octree, oriented.orientation, trajectory_local, config)
     with ctx.stage("walked"):
-        transient = walked.swept_leaves(
-            full,
-            trajectory_local,
-            storey_result.storeys,
-            frame=frame,
-            min_height_m=config.storeys.trajectory_height_min_m,
-            max_height_m=config.storeys.trajectory_height_max_m,
-            cfg=config.walked,
-            standable=orientation == normals_stage.ORIENT_HORIZONTAL,
-        )
+        transient = _swept_leaves(octree, oriented.orientation, trajectory_local, storey_result, config)
     with ctx.stage("walls"):
-        available = ~(storey_result.is_floor | storey_result.is_ceiling | transient)
-        wall_result = walls.detect_walls(
-            full.ijk,
-            orientation,
-            storey_result.leaf_storey,
-            storey_result.storeys,
-            available,
-            frame=frame,
-            cfg=config.walls,
-        )
+        wall_result = _find_walls(octree, oriented.orientation, storey_result, transient, config)
     with ctx.stage("stairs"):
-        # the stair stage sees the swept leaves too: the walker climbed the flight, so the body swept along
-        # it holds the risers and strings the staircase is made of
-        available = ~(storey_result.is_floor | storey_result.is_ceiling | wall_result.is_wall)
-        # a staircase leads between walkable levels: a scan with no storey floor (a capture aimed at the
-        # ceiling) has none to join, and what rises in it is a shelf or the slope of a roof
-        if not storey_result.storeys:
-            stair_result = stairs.no_staircases(len(full), frame)
-        else:
-            stair_result = stairs.detect_stairs(
-                full.ijk,
-                orientation,
-                storey_result.leaf_storey,
-                storey_result.storeys,
-                available,
-                frame=frame,
-                cfg=config.stairs,
-                mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
-                floor=storey_result.is_floor,
-                ceiling=storey_result.is_ceiling,
-            )
+        stair_result = _find_stairs(octree, oriented.orientation, storey_result, wall_result, config)
     with ctx.stage("obstacles"):
-        # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle
-        in_slab = storeys.slab_leaves(
-            full.ijk,
-            storey_result.storeys,
-            frame=frame,
-            max_slab_thickness_m=config.storeys.max_slab_thickness_m,
-        )
-        leaf_class = obstacles.assign_classes(
-            len(full),
-            is_floor=storey_result.is_floor,
-            is_ceiling=storey_result.is_ceiling,
-            is_wall=wall_result.is_wall | in_slab,
-            is_stair=stair_result.is_stair,
-            leaf_storey=storey_result.leaf_storey,
-        )
+        leaf_class = _assign_classes(octree, storey_result, wall_result, stair_result, config)
         # a staircase's structure (risers, strings) the walker climbed past stays stair
         transient = transient & ~stair_result.is_stair
         leaf_class[transient] = LeafClass.UNCLASSIFIED
     return Enrichment(
         leaf_class=leaf_class,
         leaf_storey=storey_result.leaf_storey,
-        leaf_normals=leaf_normals,
+        leaf_normals=oriented.normals,
         transient=transient,
         storeys=storey_result,
         stairs=stair_result,
         walls=wall_result,
+    )
+
+
+@dataclass(frozen=True)
+class LeafOrientation:
+    """Step 4's result: the plane normal of every full leaf and its orientation class."""
+
+    normals: np.ndarray
+    """(n_full, 3) float32, normal of the leaf's plane fit (:func:`app.enrich.normals.leaf_normals`)."""
+    orientation: np.ndarray
+    """(n_full,) ``ORIENT_*`` code of :mod:`app.enrich.normals` (unknown where no plane fits)."""
+
+
+def _orient_leaves(
+    octree: Octree, config: PipelineConfig, face_neighbours: np.ndarray | None
+) -> LeafOrientation:
+    """Step 4: plane normals of the full leaves (with their face neighbours) and their orientation."""
+    full = octree.full
+    face = face_neighbours if face_neighbours is not None else neighbours.full_face_neighbours(full.codes)
+    leaf_normals, planarity = normals_stage.leaf_normals(
+        full.counts, full.sum_xyz, full.sum_outer, face, min_points=config.normals.min_points
+    )
+    orientation = normals_stage.classify_orientation(
+        leaf_normals,
+        planarity > 0,
+        horizontal_tolerance_deg=config.normals.horizontal_tolerance_deg,
+        vertical_tolerance_deg=config.normals.vertical_tolerance_deg,
+    )
+    return LeafOrientation(normals=leaf_normals, orientation=orientation)
+
+
+def _find_storeys(
+    octree: Octree, orientation: np.ndarray, trajectory_local: np.ndarray | None, config: PipelineConfig
+) -> storeys.StoreyResult:
+    """Step 5: storeys, floors and ceilings; a cloud without a floor's worth of horizontal surface is refused.
+
+    Parameters
+    ----------
+    octree : Octree
+    orientation : (n_full,) int8
+        :attr:`LeafOrientation.orientation`.
+    trajectory_local : (t, 3) float or None
+        The scanner's path in the local frame [m].
+    config : PipelineConfig
+
+    Raises
+    ------
+    InvalidPointCloud
+        No storey and less horizontal surface than ``config.storeys.min_floor_area_m2``.
+    """
+    from app.enrich import storeys
+
+    full, frame = octree.full, octree.frame
+    storey_result = storeys.detect_storeys(
+        full.ijk, orientation, frame=frame, trajectory_local=trajectory_local, cfg=config.storeys
+    )
+    horizontal = np.count_nonzero(orientation == normals_stage.ORIENT_HORIZONTAL)
+    horizontal_m2 = frame.area_m2(horizontal)
+    if not any(not storey.landing for storey in storey_result.storeys) and (
+        horizontal_m2 < config.storeys.min_floor_area_m2
+    ):
+        # not even a floor's worth of horizontal surface: no building part, not an empty "ready" result;
+        # a capture with a ceiling but no floor goes on (its ceiling and walls are labelled, a warning
+        # says that no walkable floor was found)
+        raise InvalidPointCloud(
+            f"no storey found in {int(full.counts.sum())} points ({len(full.ijk)} occupied leaves): the "
+            "cloud is too small, too sparse or too flat to hold a floor with headroom above it"
+        )
+    return storey_result
+
+
+def _swept_leaves(
+    octree: Octree,
+    orientation: np.ndarray,
+    trajectory_local: np.ndarray | None,
+    storey_result: storeys.StoreyResult,
+    config: PipelineConfig,
+) -> np.ndarray:
+    """Step 5, walked: (n_full,) bool, the leaves inside the body the scanner's carrier swept along its
+    path."""
+    from app.enrich import walked
+
+    return walked.swept_leaves(
+        octree.full,
+        trajectory_local,
+        storey_result.storeys,
+        frame=octree.frame,
+        min_height_m=config.storeys.trajectory_height_min_m,
+        max_height_m=config.storeys.trajectory_height_max_m,
+        cfg=config.walked,
+        standable=orientation == normals_stage.ORIENT_HORIZONTAL,
+    )
+
+
+def _find_walls(
+    octree: Octree,
+    orientation: np.ndarray,
+    storey_result: storeys.StoreyResult,
+    transient: np.ndarray,
+    config: PipelineConfig,
+) -> walls.WallResult:
+    """Step 6: walls among the leaves that are neither floor, ceiling nor swept by the walker (``transient``,
+    (n_full,) bool)."""
+    from app.enrich import walls
+
+    available = ~(storey_result.is_floor | storey_result.is_ceiling | transient)
+    return walls.detect_walls(
+        octree.full.ijk,
+        orientation,
+        storey_result.leaf_storey,
+        storey_result.storeys,
+        available,
+        frame=octree.frame,
+        cfg=config.walls,
+    )
+
+
+def _find_stairs(
+    octree: Octree,
+    orientation: np.ndarray,
+    storey_result: storeys.StoreyResult,
+    wall_result: walls.WallResult,
+    config: PipelineConfig,
+) -> stairs.StairResult:
+    """Step 7: staircases among the leaves that are neither floor, ceiling nor wall (none without a
+    storey)."""
+    from app.enrich import stairs
+
+    full, frame = octree.full, octree.frame
+    # the stair stage sees the swept leaves too: the walker climbed the flight, so the body swept along
+    # it holds the risers and strings the staircase is made of
+    available = ~(storey_result.is_floor | storey_result.is_ceiling | wall_result.is_wall)
+    # a staircase leads between walkable levels: a scan with no storey floor (a capture aimed at the
+    # ceiling) has none to join, and what rises in it is a shelf or the slope of a roof
+    if not storey_result.storeys:
+        return stairs.no_staircases(len(full), frame)
+    return stairs.detect_stairs(
+        full.ijk,
+        orientation,
+        storey_result.leaf_storey,
+        storey_result.storeys,
+        available,
+        frame=frame,
+        cfg=config.stairs,
+        mean_z_m=frame.origin[2] + full.sum_xyz[:, 2] / full.counts,
+        floor=storey_result.is_floor,
+        ceiling=storey_result.is_ceiling,
+    )
+
+
+def _assign_classes(
+    octree: Octree,
+    storey_result: storeys.StoreyResult,
+    wall_result: walls.WallResult,
+    stair_result: stairs.StairResult,
+    config: PipelineConfig,
+) -> np.ndarray:
+    """Step 8: (n_full,) :class:`~app.constants.LeafClass` code of every full leaf, what no stage
+    claimed being an obstacle."""
+    from app.enrich import obstacles, storeys
+
+    full = octree.full
+    # what no stage claimed inside a slab (the edge round a stairwell) is structure, not an obstacle
+    in_slab = storeys.slab_leaves(
+        full.ijk,
+        storey_result.storeys,
+        frame=octree.frame,
+        max_slab_thickness_m=config.storeys.max_slab_thickness_m,
+    )
+    return obstacles.assign_classes(
+        len(full),
+        is_floor=storey_result.is_floor,
+        is_ceiling=storey_result.is_ceiling,
+        is_wall=wall_result.is_wall | in_slab,
+        is_stair=stair_result.is_stair,
+        leaf_storey=storey_result.leaf_storey,
     )
 
 
@@ -325,10 +433,7 @@ def process(
 
         # Step 2: Manhattan alignment into the local frame.
         with ctx.stage("align"):
-            origin = cloud.mins
-            enabled = config.align.enabled
-            rotation = align.estimate_rotation(cloud.xyz, config.align) if enabled else 0.0
-            frame = LocalFrame(origin=origin, rotation_rad=rotation)
+            frame = _local_frame(cloud, config)
             local = frame.to_local_columns(cloud.xyz)
             traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
             # the input coordinates are not read again: only the local copy stays for the later stages
@@ -355,46 +460,85 @@ def process(
 
         # Step 9: the navigation graph on walkable space (profiles filter it at query time).
         with ctx.stage("graph"):
-            from app.graph import build_graph
-
-            graph = build_graph(
-                octree,
-                enrichment.leaf_class,
-                enrichment.storeys.storeys,
-                enrichment.stairs.flights,
-                enrichment.stairs.landings,
-                cfg=config.graph,
-                transient=enrichment.transient,
-            )
+            graph = _navigation_graph(octree, enrichment, config)
 
         # Step 10: outputs, in input coordinates.
         with ctx.stage("write"):
-            from app.outputs import summary as summary_output
-
-            summary = summary_output.build_summary(
-                input_path=input_path,
-                cloud=cloud,
-                trajectory_path=traj_path,
-                frame=frame,
-                octree=octree,
-                enrichment=enrichment,
-                config=config,
-                timings_s=ctx.timings_s,
-                graph_nodes=len(graph.node_xyz),
+            built = _built(
+                _Run(input_path, cloud, traj_path, frame, octree, enrichment, graph),
+                config,
+                ctx,
                 surface_density_per_m2=spacing.density_per_m2,
-            )
-            built = ProcessResult(
-                summary=summary,
-                building_id=None,
-                octree=octree,
-                enrichment=enrichment,
-                graph=graph,
-                frame=frame,
             )
             target = _Target(out_dir, database_url, name or input_path.stem, organisation)
             result = _save(built, target, cloud, background)
         _finish_summary(result.summary, ctx, cloud, source.decoder_pid, out_dir)
         return result
+
+
+def _local_frame(cloud: las.PointCloud, config: PipelineConfig) -> LocalFrame:
+    """Step 2: the frame at the cloud's minimum, turned to the building's axes (unless alignment is off)."""
+    origin = cloud.mins
+    enabled = config.align.enabled
+    rotation = align.estimate_rotation(cloud.xyz, config.align) if enabled else 0.0
+    return LocalFrame(origin=origin, rotation_rad=rotation)
+
+
+def _navigation_graph(octree: Octree, enrichment: Enrichment, config: PipelineConfig) -> NavGraph:
+    """Step 9: the navigation graph on the walkable leaves of ``enrichment``."""
+    from app.graph import build_graph
+
+    return build_graph(
+        octree,
+        enrichment.leaf_class,
+        enrichment.storeys.storeys,
+        enrichment.stairs.flights,
+        enrichment.stairs.landings,
+        cfg=config.graph,
+        transient=enrichment.transient,
+    )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What one run read and built, as the summary reports it."""
+
+    input_path: Path
+    cloud: las.PointCloud
+    trajectory_path: Path | None
+    frame: LocalFrame
+    octree: Octree
+    enrichment: Enrichment
+    graph: NavGraph
+
+
+def _built(
+    run: _Run, config: PipelineConfig, ctx: BuildContext, *, surface_density_per_m2: float
+) -> ProcessResult:
+    """The result of ``run``, not saved yet: its :func:`app.outputs.summary.build_summary` (with the stage
+    timings so far from ``ctx``) and what it built."""
+    from app.outputs import summary as summary_output
+
+    summary = summary_output.build_summary(
+        input_path=run.input_path,
+        cloud=run.cloud,
+        trajectory_path=run.trajectory_path,
+        frame=run.frame,
+        octree=run.octree,
+        enrichment=run.enrichment,
+        config=config,
+        timings_s=ctx.timings_s,
+        graph_nodes=len(run.graph.node_xyz),
+        surface_density_per_m2=surface_density_per_m2,
+    )
+    return ProcessResult(
+        summary=summary,
+        building_id=None,
+        octree=run.octree,
+        enrichment=run.enrichment,
+        graph=run.graph,
+        frame=run.frame,
+    )
 
 
 @dataclass(frozen=True)
