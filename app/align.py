@@ -178,8 +178,10 @@ def _voxel_sums(
 
     Works on contiguous 1D columns: axis-0 reductions over an (n, 3) array are ~10x slower.
     """
+    from app.frame import cells_containing  # app.frame imports this module (rotations) at its top
+
     relative = [values - values.min() for values in columns]
-    cells = [np.floor(values / voxel_size_m).astype(np.int64) for values in relative]
+    cells = [cells_containing(values, 0.0, voxel_size_m) for values in relative]
     extent = [int(cell.max()) + 1 for cell in cells]
     key = (cells[2] * extent[1] + cells[1]) * extent[0] + cells[0]
     n_cells = extent[0] * extent[1] * extent[2]

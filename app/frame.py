@@ -35,6 +35,10 @@ Where a stage needs another rule it says so through a named function, never thro
   continuous cell coordinates.
 * :func:`nearest_grid_lines`: a position that lies on the grid's lines up to float error (the corner of an
   octree node on a raster of the same leaf) snaps to the nearest line.
+
+The compiled routing kernels (:mod:`app.routing.kernels`, :mod:`app.routing.snapping`) cannot call these
+numpy functions: they write the position rule of :func:`cells_containing` inline, say so where they do, and
+``tests/test_routing_kernels.py`` checks that they pick the same cells.
 """
 
 from __future__ import annotations

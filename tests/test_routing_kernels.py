@@ -14,11 +14,15 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_routing import PERSON, Layer, cells, grid_graph, room, two_storeys
 
+from app.frame import cells_containing
 from app.graph.types import NODE_FLOOR
 from app.profiles import ActorProfile
 from app.routing import BoxClosure, PolygonClosure, Router, closed_mask
+from app.routing.closures import closure_arrays
+from app.routing.kernels import line_clearance, surface_z
+from app.routing.sight import Stack
 from app.routing.smoothing import drop_collinear, pull_string, tighten
-from app.routing.snapping import NodeGrid
+from app.routing.snapping import BUCKET_M, NodeGrid
 
 NARROW = ActorProfile("narrow", 0.2, 1.0, 0.2, True, 1.0, 1.0)
 
@@ -49,6 +53,70 @@ def test_node_grid_finds_the_node_under_a_point_like_a_scan_of_every_node(seed: 
         point = np.array([rng.uniform(-1, 9), rng.uniform(-4, 4), rng.uniform(-0.5, 5)])
         expected = node_under_by_brute_force(xyz, size / 2, point, 0.1, 0.3, 2.5)
         assert grid.node_under(point, 0.1, 0.3, 2.5) == expected
+
+
+def indexed_layer(origin_xy: np.ndarray, cell_m: float, shape: tuple[int, int]) -> Stack:
+    """One layer where the body fits everywhere and clearance and surface height are each cell's raveled
+    index (``i * ny + j``), so a kernel's answer names the cell it looked up."""
+    index = np.arange(shape[0] * shape[1], dtype=np.float64)
+    return Stack(
+        fit=np.ones(len(index), bool),
+        surface_z_m=index,
+        clearance_m=index,
+        fit_clearance_m=index,
+        offset=np.zeros(1, np.int64),
+        shape=np.array([shape], np.int64),
+        origin_xy_m=np.array([origin_xy], np.float64),
+        cell_m=np.array([cell_m]),
+    )
+
+
+@settings(max_examples=examples(200), deadline=None)
+@given(
+    origin=st.tuples(st.floats(-100, 100), st.floats(-100, 100)),
+    cell_m=st.floats(0.01, 1.0),
+    shape=st.tuples(st.integers(1, 30), st.integers(1, 30)),
+    offset_cells=st.tuples(st.floats(-2, 32), st.floats(-2, 32)),
+    on_a_line=st.booleans(),
+)
+def test_kernels_look_up_the_cell_the_frame_says_contains_the_point(
+    origin: tuple[float, float],
+    cell_m: float,
+    shape: tuple[int, int],
+    offset_cells: tuple[float, float],
+    on_a_line: bool,
+) -> None:
+    # the kernels' inline floor is app.frame.cells_containing; points on the grid lines test the boundaries
+    cells_off = np.floor(offset_cells) if on_a_line else np.array(offset_cells)
+    xy = np.array(origin) + cells_off * cell_m
+    rasters = indexed_layer(np.array(origin), cell_m, shape).arrays
+    i, j = cells_containing(xy, np.array(origin), cell_m)
+    inside = 0 <= i < shape[0] and 0 <= j < shape[1]
+    expected = float(i * shape[1] + j) if inside else None
+    found_z = surface_z(rasters, 0, xy[0], xy[1], -1.0)
+    no_closures = closure_arrays(())
+    found_clearance = line_clearance(rasters, 0, xy[0], xy[1], xy[0], xy[1], 1.0, 0.0, 1.0, no_closures)
+    if expected is None:
+        assert found_z == -1.0 and math.isnan(found_clearance)
+    else:
+        assert found_z == expected and found_clearance == expected
+
+
+def test_node_grid_buckets_by_the_frames_rule_on_the_bucket_lines() -> None:
+    # nodes and query points on the buckets' edges: the compiled query's buckets (an inline
+    # app.frame.cells_containing) must be the ones NodeGrid.of put the nodes in
+    steps = np.arange(0, 9) * BUCKET_M / 2
+    xy = np.array(np.meshgrid(steps, steps)).reshape(2, -1).T
+    xyz = np.column_stack([xy, np.zeros(len(xy))])
+    size = np.full(len(xyz), 1 / 32)  # exact in float32, as graphs store it
+    grid = NodeGrid.of(xyz, size.astype(np.float32))
+    reach_m = 1 / 64 + 0.1  # half a footprint and the tolerance: the query's reach ends on bucket lines
+    near = np.concatenate([steps, steps - reach_m, steps + reach_m, steps + 0.005])
+    for point_xy in np.array(np.meshgrid(near, near)).reshape(2, -1).T:
+        point = np.array([*point_xy, 0.5])
+        assert grid.node_under(point, 0.1, 0.3, 2.5) == node_under_by_brute_force(
+            xyz, size / 2, point, 0.1, 0.3, 2.5
+        )
 
 
 def _reference_lengths(router: Router, profile: ActorProfile, start: int, keep: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
-from app.frame import OctreeFrame, cells_within, length_in_cells
+from app.frame import OctreeFrame, cells_within, length_in_cells, length_of_cells
 
 #: largest 3D grid of cells handled at once; finer leaves are merged in blocks of 2, 3, ... per axis
 MAX_GRID_CELLS = 24_000_000
@@ -97,6 +97,6 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
     del lowest
     length = top.astype(np.int64) - bottom + 1
     tolerance = length_in_cells(cfg.wall_end_tolerance_m, cell_m)
-    wall = ((length * cell_m >= cfg.min_wall_height_m) & (own_top >= top - tolerance)
+    wall = ((length_of_cells(length, cell_m) >= cfg.min_wall_height_m) & (own_top >= top - tolerance)
             & (own_bottom <= bottom + tolerance) & (own_cells >= cfg.min_run_cover * length))
     return wall & available

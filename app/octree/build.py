@@ -12,7 +12,7 @@ import numpy as np
 from app.config import OctreeConfig
 from app.constants import MAX_OCTREE_DEPTH
 from app.errors import InvalidConfig, InvalidPointCloud
-from app.frame import OctreeFrame
+from app.frame import OctreeFrame, length_of_cells
 from app.octree.empty import empty_leaves
 from app.octree.morton import decode, encode, sort_codes
 from app.octree.neighbours import full_face_neighbours
@@ -57,7 +57,7 @@ def frame_for(mins: np.ndarray, maxs: np.ndarray, *, leaf_size_m: float, max_dep
         raise InvalidConfig(f"octree leaf size must be a positive number of metres, got {leaf_size_m}")
     extent_m = float(np.max(maxs - mins))
     depth = 0
-    while leaf_size_m * 2.0**depth < extent_m and depth <= MAX_OCTREE_DEPTH:
+    while length_of_cells(2.0**depth, leaf_size_m) < extent_m and depth <= MAX_OCTREE_DEPTH:
         depth += 1
     if depth > max_depth:
         raise InvalidPointCloud(

@@ -14,7 +14,7 @@ import numpy as np
 
 from app.constants import MAX_OCTREE_DEPTH
 from app.errors import InvalidPointCloud
-from app.frame import OctreeFrame
+from app.frame import OctreeFrame, cell_corners, length_of_cells
 
 BITS_PER_LEVEL = 3
 """Bits one octree level adds to a code (one octant digit)."""
@@ -150,7 +150,7 @@ def decode(codes: np.ndarray) -> np.ndarray:
 
 def node_size_m(level: int | np.ndarray, frame: OctreeFrame) -> np.ndarray:
     """Edge length of nodes at ``level`` [m] (float64, broadcast like ``level``)."""
-    return frame.leaf_size_m * np.exp2(frame.depth - np.asarray(level, dtype=np.float64))
+    return length_of_cells(np.exp2(frame.depth - np.asarray(level, dtype=np.float64)), frame.leaf_size_m)
 
 
 def node_bounds(
@@ -171,7 +171,7 @@ def node_bounds(
         Minimum and maximum corner [m].
     """
     size = np.broadcast_to(node_size_m(levels, frame), np.shape(codes))[:, None]
-    mins = frame.origin + decode(codes) * size
+    mins = cell_corners(decode(codes), frame.origin, size)
     return mins, mins + size
 
 

@@ -65,7 +65,7 @@ def walls(d: Diagnostics, storey: int) -> Figure:
     upright = mine & (d.orientation != ORIENT_HORIZONTAL)
     for axis, ax in ((0, top), (1, side)):
         coord = _cell_m(d, ijk[upright, axis], axis)
-        bins = np.arange(coord.min(initial=0), coord.max(initial=0) + d.octree.frame.leaf_size_m * 1.5,
+        bins = np.arange(coord.min(initial=0), coord.max(initial=0) + d.octree.frame.length_m(1.5),
                          d.octree.frame.leaf_size_m)
         counts, edges_m = np.histogram(coord, bins=bins)
         centres = (edges_m[:-1] + edges_m[1:]) / 2

@@ -8,6 +8,11 @@ fit, and a whole route smooths in tens of microseconds.
 
 Rasters are passed as a :class:`~app.routing.sight.Stack`'s arrays: every layer raveled end to end, per
 layer its first cell, shape, origin and cell size. Closures are passed as :class:`ClosureArrays`.
+
+A position maps to its raster cell by the frame's position rule, :func:`app.frame.cells_containing`
+(``floor((p - origin) / cell_m)``). Compiled code cannot call that numpy function, so :func:`surface_z` and
+:func:`line_clearance` write the same formula inline; ``tests/test_routing_kernels.py`` checks that they pick
+the cell :func:`~app.frame.cells_containing` picks.
 """
 
 from __future__ import annotations
@@ -91,6 +96,7 @@ def bodies_touch(xyz, half_size_m, radius_m, height_m, closed):  # type: ignore[
 def surface_z(rasters, layer, x, y, fallback_z):  # type: ignore[no-untyped-def]
     """Walking-surface height of ``layer`` under (x, y); ``fallback_z`` off the raster or the surface."""
     _, _, surface, offset, shape, origin, cell = rasters
+    # the cell containing (x, y): app.frame.cells_containing, inline (module docstring)
     i = math.floor((x - origin[layer, 0]) / cell[layer])
     j = math.floor((y - origin[layer, 1]) / cell[layer])
     if i < 0 or j < 0 or i >= shape[layer, 0] or j >= shape[layer, 1]:
@@ -110,6 +116,8 @@ def line_clearance(rasters, layer, ax, ay, bx, by, max_step_m, radius_m, height_
     """
     fit_clearance, clearance, surface, offset, shape, origin, cell = rasters
     size = cell[layer]
+    # the line in continuous cell coordinates; floor of them is the cell containing a sample
+    # (app.frame.cells_containing, inline: module docstring)
     sx, sy = (ax - origin[layer, 0]) / size, (ay - origin[layer, 1]) / size
     dx, dy = (bx - ax) / size, (by - ay) / size
     nx, ny = shape[layer, 0], shape[layer, 1]

@@ -76,6 +76,8 @@ class NodeGrid:
 
 @compiled
 def _node_under(origin, nx, ny, start, order, xyz, half, reach, x, y, z, tolerance, below_max, above_max):  # type: ignore[no-untyped-def]  # noqa: E501
+    # the buckets the reach overlaps, by the rule NodeGrid.of buckets nodes with (app.frame.cells_containing,
+    # inline: compiled code cannot call it); tests/test_routing_kernels.py checks that they agree
     i0 = max(0, math.floor((x - reach - origin[0]) / BUCKET_M))
     i1 = min(nx - 1, math.floor((x + reach - origin[0]) / BUCKET_M))
     j0 = max(0, math.floor((y - reach - origin[1]) / BUCKET_M))

@@ -16,7 +16,7 @@ import numpy as np
 
 from app.constants import NO_STOREY, STOREY_DIMENSION, LeafClass
 from app.errors import NotFound
-from app.frame import LocalFrame, cell_centres, cells_containing
+from app.frame import LocalFrame, cell_centres, cells_containing, cells_covering, length_of_cells
 from app.io.las import LAZ_BACKENDS
 from app.viewer import MAX_CELLS_PER_CLASS
 
@@ -129,7 +129,7 @@ def class_cells(points: LabelledPoints, code: int, *, grid_origin_m: np.ndarray,
     pick = points.classification == code
     xyz, storey = points.xyz_m[pick], points.storey[pick]
     for up in levels_up:
-        cell_m = leaf_size_m * 2**up
+        cell_m = length_of_cells(2**up, leaf_size_m)
         centres, cell_storey, counts = aggregate_cells(xyz, storey, grid_origin_m=grid_origin_m,
                                                        cell_m=cell_m)
         if len(centres) <= max_cells:
@@ -142,8 +142,8 @@ def scene_cells(points: LabelledPoints, *, grid_origin_m: np.ndarray, leaf_size_
     """:func:`class_cells` of every drawn class, in :data:`DRAWN_CLASSES` order."""
     # the frame in summary.json is rounded, which can put the lowest points a hair below the root corner:
     # move the grid down by whole coarsest cells so every level stays aligned with the octree
-    coarsest_m = leaf_size_m * 2 ** max(LEVELS_UP)
+    coarsest_m = length_of_cells(2 ** max(LEVELS_UP), leaf_size_m)
     below_m = np.maximum(grid_origin_m - points.xyz_m.min(axis=0, initial=np.inf), 0.0)
-    origin = grid_origin_m - np.ceil(below_m / coarsest_m) * coarsest_m
+    origin = grid_origin_m - length_of_cells(cells_covering(below_m, coarsest_m), coarsest_m)
     return tuple(class_cells(points, int(code), grid_origin_m=origin, leaf_size_m=leaf_size_m,
                              max_cells=max_cells_per_class) for code in DRAWN_CLASSES)
