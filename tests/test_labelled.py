@@ -171,9 +171,14 @@ def child_is_running(pid: int) -> bool:
     return os.waitpid(pid, os.WNOHANG) == (0, 0)
 
 
+#: LAZ inputs beyond one per LAS version run in make test only (a decoder child each, about a second)
+SLOW = pytest.mark.slow
+
+
 @pytest.mark.parametrize(("point_format", "version", "suffix"),
-                         [(0, "1.2", ".las"), (1, "1.2", ".laz"), (3, "1.2", ".laz"), (5, "1.3", ".laz"),
-                          (6, "1.4", ".laz"), (7, "1.4", ".las"), (8, "1.4", ".laz"), (10, "1.4", ".laz")])
+                         [(0, "1.2", ".las"), pytest.param(1, "1.2", ".laz", marks=SLOW), (3, "1.2", ".laz"),
+                          (5, "1.3", ".laz"), pytest.param(6, "1.4", ".laz", marks=SLOW), (7, "1.4", ".las"),
+                          pytest.param(8, "1.4", ".laz", marks=SLOW), (10, "1.4", ".laz")])
 def test_open_reader_writes_what_a_second_decode_writes(tmp_path, point_format, version, suffix):
     source_path = tmp_path / f"in{suffix}"
     rich_input(source_path, point_format, version)
