@@ -171,9 +171,14 @@ def child_is_running(pid: int) -> bool:
     return os.waitpid(pid, os.WNOHANG) == (0, 0)
 
 
+#: LAZ inputs beyond one per LAS version run in make test only (a decoder child each, about a second)
+SLOW = pytest.mark.slow
+
+
 @pytest.mark.parametrize(("point_format", "version", "suffix"),
-                         [(0, "1.2", ".las"), (1, "1.2", ".laz"), (3, "1.2", ".laz"), (5, "1.3", ".laz"),
-                          (6, "1.4", ".laz"), (7, "1.4", ".las"), (8, "1.4", ".laz"), (10, "1.4", ".laz")])
+                         [(0, "1.2", ".las"), pytest.param(1, "1.2", ".laz", marks=SLOW), (3, "1.2", ".laz"),
+                          (5, "1.3", ".laz"), pytest.param(6, "1.4", ".laz", marks=SLOW), (7, "1.4", ".las"),
+                          pytest.param(8, "1.4", ".laz", marks=SLOW), (10, "1.4", ".laz")])
 def test_open_reader_writes_what_a_second_decode_writes(tmp_path, point_format, version, suffix):
     source_path = tmp_path / f"in{suffix}"
     rich_input(source_path, point_format, version)
@@ -223,6 +228,7 @@ def test_one_reader_writes_twice_and_then_ends_its_child(tmp_path):
         child_is_running(pid)
 
 
+@pytest.mark.slow  # sleeps past the time limit of a phase
 def test_time_limit_applies_per_phase_not_to_the_wait(tmp_path):
     write_cloud(tmp_path / "in.laz")
     cfg = IngestConfig(laz_time_limit_s=2.0)
