@@ -58,10 +58,11 @@ def open_above(ijk: np.ndarray, candidates: np.ndarray, clear_cells: int) -> np.
     key = (rel[:, 0] * span[1] + rel[:, 1]) * nz + rel[:, 2]
     occupied = np.sort(key)
     idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
-    for d in range(1, clear_cells + 1):
-        q = key[idx] + d
-        pos = np.minimum(np.searchsorted(occupied, q), occupied.size - 1)
-        idx = idx[occupied[pos] != q]
+    # a column's keys run up without a gap to the next column (``nz`` leaves room for the clearance), so the
+    # next occupied key above a leaf tells whether any of its ``clear_cells`` cells above is occupied
+    pos = np.searchsorted(occupied, key[idx], side="right")
+    above = occupied[np.minimum(pos, occupied.size - 1)]
+    idx = idx[(pos == occupied.size) | (above > key[idx] + clear_cells)]
     out = np.zeros(ijk.shape[0], dtype=bool)
     out[idx] = True
     return out
@@ -72,6 +73,15 @@ def filled_below(ijk: np.ndarray, candidates: np.ndarray, first_cells: int, last
 
     A leaf of a wall has the wall below it; a tread has its structure, then the open space under the flight
     or the floor beside it.
+
+    Parameters
+    ----------
+    ijk : (n, 3) integer array
+        Cell coordinates of every occupied leaf (one leaf per cell).
+    candidates : (n,) bool array
+        Leaves to measure.
+    first_cells, last_cells : int
+        Nearest and farthest cell below a leaf that count.
 
     Returns
     -------
@@ -90,11 +100,9 @@ def filled_below(ijk: np.ndarray, candidates: np.ndarray, first_cells: int, last
     key = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
     occupied = np.sort(key)
     idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
-    hits = np.zeros(idx.size)
-    for d in range(first_cells, last_cells + 1):
-        q = key[idx] - d
-        pos = np.minimum(np.searchsorted(occupied, q), occupied.size - 1)
-        hits += occupied[pos] == q
+    # the cells below a leaf are one run of keys of its column (``lo`` leaves room below the lowest leaf)
+    hits = (np.searchsorted(occupied, key[idx] - first_cells, side="right")
+            - np.searchsorted(occupied, key[idx] - last_cells, side="left"))
     out = np.zeros(ijk.shape[0])
     out[idx] = hits / max(last_cells - first_cells + 1, 1)
     return out
@@ -141,16 +149,42 @@ def surface_pairs(ijk: np.ndarray, z_m: np.ndarray, *, max_step_m: float,
     sorted_key = key[order]
     a_all, b_all = [], []
     for di, dj in PAIR_OFFSETS:
-        for dk in range(-k_reach, k_reach + 1):
-            q = key + (di * span[1] + dj) * span[2] + dk
-            pos = np.minimum(np.searchsorted(sorted_key, q), sorted_key.size - 1)
-            hit = np.flatnonzero(sorted_key[pos] == q)
-            a_all.append(hit)
-            b_all.append(order[pos[hit]])
+        # the cells of the neighbouring column within ``k_reach`` in height are one run of keys
+        centre = sorted_key + (di * span[1] + dj) * span[2]
+        start = np.searchsorted(sorted_key, centre - k_reach, side="left")
+        stop = np.searchsorted(sorted_key, centre + k_reach, side="right")
+        a_sorted, b_sorted = expand_ranges(start, stop)
+        a_all.append(order[a_sorted])
+        b_all.append(order[b_sorted])
     a, b = np.concatenate(a_all), np.concatenate(b_all)
     dz = z_m[b] - z_m[a]
     ok = np.abs(dz) <= max_step_m
     return a[ok], b[ok], dz[ok]
+
+
+def expand_ranges(start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair ``(row, k)`` with ``start[row] <= k < stop[row]``, rows ascending, ``k`` ascending in a row.
+
+    Parameters
+    ----------
+    start, stop : (r,) int64 arrays
+        Half-open range of each row.
+
+    Returns
+    -------
+    row, k : (sum(stop - start),) int64 arrays
+
+    Examples
+    --------
+    >>> row, k = expand_ranges(np.array([0, 5, 2]), np.array([2, 5, 3]))
+    >>> row.tolist(), k.tolist()
+    ([0, 0, 2], [0, 1, 2])
+    """
+    length = np.maximum(stop - start, 0)
+    row = np.repeat(np.arange(start.size, dtype=np.int64), length)
+    first = np.cumsum(length) - length  # where each row's run begins in the output
+    k = np.arange(row.size, dtype=np.int64) - first[row] + start[row]
+    return row, k
 
 
 def components(n: int, a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -184,11 +218,68 @@ class Staircase:
     n_risers: int
 
 
-def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, leaf_size_m: float,
-                    max_step_m: float, flat_tolerance_m: float, level_tolerance_m: float,
-                    min_riser_m: float, min_steps: int, max_landing_cells: float,
-                    min_riser_length_m: float, riser_floor_m: float,
-                    min_riser_share: float, min_partial_rise_m: float = 0.0, min_surfaces: float = 0.0,
+@dataclass(frozen=True)
+class StaircaseRules:
+    """What makes walking surfaces a staircase (:func:`find_staircases`), in metres and surface counts."""
+
+    leaf_size_m: float
+    """Cell edge [m]."""
+    max_step_m: float
+    """Largest height difference of neighbouring surfaces of one walking surface (the largest riser) [m]."""
+    flat_tolerance_m: float
+    """Largest height difference of neighbouring surfaces of one sheet (tread, landing, floor) [m]."""
+    level_tolerance_m: float
+    """A sheet this close to a storey floor (its mean height) is that floor [m]."""
+    min_riser_m: float
+    """Smallest riser [m]; a staircase rises at least ``min_steps`` of them."""
+    min_steps: int
+    """Fewest risers of a staircase."""
+    max_landing_cells: float
+    """Sheets of more surfaces are levels (floors, mezzanines, ramps), not landings."""
+    min_riser_length_m: float
+    """Least total length of riser edges of a staircase, onto its levels included [m]."""
+    riser_floor_m: float
+    """A height change between neighbouring surfaces at least this large is a whole riser [m]."""
+    min_riser_share: float
+    """Least share of whole risers among a staircase's height changes between neighbouring surfaces."""
+    min_partial_rise_m: float = 0.0
+    """Least rise of a staircase that joins a level at one end only [m]."""
+    min_surfaces: float = 0.0
+    """Fewest surfaces of a staircase (its smallest treads, half seen)."""
+
+
+@dataclass(frozen=True)
+class _Neighbours:
+    """Pairs of neighbouring surfaces (:func:`surface_pairs`); ``steep`` where they differ by more than a
+    sheet does."""
+
+    a: np.ndarray
+    b: np.ndarray
+    dz: np.ndarray
+    steep: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """Connected sets of non-level surfaces (candidate staircases) and what decides on each of them."""
+
+    label: np.ndarray
+    """(m,) int64, candidate of each surface, -1 for levels."""
+    lo: np.ndarray
+    """(c,) lowest of the levels a candidate joins and its own surfaces [m]; inf where it joins none."""
+    hi: np.ndarray
+    """(c,) highest of the same [m]; -inf where it joins none."""
+    joins: np.ndarray
+    """(c,) bool, joins two levels a flight apart, or one level with a partial rise through its treads."""
+    riser_edges: np.ndarray
+    """(c,) count of steep pairs inside it or onto a level."""
+    whole_share: np.ndarray
+    """(c,) share of whole risers among its steep inner pairs."""
+    count: np.ndarray
+    """(c,) its surfaces."""
+
+
+def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, rules: StaircaseRules, *,
                     fixed_level: np.ndarray | None = None) -> tuple[list[Staircase], np.ndarray]:
     """Staircases among the walking surfaces.
 
@@ -200,30 +291,7 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
         Their heights [m].
     floor_z_m : (s,) float array
         Floor heights of the real storeys: a flat area there is a level, however small [m].
-    leaf_size_m : float
-        Cell edge [m].
-    max_step_m : float
-        Largest height difference of neighbouring surfaces of one walking surface (the largest riser) [m].
-    flat_tolerance_m : float
-        Largest height difference of neighbouring surfaces of one sheet (tread, landing, floor) [m].
-    level_tolerance_m : float
-        A sheet this close to a storey floor (its mean height) is that floor [m].
-    min_riser_m : float
-        Smallest riser [m]; a staircase rises at least ``min_steps`` of them.
-    min_steps : int
-        Fewest risers of a staircase.
-    max_landing_cells : float
-        Sheets of more surfaces are levels (floors, mezzanines, ramps), not landings.
-    min_riser_length_m : float
-        Least total length of riser edges of a staircase, onto its levels included [m].
-    riser_floor_m : float
-        A height change between neighbouring surfaces at least this large is a whole riser [m].
-    min_riser_share : float
-        Least share of whole risers among a staircase's height changes between neighbouring surfaces.
-    min_partial_rise_m : float
-        Least rise of a staircase that joins a level at one end only [m].
-    min_surfaces : float
-        Fewest surfaces of a staircase (its smallest treads, half seen).
+    rules : StaircaseRules
     fixed_level : (m,) bool array, optional
         Surfaces that are levels whatever their sheet (floors an earlier stage found).
 
@@ -234,12 +302,42 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
         Surfaces that are levels.
     """
     m = z_m.shape[0]
-    a, b, dz = surface_pairs(ijk, z_m, max_step_m=max_step_m, leaf_size_m=leaf_size_m)
-    steep = np.abs(dz) > flat_tolerance_m
-    gentle = ~steep
+    a, b, dz = surface_pairs(ijk, z_m, max_step_m=rules.max_step_m, leaf_size_m=rules.leaf_size_m)
+    pairs = _Neighbours(a, b, dz, np.abs(dz) > rules.flat_tolerance_m)
     # sheets: surfaces joined without a riser (a tread, a landing, a floor, a ramp with the floors at its
     # ends); a sheet larger than a landing, or one at a storey's floor, is a level
+    gentle = ~pairs.steep
     sheet = components(m, a[gentle], b[gentle], np.ones(m, dtype=bool))
+    level = level_surfaces(z_m, sheet, floor_z_m, rules)
+    if fixed_level is not None:
+        level |= fixed_level
+    candidates = _measure_candidates(z_m, level, pairs, rules)
+    if candidates is None:
+        return [], level
+    return _accepted(z_m, candidates, rules), level
+
+
+def level_surfaces(z_m: np.ndarray, sheet: np.ndarray, floor_z_m: np.ndarray,
+                   rules: StaircaseRules) -> np.ndarray:
+    """Which surfaces are levels: those of sheets larger than a landing or at a storey's floor.
+
+    A flat level keeps only the surfaces at its height: the edge of a tread that a leaf across the top riser
+    joined to the floor stays a tread; a sloped level (a ramp) keeps all of its surfaces.
+
+    Parameters
+    ----------
+    z_m : (m,) float array
+        Heights of the surfaces [m].
+    sheet : (m,) int64 array
+        Sheet of each surface (0 .. s - 1, every surface in one).
+    floor_z_m : (f,) float array
+        Floor heights of the real storeys [m].
+    rules : StaircaseRules
+
+    Returns
+    -------
+    (m,) bool array
+    """
     n_sheet = int(sheet.max()) + 1
     size = np.bincount(sheet, minlength=n_sheet)
     order = np.lexsort((z_m, sheet))
@@ -250,20 +348,23 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
 
     median_z, spread = quantile(0.5), quantile(0.75) - quantile(0.25)
     floors = np.asarray(floor_z_m, dtype=np.float64)
-    at_floor = ((np.abs(median_z[:, None] - floors[None, :]) <= level_tolerance_m).any(axis=1)
+    tol = rules.level_tolerance_m
+    at_floor = ((np.abs(median_z[:, None] - floors[None, :]) <= tol).any(axis=1)
                 if floors.size else np.zeros(n_sheet, dtype=bool))
-    is_level = (size > max_landing_cells) | (at_floor & (size >= 2 * min_steps))
-    # a flat level keeps only the surfaces at its height: the edge of a tread that a leaf across the top
-    # riser joined to the floor stays a tread; a sloped level (a ramp) keeps all of its surfaces
-    flat_sheet = spread <= level_tolerance_m
-    level = is_level[sheet] & (~flat_sheet[sheet] | (np.abs(z_m - median_z[sheet]) <= level_tolerance_m))
-    if fixed_level is not None:
-        level |= fixed_level
+    is_level = (size > rules.max_landing_cells) | (at_floor & (size >= 2 * rules.min_steps))
+    flat_sheet = spread <= tol
+    return is_level[sheet] & (~flat_sheet[sheet] | (np.abs(z_m - median_z[sheet]) <= tol))
+
+
+def _measure_candidates(z_m: np.ndarray, level: np.ndarray, pairs: _Neighbours,
+                        rules: StaircaseRules) -> _Candidates | None:
+    """The candidate staircases (connected non-level surfaces) and their evidence; None without any."""
+    a, b, steep = pairs.a, pairs.b, pairs.steep
     stair = ~level
-    label = components(m, a, b, stair)
+    label = components(z_m.shape[0], a, b, stair)
     n_comp = int(label.max()) + 1
     if n_comp == 0:
-        return [], level
+        return None
     lo = np.full(n_comp, np.inf)
     hi = np.full(n_comp, -np.inf)
     riser_edges = np.zeros(n_comp)
@@ -279,35 +380,46 @@ def find_staircases(ijk: np.ndarray, z_m: np.ndarray, floor_z_m: np.ndarray, *, 
     z_max = np.full(n_comp, -np.inf)
     np.minimum.at(z_min, label[mine], z_m[mine])
     np.maximum.at(z_max, label[mine], z_m[mine])
-    count = np.bincount(label[mine], minlength=n_comp)
     touched = np.isfinite(lo)
     # a staircase seen in part (a gap at a winder's corner, an end beyond the scan) still rises from the
     # level it joins through its own treads
     # it joins two levels a flight apart, or rises through its own treads at least ``min_partial_rise_m``
     # from the one level it joins (furniture and clutter beside a floor rise less)
-    both = touched & (hi - lo >= min_steps * min_riser_m - flat_tolerance_m)
+    both = touched & (hi - lo >= _least_rise_m(rules))
     lo = np.where(touched, np.minimum(lo, z_min), np.inf)
     hi = np.where(touched, np.maximum(hi, z_max), -np.inf)
-    rise = hi - lo
-    touched = both | (touched & (rise >= min_partial_rise_m))
+    joins = both | (touched & (hi - lo >= rules.min_partial_rise_m))
     # steps, not a slope: most height changes between a staircase's surfaces are whole risers (a sloped
     # ceiling or roof seen as a surface changes height by a fraction of a riser from cell to cell)
-    jump_dz = np.abs(dz[inside & steep])
     jump_comp = label[a[inside & steep]]
-    whole = jump_dz >= riser_floor_m
+    whole = np.abs(pairs.dz[inside & steep]) >= rules.riser_floor_m
     share = (np.bincount(jump_comp[whole], minlength=n_comp)
              / np.maximum(np.bincount(jump_comp, minlength=n_comp), 1))
-    ok = (touched & (rise >= min_steps * min_riser_m - flat_tolerance_m) & (share >= min_riser_share)
-          & (length_of_cells(riser_edges, leaf_size_m) >= min_riser_length_m)
-          & (count >= max(min_surfaces, min_steps)))
+    return _Candidates(label=label, lo=lo, hi=hi, joins=joins, riser_edges=riser_edges, whole_share=share,
+                       count=np.bincount(label[mine], minlength=n_comp))
+
+
+def _least_rise_m(rules: StaircaseRules) -> float:
+    """The least rise of a staircase: ``min_steps`` of the smallest riser, less a sheet's tolerance [m]."""
+    return rules.min_steps * rules.min_riser_m - rules.flat_tolerance_m
+
+
+def _accepted(z_m: np.ndarray, candidates: _Candidates, rules: StaircaseRules) -> list[Staircase]:
+    """The candidates that rise in whole risers from the levels they join, with their riser counts."""
+    rise = candidates.hi - candidates.lo
+    ok = (candidates.joins & (rise >= _least_rise_m(rules))
+          & (candidates.whole_share >= rules.min_riser_share)
+          & (length_of_cells(candidates.riser_edges, rules.leaf_size_m) >= rules.min_riser_length_m)
+          & (candidates.count >= max(rules.min_surfaces, rules.min_steps)))
     out: list[Staircase] = []
     for c in np.flatnonzero(ok):
-        nodes = np.flatnonzero(label == c)
-        n_risers = riser_count(z_m[nodes] - lo[c], float(rise[c]), min_riser_m=riser_floor_m,
-                               max_riser_m=max_step_m, min_steps=min_steps)
-        out.append(Staircase(nodes=nodes, bottom_z_m=float(lo[c]), top_z_m=float(hi[c]),
+        nodes = np.flatnonzero(candidates.label == c)
+        lo = candidates.lo[c]
+        n_risers = riser_count(z_m[nodes] - lo, float(rise[c]), min_riser_m=rules.riser_floor_m,
+                               max_riser_m=rules.max_step_m, min_steps=rules.min_steps)
+        out.append(Staircase(nodes=nodes, bottom_z_m=float(lo), top_z_m=float(candidates.hi[c]),
                              riser_m=float(rise[c] / n_risers), n_risers=n_risers))
-    return out, level
+    return out
 
 
 def riser_count(height_m: np.ndarray, rise_m: float, *, min_riser_m: float, max_riser_m: float,

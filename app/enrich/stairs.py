@@ -30,7 +30,7 @@ from scipy import ndimage
 from app.config import StairConfig, check_stair_config
 from app.constants import NO_STOREY
 from app.enrich.normals import ORIENT_VERTICAL
-from app.enrich.stair_treads import Staircase, filled_below, find_staircases, open_above
+from app.enrich.stair_treads import Staircase, StaircaseRules, filled_below, find_staircases, open_above
 from app.enrich.storeys import Storey
 from app.frame import OctreeFrame, cell_corners
 
@@ -157,56 +157,118 @@ def detect_stairs(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndar
         raise ValueError(f"detect_stairs needs ijk (n, 3) and (n,) orientation/leaf_storey/available; got "
                          f"{ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
     check_stair_config(cfg)  # stages may be called without a PipelineConfig around them
-    is_stair = np.zeros(n, dtype=bool)
     free = np.asarray(available, dtype=bool)
-    floor_leaves = np.asarray(floor, dtype=bool) if floor is not None else np.zeros(n, dtype=bool)
-    walkable = free | floor_leaves
+    walkable = free | _flag(floor, n)
     if ceiling is not None:
         walkable = walkable | np.asarray(ceiling, dtype=bool)
-    pick = walkable
-    if not pick.any():
+    if not walkable.any():
         return no_staircases(n, frame)
-    cols = [np.ascontiguousarray(ijk[:, a]) for a in range(3)]
-    lo = np.array([int(c.min()) for c in cols[:2]], dtype=np.int64)
-    shape = (int(cols[0].max() - lo[0] + 1), int(cols[1].max() - lo[1] + 1))
-    grid_origin = cell_corners(lo, frame.origin[:2], frame.leaf_size_m)
-    centre_z = frame.centre_z(cols[2])
+    grid = _plan_grid(ijk, frame)
+    centre_z = frame.centre_z(grid.k)
     z_m = centre_z if mean_z_m is None else np.where(np.isfinite(mean_z_m), mean_z_m, centre_z)
+    surface = _walking_surfaces(ijk, orientation, walkable, frame, cfg)
+    real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
+    found, level = find_staircases(ijk[surface], z_m[surface], real_floors, _rules(cfg, frame))
+    labelled = _label_staircases(found, surface, z_m, free, grid, frame, storeys, cfg)
+    height = np.full(grid.size, np.nan)
+    top = surface[~level]
+    np.fmax.at(height, grid.flat_idx[top], z_m[top])
+    responses = {0: {"height": height.reshape(grid.shape), "regions": labelled.regions.reshape(grid.shape)}}
+    return StairResult(labelled.is_stair, labelled.flights, (), responses,
+                       (float(grid.origin_m[0]), float(grid.origin_m[1])))
+
+
+def _flag(mask: np.ndarray | None, n: int) -> np.ndarray:
+    """``mask`` as a bool array, all False when not given."""
+    return np.asarray(mask, dtype=bool) if mask is not None else np.zeros(n, dtype=bool)
+
+
+@dataclass(frozen=True)
+class _PlanGrid:
+    """The plan grid of the response rasters: the leaves' columns from the lowest (i, j) on."""
+
+    i: np.ndarray
+    """(n,) cell column i of each leaf."""
+    j: np.ndarray
+    """(n,) cell column j of each leaf."""
+    k: np.ndarray
+    """(n,) cell row of each leaf."""
+    lo: np.ndarray
+    """(2,) int64, the lowest (i, j): cell [0, 0] of the grid."""
+    shape: tuple[int, int]
+    origin_m: np.ndarray
+    """(2,) local-frame (x, y) of the minimum corner of cell [0, 0] [m]."""
+    flat_idx: np.ndarray
+    """(n,) int64, index of each leaf's column in the flattened grid."""
+
+    @property
+    def size(self) -> int:
+        return self.shape[0] * self.shape[1]
+
+
+def _plan_grid(ijk: np.ndarray, frame: OctreeFrame) -> _PlanGrid:
+    """The plan grid over the columns of ``ijk``."""
+    i, j, k = (np.ascontiguousarray(ijk[:, a]) for a in range(3))
+    lo = np.array([int(i.min()), int(j.min())], dtype=np.int64)
+    shape = (int(i.max() - lo[0] + 1), int(j.max() - lo[1] + 1))
+    flat_idx = (i - lo[0]).astype(np.int64) * shape[1] + (j - lo[1])
+    return _PlanGrid(i=i, j=j, k=k, lo=lo, shape=shape,
+                     origin_m=cell_corners(lo, frame.origin[:2], frame.leaf_size_m), flat_idx=flat_idx)
+
+
+@dataclass(frozen=True)
+class _Labelled:
+    """The leaves, records and plan regions of the accepted staircases."""
+
+    is_stair: np.ndarray
+    """(n,) bool."""
+    flights: tuple[StairFlight, ...]
+    regions: np.ndarray
+    """(grid size,) int32, 1 + the index of the staircase whose surface a column holds, 0 none."""
+
+
+def _label_staircases(found: list[Staircase], surface: np.ndarray, z_m: np.ndarray, free: np.ndarray,
+                      grid: _PlanGrid, frame: OctreeFrame, storeys: tuple[Storey, ...],
+                      cfg: StairConfig) -> _Labelled:
+    """Stair leaves, flight records and plan regions of the staircases ``found`` among the ``surface``
+    leaves (indices into all leaves, whose heights are ``z_m``)."""
+    is_stair = np.zeros(z_m.shape[0], dtype=bool)
+    regions = np.zeros(grid.size, dtype=np.int32)
+    flights: list[StairFlight] = []
+    for index, stair in enumerate(found):
+        nodes = surface[stair.nodes]
+        regions[grid.flat_idx[nodes]] = index + 1
+        leaves = _staircase_leaves(grid.flat_idx[nodes], z_m[nodes], grid.flat_idx, z_m, free,
+                                   (stair.bottom_z_m, stair.top_z_m), grid.shape, cfg)
+        is_stair[leaves] = True
+        flights.append(_flight_record(stair, grid.i[nodes] - grid.lo[0], grid.j[nodes] - grid.lo[1],
+                                      z_m[nodes], grid.origin_m, frame, storeys, int(leaves.size)))
+    return _Labelled(is_stair=is_stair, flights=tuple(flights), regions=regions)
+
+
+def _walking_surfaces(ijk: np.ndarray, orientation: np.ndarray, walkable: np.ndarray, frame: OctreeFrame,
+                      cfg: StairConfig) -> np.ndarray:
+    """Indices of the walkable leaves with ``clear_above_m`` open above them; a leaf with a vertical normal
+    only where no wall stands below it (:data:`WALL_BELOW`)."""
     clear = max(1, frame.cells_covering(cfg.clear_above_m))
-    # a leaf with a vertical normal is a surface only where no wall stands under it
-    vertical = pick & (orientation == ORIENT_VERTICAL)
+    vertical = walkable & (orientation == ORIENT_VERTICAL)
     below = filled_below(ijk, vertical, frame.cells_covering(cfg.clear_above_m),
                          frame.cells_covering(2 * cfg.clear_above_m))
-    surface = np.flatnonzero(open_above(ijk, pick & (~vertical | (below < WALL_BELOW)), clear))
-    real_floors = np.array([st.floor_z_m for st in storeys if not st.landing], dtype=np.float64)
-    found, level = find_staircases(
-        ijk[surface], z_m[surface], real_floors, leaf_size_m=frame.leaf_size_m,
-        max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m, flat_tolerance_m=cfg.flat_tolerance_m,
-        level_tolerance_m=cfg.level_tolerance_m, min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
+    return np.flatnonzero(open_above(ijk, walkable & (~vertical | (below < WALL_BELOW)), clear))
+
+
+def _rules(cfg: StairConfig, frame: OctreeFrame) -> StaircaseRules:
+    """The staircase rules of ``cfg`` at the leaf size of ``frame``."""
+    return StaircaseRules(
+        leaf_size_m=frame.leaf_size_m, max_step_m=cfg.max_riser_m + cfg.dimension_tolerance_m,
+        flat_tolerance_m=cfg.flat_tolerance_m, level_tolerance_m=cfg.level_tolerance_m,
+        min_riser_m=cfg.min_riser_m, min_steps=cfg.min_steps,
         max_landing_cells=frame.leaves_in_area(cfg.max_landing_area_m2),
         min_riser_length_m=cfg.min_riser_length_m,
         riser_floor_m=cfg.min_riser_m - cfg.dimension_tolerance_m, min_riser_share=cfg.min_riser_share,
         min_partial_rise_m=cfg.min_partial_rise_m,
         min_surfaces=frame.leaves_in_area(FILL * (cfg.min_steps - 1) * cfg.min_tread_m * cfg.min_width_m),
     )
-    flat_idx = (cols[0] - lo[0]).astype(np.int64) * shape[1] + (cols[1] - lo[1])
-    flights: list[StairFlight] = []
-    size = shape[0] * shape[1]
-    labels = np.zeros(size, dtype=np.int32)
-    for index, stair in enumerate(found):
-        nodes = surface[stair.nodes]
-        labels[flat_idx[nodes]] = index + 1
-        leaves = _staircase_leaves(flat_idx[nodes], z_m[nodes], flat_idx, z_m, free,
-                                   (stair.bottom_z_m, stair.top_z_m), shape, cfg)
-        is_stair[leaves] = True
-        flights.append(_flight_record(stair, cols[0][nodes] - lo[0], cols[1][nodes] - lo[1], z_m[nodes],
-                                      grid_origin, frame, storeys, int(leaves.size)))
-    height = np.full(size, np.nan)
-    top = surface[~level]
-    np.fmax.at(height, flat_idx[top], z_m[top])
-    responses = {0: {"height": height.reshape(shape), "regions": labels.reshape(shape)}}
-    return StairResult(is_stair, tuple(flights), (), responses,
-                       (float(grid_origin[0]), float(grid_origin[1])))
 
 
 def _staircase_leaves(node_cell: np.ndarray, node_z: np.ndarray, flat_idx: np.ndarray, z_m: np.ndarray,
