@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from app.arrays import unique_ints_inverse
 from app.config import AlignConfig
 from app.enrich.normals import plane_fit
 from app.errors import InvalidPointCloud
@@ -189,7 +190,7 @@ def _voxel_sums(
         occupied = np.bincount(key, minlength=n_cells) > 0
         voxel = (np.cumsum(occupied) - 1)[key]
     else:
-        _, voxel = np.unique(key, return_inverse=True)
+        _, voxel = unique_ints_inverse(key)
     n_voxels = int(voxel.max()) + 1
     counts = np.bincount(voxel, minlength=n_voxels)
     sums = np.stack([np.bincount(voxel, values, n_voxels) for values in relative], axis=1)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.arrays import unique_ints_inverse
+
 BAND_FRACTION = 0.1
 """A bin joins a peak's band while it holds at least this share of the peak's count: noise spreads a surface
 over a few bins, and the wall background between surfaces stays far below a floor's share."""
@@ -101,7 +103,7 @@ class VerticalIndex:
         band = self.band_leaves(lo, hi)
         leaves = band[candidates[band]]
         # one query per column, in key order: searchsorted on sorted queries walks the keys cache-friendly
-        cols, leaf_col = np.unique(self.col[leaves], return_inverse=True)
+        cols, leaf_col = unique_ints_inverse(self.col[leaves])
         up = self.gap_above(cols, hi + skip_rows)[leaf_col]
         down = self.gap_below(cols, lo - skip_rows)[leaf_col]
         return leaves, up, down

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from app.arrays import unique_ints
 from app.config import StoreyConfig
 from app.enrich.columns import VerticalIndex, level_band
 from app.enrich.normals import ORIENT_VERTICAL
@@ -78,14 +79,15 @@ class LevelJudge:
         leaves, up, down = self.fine.band_gaps(lo, hi, self.surface, self.skip_rows)
         _, coarse_up, _ = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
         walk = (up >= self.headroom_rows) & (coarse_up >= self.slab_rows)
-        walkable_cols = np.unique(self.coarse.col[leaves[walk]])
-        self.footprints[peak] = (walkable_cols, np.unique(self.coarse.col[leaves]))
+        walkable_cols = unique_ints(self.coarse.col[leaves[walk]])
+        self.footprints[peak] = (walkable_cols, unique_ints(self.coarse.col[leaves]))
         seen_below = leaves[down >= self.headroom_rows]
-        ceiling_m2 = np.unique(self.fine.col[seen_below]).size * self.leaf_m2
-        nothing_below_m2 = np.unique(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
+        ceiling_m2 = unique_ints(self.fine.col[seen_below]).size * self.leaf_m2
+        nothing_below_m2 = unique_ints(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
         # a thin slab seen from both sides in one band is free above and below; only columns free below
         # and not above are seen from below alone
-        below_only_m2 = np.setdiff1d(self.coarse.col[seen_below], walkable_cols).size * self.column_m2
+        below_only_m2 = np.setdiff1d(unique_ints(self.coarse.col[seen_below]), walkable_cols,
+                                     assume_unique=True).size * self.column_m2
         # centroid of the band: under symmetric noise the surface itself, to a fraction of a leaf
         weights = self.surface_counts[lo : hi + 1]
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]

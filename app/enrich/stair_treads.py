@@ -18,6 +18,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from app.arrays import unique_ints_inverse
 from app.frame import cells_covering, length_of_cells
 
 #: surfaces up to this many cells apart in plan are neighbours: a sparse scan leaves about every other
@@ -201,7 +202,7 @@ def components(n: int, a: np.ndarray, b: np.ndarray, keep: np.ndarray) -> np.nda
     out = np.full(n, -1, dtype=np.int64)
     nodes = np.flatnonzero(keep)
     if nodes.size:
-        _, dense = np.unique(labels[nodes], return_inverse=True)
+        _, dense = unique_ints_inverse(labels[nodes])
         out[nodes] = dense
     return out
 

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from app.arrays import unique_ints_inverse
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
 from app.enrich.wall_axes import CANDIDATE_DTYPE, detect_axis_walls
@@ -185,7 +186,7 @@ def wall_segments(columns: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig) -
     np.minimum.at(t0, group, t)
     piece_cells = max(1.0, frame.in_cells(cfg.min_wall_length_m))
     piece = cells_containing(t, t0[group], piece_cells)
-    _, key = np.unique(group * (piece.max() + 1) + piece, return_inverse=True)
+    _, key = unique_ints_inverse(group * (piece.max() + 1) + piece)
     m = int(key.max()) + 1
     axis = _principal_axes(key, m, i, j)
     size = np.bincount(key, None, m)[:, None]

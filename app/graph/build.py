@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from app.arrays import unique_ints
 from app.config import GraphConfig, check_graph_config
 from app.frame import cell_corners
 from app.graph.clearance import layer_clearances
@@ -297,5 +298,5 @@ def _assemble(
 def _unique_edges(pairs: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Undirected node pairs once each, as (src, dst) with src < dst, sorted."""
     lo, hi = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
-    keys = np.unique(lo * max(n_nodes, 1) + hi)
+    keys = unique_ints(lo * max(n_nodes, 1) + hi)
     return keys // max(n_nodes, 1), keys % max(n_nodes, 1)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.arrays import unique_ints_counts
 from app.config import OctreeConfig
 from app.frame import cells_containing
 
@@ -70,7 +71,7 @@ def surface_density(xyz: np.ndarray, *, probe_m: float, max_samples: int) -> flo
     cells = cells_containing(sample, sample.min(axis=0), probe_m)
     dims = cells.max(axis=0) + 1
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-    _, counts = np.unique(keys, return_counts=True)
+    _, counts = unique_ints_counts(keys)
     return float(np.median(counts)) * stride / probe_m**2
 
 
