@@ -82,11 +82,43 @@ def seen_free_holes(
     # a sparse roof's gaps closed, never grown past its edge: a cell beside the building sees the roof in
     # its window too, on one side only
     pad = window_cells
-    structure = np.ones((window_cells, window_cells), bool)
-    roofed = roofed | ndimage.binary_closing(np.pad(roofed, pad), structure=structure)[pad:-pad, pad:-pad]
+    roofed = roofed | square_closing(np.pad(roofed, pad), window_cells)[pad:-pad, pad:-pad]
     no_void = slab_near | ~seen_below
     within = (share >= min_share - 1e-6) | bounded_gaps(has_surface, span_cells)
     return supported | (free_above & roofed & no_void & within)
+
+
+def square_closing(image: np.ndarray, side: int) -> np.ndarray:
+    """``ndimage.binary_closing(image, np.ones((side, side)))`` (outside the image counts as empty).
+
+    A square is the product of two segments, so the dilation and the erosion each run as one 1D maximum
+    (minimum) filter per axis, whose cost does not grow with ``side``; an even side, whose 2D window scipy
+    places differently, goes to ``binary_closing`` itself.
+
+    Parameters
+    ----------
+    image : (nx, ny) bool array
+    side : int
+        Side of the square [cells].
+
+    Returns
+    -------
+    (nx, ny) bool array
+
+    Examples
+    --------
+    >>> image = np.zeros((5, 7), bool); image[2, [1, 3, 5]] = True
+    >>> square_closing(image, 3).astype(int)[2].tolist()
+    [0, 1, 1, 1, 1, 1, 0]
+    """
+    if side % 2 == 0:
+        return ndimage.binary_closing(image, np.ones((side, side), bool))
+    grown = image.astype(np.uint8)
+    for axis in (0, 1):
+        grown = ndimage.maximum_filter1d(grown, side, axis=axis, mode="constant", cval=0)
+    for axis in (0, 1):
+        grown = ndimage.minimum_filter1d(grown, side, axis=axis, mode="constant", cval=0)
+    return grown.astype(bool)
 
 
 def bounded_gaps(surface: np.ndarray, span_cells: int) -> np.ndarray:
