@@ -7,6 +7,8 @@ headroom (is there free space above a floor?) and behind the trajectory rule (wh
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from app.arrays import unique_ints_inverse
@@ -14,6 +16,16 @@ from app.arrays import unique_ints_inverse
 BAND_FRACTION = 0.1
 """A bin joins a peak's band while it holds at least this share of the peak's count: noise spreads a surface
 over a few bins, and the wall background between surfaces stays far below a floor's share."""
+
+
+@dataclass(frozen=True)
+class WindowColumns:
+    """The xy columns of the cells of a raster window, for :class:`VerticalIndex` queries."""
+
+    cols: np.ndarray
+    """(m,) int64, column id of each cell (meaningless outside the leaves' columns)."""
+    inside: np.ndarray
+    """(m,) bool, the cell lies within the leaves' columns (the others hold no leaf)."""
 
 
 class VerticalIndex:
@@ -107,6 +119,26 @@ class VerticalIndex:
         up = self.gap_above(cols, hi + skip_rows)[leaf_col]
         down = self.gap_below(cols, lo - skip_rows)[leaf_col]
         return leaves, up, down
+
+    def window_columns(self, origin_cell: tuple[int, int], shape: tuple[int, int]) -> WindowColumns:
+        """The columns of the cells of an xy window: deepest-level cells ``origin_cell + [0, shape)``,
+        flattened row-major (single-cell columns only)."""
+        i = np.arange(shape[0], dtype=np.int64) + (origin_cell[0] - self.cell_min[0])
+        j = np.arange(shape[1], dtype=np.int64) + (origin_cell[1] - self.cell_min[1])
+        inside = ((i >= 0) & (i < self.shape[0]))[:, None] & ((j >= 0) & (j < self.shape[1]))[None, :]
+        return WindowColumns(cols=(i[:, None] * self.shape[1] + j[None, :]).ravel(), inside=inside.ravel())
+
+    def any_from_row(self, window: WindowColumns, first: int) -> np.ndarray:
+        """Which window cells hold a leaf in deepest-level row ``first`` or above ((m,) bool)."""
+        kb = min(max(first - self.k0, 0), self.nk) - 1  # within the column's own key range
+        return window.inside & (self.gap_above(window.cols, kb) > 0)
+
+    def highest_below_row(self, window: WindowColumns, stop: int) -> np.ndarray:
+        """Deepest-level row of the highest leaf below row ``stop`` in each window cell ((m,) int64, -1 where
+        there is none)."""
+        kb = min(max(stop - self.k0, 0), self.nk)
+        gap = self.gap_below(window.cols, kb)
+        return np.where(window.inside & (gap > 0), kb - gap + self.k0, -1)
 
     def surface_below(self, cells: np.ndarray) -> np.ndarray:
         """Row of the highest occupied leaf strictly below each cell in its column, -1 where none.

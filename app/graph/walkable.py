@@ -23,6 +23,7 @@ import numpy as np
 from scipy import ndimage
 
 from app.constants import LeafClass
+from app.enrich.columns import VerticalIndex
 from app.frame import cell_centres, cell_corners
 from app.graph.holes import HoleRule, drop_specks, seen_free_holes
 from app.octree.types import FullLeaves, OctreeFrame
@@ -36,6 +37,8 @@ class LeafColumns:
     is_surface: np.ndarray
     """(n,) bool, floor or stair leaf: something a walker can stand on."""
     frame: OctreeFrame
+    vertical: VerticalIndex
+    """Single-cell column lookups over the same leaves (what lies above or below a window's cells)."""
 
     def select(
         self, lo_ij: tuple[int, int], shape: tuple[int, int], z_lo_m: float, z_hi_m: float
@@ -63,7 +66,7 @@ class LeafColumns:
 def leaf_columns(frame: OctreeFrame, full: FullLeaves, leaf_class: np.ndarray) -> LeafColumns:
     """Prepare the full leaves and their classes (``LeafClass`` codes, (n,)) for :func:`measure_layer`."""
     is_surface = (leaf_class == LeafClass.FLOOR) | (leaf_class == LeafClass.STAIR)
-    return LeafColumns(full=full, is_surface=is_surface, frame=frame)
+    return LeafColumns(full=full, is_surface=is_surface, frame=frame, vertical=VerticalIndex(full.ijk))
 
 
 @dataclass(frozen=True)
@@ -189,24 +192,19 @@ def _close_seen_free(
     rule: HoleRule,
     band_m: float,
 ) -> np.ndarray:
-    """:func:`seen_free_holes` with the columns above and below a flat layer looked up in the leaves."""
+    """:func:`seen_free_holes` with the columns above and below a flat layer looked up in the leaves'
+    column index."""
     nx, ny = own.shape
     floor_z = float(surface.reshape(-1)[0])
-    leaf = columns.frame.leaf_size_m
-    top = float(cell_corners(2**columns.frame.depth + 1, columns.frame.origin[2], leaf))
-
-    def occupied(z_lo: float, z_hi: float) -> tuple[np.ndarray, np.ndarray]:
-        idx = columns.select(origin_cell, (nx, ny), z_lo, z_hi)
-        ij = columns.full.ijk[idx, :2]
-        return (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1]), idx
-
-    roofed = np.zeros(nx * ny, bool)
-    roofed[occupied(floor_z + rule.min_headroom_m, top)[0]] = True
-    below, idx = occupied(columns.frame.origin[2] - leaf, floor_z - band_m - 1e-6)
-    seen_below = np.zeros(nx * ny, bool)
-    seen_below[below] = True
-    slab = np.zeros(nx * ny, bool)
-    slab[below[columns.centre_z_m(idx) >= floor_z - rule.slab_thickness_m]] = True
+    frame, vertical = columns.frame, columns.vertical
+    top = float(cell_corners(2**frame.depth + 1, frame.origin[2], frame.leaf_size_m))
+    window = vertical.window_columns(origin_cell, (nx, ny))
+    roofed = vertical.any_from_row(window, frame.rows_centred_in(floor_z + rule.min_headroom_m, top)[0])
+    first, stop = frame.rows_centred_in(frame.origin[2] - frame.leaf_size_m, floor_z - band_m - 1e-6)
+    # rows grow with height: the highest leaf below the floor's band tells whether any lies within a slab
+    highest = vertical.highest_below_row(window, stop)
+    seen_below = (highest >= 0) & (highest >= first)
+    slab = seen_below & (frame.centre_z(highest) >= floor_z - rule.slab_thickness_m)
     return seen_free_holes(
         has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
         slab.reshape(nx, ny), seen_below.reshape(nx, ny), window_cells=rule.window_cells,
