@@ -35,6 +35,7 @@ line, columns that the cover tests miss where a scan is sparse or occluded.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,13 +116,30 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
     if ijk.shape != (n, 3) or not orientation.shape == leaf_storey.shape == available.shape == (n,):
         raise ValueError(f"detect_walls needs ijk (n, 3) and (n,) orientation/leaf_storey/available; got "
                          f"{ijk.shape}, {orientation.shape}, {leaf_storey.shape}, {available.shape}")
-    # the runs need no storey: they hold where a storey, its floor or its ceiling went undetected
-    is_wall = run_walls(ijk, orientation, available, frame=frame, cfg=cfg)
     no_lines = np.zeros((0, 2, 2), np.int64)
     real = real_storeys(storeys)
     if n == 0 or not real:
+        # the runs need no storey: they hold where a storey, its floor or its ceiling went undetected
+        is_wall = run_walls(ijk, orientation, available, frame=frame, cfg=cfg)
         none = tuple(no_lines for _ in storeys)
         return WallResult(is_wall, none, tuple(np.zeros(0, CANDIDATE_DTYPE) for _ in storeys), none)
+    # the axis-aligned walls need neither the runs nor the columns: found on a second thread meanwhile
+    # (numpy releases the GIL in both)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        axis_walls = pool.submit(detect_axis_walls, ijk, orientation, leaf_storey, storeys, available,
+                                 frame=frame, cfg=cfg)
+        is_wall = run_walls(ijk, orientation, available, frame=frame, cfg=cfg)
+        lines = _column_walls(ijk, orientation, leaf_storey, real, available, is_wall, frame=frame, cfg=cfg)
+        axis_wall, axis_lines, candidates = axis_walls.result()
+    return WallResult(is_wall | axis_wall, axis_lines, candidates,
+                      tuple(lines.get(s.number, no_lines) if not s.landing else no_lines for s in storeys))
+
+
+def _column_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarray,
+                  real: list[tuple[StoreyLike, StoreyLike | None]], available: np.ndarray,
+                  is_wall: np.ndarray, *, frame: OctreeFrame, cfg: WallConfig) -> dict[int, np.ndarray]:
+    """Each real storey's wall columns and their leaves (added to ``is_wall`` in place); the storeys'
+    wall segments by storey number."""
     grid = WallGrid.of(ijk, available)
     lines = {}
     for s, above in real:
@@ -131,10 +149,7 @@ def detect_walls(ijk: np.ndarray, orientation: np.ndarray, leaf_storey: np.ndarr
                                                is_wall[mine], rows.slab(grid, ijk), grid.shape, rows,
                                                frame=frame, cfg=cfg)
         lines[s.number] = wall_segments(columns, frame=frame, cfg=cfg) + grid.lo[:2]
-    axis_wall, axis_lines, candidates = detect_axis_walls(ijk, orientation, leaf_storey, storeys, available,
-                                                          frame=frame, cfg=cfg)
-    return WallResult(is_wall | axis_wall, axis_lines, candidates,
-                      tuple(lines.get(s.number, no_lines) if not s.landing else no_lines for s in storeys))
+    return lines
 
 
 def _storey_walls(cells: np.ndarray, upright: np.ndarray, on_run: np.ndarray, slab: np.ndarray,
