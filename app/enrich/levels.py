@@ -55,6 +55,9 @@ class LevelJudge:
         self.votes = np.zeros(self.fine.nk, np.int64)
         self.footprints: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         """Peak row -> sorted coarse column ids of the level's walkable area and of all its surface leaves."""
+        self._measured: dict[tuple[int, int, int], tuple[Level, tuple[np.ndarray, np.ndarray]]] = {}
+        """(peak, lo, hi) -> the level of that band and its footprints: the searches ask for the same band
+        again (the peaks of the surface leaves, by height and by prominence)."""
         if trajectory_local is not None:
             self.votes = _trajectory_votes(self.coarse, np.asarray(trajectory_local, np.float64), frame,
                                            self.bin_z, cfg)
@@ -73,6 +76,15 @@ class LevelJudge:
         return [self._level(*band) for band in sorted(bands)]
 
     def _level(self, peak: int, lo: int, hi: int) -> Level:
+        """The level of the band ``lo .. hi`` around ``peak``, measured once; its footprints become the
+        peak's."""
+        if (peak, lo, hi) not in self._measured:
+            self._measured[peak, lo, hi] = self._measure(peak, lo, hi)
+        level, self.footprints[peak] = self._measured[peak, lo, hi]
+        return level
+
+    def _measure(self, peak: int, lo: int, hi: int) -> tuple[Level, tuple[np.ndarray, np.ndarray]]:
+        """The level of one band and its footprints (sorted coarse columns: walkable, all surface leaves)."""
         # free above on single-leaf columns (between furniture legs), and on 2 x 2-leaf columns for a slab's
         # thickness: a sparse scan leaves a fifth of the single leaves of a floor empty, and a slab underside
         # seen through such a hole would have free headroom above it
@@ -80,7 +92,6 @@ class LevelJudge:
         _, coarse_up, _ = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
         walk = (up >= self.headroom_rows) & (coarse_up >= self.slab_rows)
         walkable_cols = unique_ints(self.coarse.col[leaves[walk]])
-        self.footprints[peak] = (walkable_cols, unique_ints(self.coarse.col[leaves]))
         seen_below = leaves[down >= self.headroom_rows]
         ceiling_m2 = unique_ints(self.fine.col[seen_below]).size * self.leaf_m2
         nothing_below_m2 = unique_ints(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
@@ -92,8 +103,9 @@ class LevelJudge:
         weights = self.surface_counts[lo : hi + 1]
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
-        return Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
+        level = Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
                       below_only_m2, nothing_below_m2, votes)
+        return level, (walkable_cols, unique_ints(self.coarse.col[leaves]))
 
     def share_votes(self, levels: list[Level]) -> list[Level]:
         """``levels`` with each row's trajectory votes given to the nearest peak whose reach (band, one row
