@@ -100,3 +100,28 @@ def _run_starts(ordered: np.ndarray) -> np.ndarray:
     first[:1] = True
     np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
     return first
+
+
+def column_bounds(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``values.min(axis=0), values.max(axis=0)`` of an (n, d) array, column by column.
+
+    A reduction along axis 0 of a C-ordered (n, 3) array is several times slower than one per column.
+
+    Parameters
+    ----------
+    values : (n, d) array, n >= 1
+
+    Returns
+    -------
+    low, high : (d,) arrays of the dtype of ``values``
+
+    Examples
+    --------
+    >>> low, high = column_bounds(np.array([[3, 1], [2, 5]]))
+    >>> low.tolist(), high.tolist()
+    ([2, 1], [3, 5])
+    """
+    columns = range(values.shape[1])
+    low = np.array([values[:, c].min() for c in columns], dtype=values.dtype)
+    high = np.array([values[:, c].max() for c in columns], dtype=values.dtype)
+    return low, high

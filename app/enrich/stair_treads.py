@@ -18,7 +18,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from app.arrays import unique_ints_inverse
+from app.arrays import column_bounds, unique_ints_inverse
 from app.frame import cells_covering, length_of_cells
 
 #: surfaces up to this many cells apart in plan are neighbours: a sparse scan leaves about every other
@@ -52,8 +52,8 @@ def open_above(ijk: np.ndarray, candidates: np.ndarray, clear_cells: int) -> np.
     [False, True, True]
     """
     ijk = np.asarray(ijk, dtype=np.int64)
-    lo = ijk.min(axis=0)
-    span = ijk.max(axis=0) - lo + 1
+    lo, high = column_bounds(ijk)
+    span = high - lo + 1
     nz = int(span[2]) + clear_cells + 1
     rel = ijk - lo
     key = (rel[:, 0] * span[1] + rel[:, 1]) * nz + rel[:, 2]
@@ -95,8 +95,9 @@ def filled_below(ijk: np.ndarray, candidates: np.ndarray, first_cells: int, last
     [0.0, 0.0, 0.0, 1.0, 0.0]
     """
     ijk = np.asarray(ijk, dtype=np.int64)
-    lo = ijk.min(axis=0) - np.array([0, 0, last_cells])
-    span = ijk.max(axis=0) - lo + 1
+    low, high = column_bounds(ijk)
+    lo = low - np.array([0, 0, last_cells])
+    span = high - lo + 1
     rel = ijk - lo
     key = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
     occupied = np.sort(key)
@@ -142,8 +143,9 @@ def surface_pairs(ijk: np.ndarray, z_m: np.ndarray, *, max_step_m: float,
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
     k_reach = cells_covering(max_step_m, leaf_size_m) + 1
-    lo = ijk.min(axis=0) - np.array([0, REACH, k_reach])
-    span = ijk.max(axis=0) - lo + 1 + np.array([REACH, REACH, k_reach])
+    low, high = column_bounds(ijk)
+    lo = low - np.array([0, REACH, k_reach])
+    span = high - lo + 1 + np.array([REACH, REACH, k_reach])
     rel = ijk - lo
     key = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
     order = np.argsort(key)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.arrays import column_bounds
 from app.config import WallConfig
 from app.enrich.normals import ORIENT_HORIZONTAL
 from app.frame import OctreeFrame, cells_within, length_in_cells
@@ -50,8 +51,9 @@ def run_walls(ijk: np.ndarray, orientation: np.ndarray, available: np.ndarray, *
     if n == 0 or not available.any():
         return out
     cells = ijk.astype(np.int64)
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
+    low, high = column_bounds(cells)
+    cells -= low
+    span = high - low + 1
     factor = 1
     while np.prod(-(-span // factor) + 2) > MAX_GRID_CELLS:
         factor += 1
