@@ -299,8 +299,13 @@ def beside_wall(cells: np.ndarray, in_wall: np.ndarray, columns: np.ndarray) -> 
     k0 = int(min(wall[:, 2].min(), cells[candidate, 2].min())) - 1
     image = np.zeros((*columns.shape, int(max(wall[:, 2].max(), cells[candidate, 2].max())) - k0 + 2), bool)
     image[wall[:, 0], wall[:, 1], wall[:, 2] - k0] = True
-    # face neighbours at the same height: a cupboard's side edge touches the wall only diagonally
-    grown = ndimage.binary_dilation(image, ndimage.generate_binary_structure(2, 1)[:, :, None])
+    # face neighbours at the same height: a cupboard's side edge touches the wall only diagonally (the
+    # dilation by that cross, as four shifted copies)
+    grown = image.copy()
+    grown[1:] |= image[:-1]
+    grown[:-1] |= image[1:]
+    grown[:, 1:] |= image[:, :-1]
+    grown[:, :-1] |= image[:, 1:]
     c = cells[candidate]
     out[candidate] = grown[c[:, 0], c[:, 1], c[:, 2] - k0]
     return out
