@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from app.arrays import unique_ints
 from app.config import StoreyConfig
 from app.enrich.columns import VerticalIndex, level_band
 from app.enrich.normals import ORIENT_VERTICAL
@@ -57,6 +58,9 @@ class LevelJudge:
         self.votes = np.zeros(self.fine.nk, np.int64)
         self.footprints: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         """Peak row -> sorted coarse column ids of the level's walkable area and of all its surface leaves."""
+        self._measured: dict[tuple[int, int, int], tuple[Level, tuple[np.ndarray, np.ndarray]]] = {}
+        """(peak, lo, hi) -> the level of that band and its footprints: the searches ask for the same band
+        again (the peaks of the surface leaves, by height and by prominence)."""
         if trajectory_local is not None:
             self.votes = _trajectory_votes(self.coarse, np.asarray(trajectory_local, np.float64), frame,
                                            self.bin_z, cfg)
@@ -75,26 +79,36 @@ class LevelJudge:
         return [self._level(*band) for band in sorted(bands)]
 
     def _level(self, peak: int, lo: int, hi: int) -> Level:
+        """The level of the band ``lo .. hi`` around ``peak``, measured once; its footprints become the
+        peak's."""
+        if (peak, lo, hi) not in self._measured:
+            self._measured[peak, lo, hi] = self._measure(peak, lo, hi)
+        level, self.footprints[peak] = self._measured[peak, lo, hi]
+        return level
+
+    def _measure(self, peak: int, lo: int, hi: int) -> tuple[Level, tuple[np.ndarray, np.ndarray]]:
+        """The level of one band and its footprints (sorted coarse columns: walkable, all surface leaves)."""
         # free above on single-leaf columns (between furniture legs), and on 2 x 2-leaf columns for a slab's
         # thickness: a sparse scan leaves a fifth of the single leaves of a floor empty, and a slab underside
         # seen through such a hole would have free headroom above it
         leaves, up, down = self.fine.band_gaps(lo, hi, self.surface, self.skip_rows)
         _, coarse_up, _ = self.coarse.band_gaps(lo, hi, self.surface, self.skip_rows)
         walk = (up >= self.headroom_rows) & (coarse_up >= self.slab_rows)
-        walkable_cols = np.unique(self.coarse.col[leaves[walk]])
-        self.footprints[peak] = (walkable_cols, np.unique(self.coarse.col[leaves]))
+        walkable_cols = unique_ints(self.coarse.col[leaves[walk]])
         seen_below = leaves[down >= self.headroom_rows]
-        ceiling_m2 = np.unique(self.fine.col[seen_below]).size * self.leaf_m2
-        nothing_below_m2 = np.unique(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
+        ceiling_m2 = unique_ints(self.fine.col[seen_below]).size * self.leaf_m2
+        nothing_below_m2 = unique_ints(self.fine.col[leaves[down < 0]]).size * self.leaf_m2
         # a thin slab seen from both sides in one band is free above and below; only columns free below
         # and not above are seen from below alone
-        below_only_m2 = np.setdiff1d(self.coarse.col[seen_below], walkable_cols).size * self.column_m2
+        below_only_m2 = np.setdiff1d(unique_ints(self.coarse.col[seen_below]), walkable_cols,
+                                     assume_unique=True).size * self.column_m2
         # centroid of the band: under symmetric noise the surface itself, to a fraction of a leaf
         weights = self.surface_counts[lo : hi + 1]
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
-        return Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
+        level = Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
                       below_only_m2, nothing_below_m2, votes, self._open_top_z(lo, hi, float(z_m)))
+        return level, (walkable_cols, unique_ints(self.coarse.col[leaves]))
 
     def _open_top_z(self, lo: int, hi: int, centroid_m: float) -> float:
         """Centroid of the band's surface leaves with a body's headroom free above them in their 2 x 2-leaf
