@@ -26,11 +26,11 @@ DEMO_PROFILES = ("person", "firefighter", "wheelchair")
 def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
     """Start on the lowest storey and goal on the highest, both in input coordinates.
 
-    The points are chosen from the processed building itself (never from the generator's truth): the goal
-    is the roomiest floor node of the highest storey; the start, among the roomiest of the lowest storey
-    that the widest built-in profile allowed on stairs (the firefighter) reaches from the goal, the one
-    farthest from it, so the demo shows a route for every actor the building admits. Without such a node
-    the start is the farthest of the roomiest.
+    The points are chosen from the processed building itself (never from the generator's truth), on each
+    storey's main floor (its largest floor layer): the goal is the roomiest node of the highest storey; the
+    start, among the roomiest of the lowest storey that the widest built-in profile allowed on stairs (the
+    firefighter) reaches from the goal, the one farthest from it, so the demo shows a route for every actor
+    the building admits. Without such a node the start is the farthest of the roomiest.
     """
     graph = result.graph
     floor = graph.node_kind == NODE_FLOOR
@@ -38,6 +38,9 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
 
     def roomiest(storey: int) -> np.ndarray:
         pick = np.flatnonzero(floor & (graph.node_storey == storey))
+        # the storey's main floor, not a landing or a dais numbered with it
+        layers, counts = np.unique(graph.node_layer[pick], return_counts=True)
+        pick = pick[graph.node_layer[pick] == layers[np.argmax(counts)]]
         return pick[graph.node_clearance_m[pick] >= np.quantile(graph.node_clearance_m[pick], 0.9)]
 
     goal_nodes, start_nodes = roomiest(highest), roomiest(lowest)
