@@ -82,7 +82,8 @@ def _flight_beside_a_wall(*, wall: bool, unseen_m: float):
                                                                   - 0.5) + 0.5) * frame.leaf_size_m
     measured[:, y < y0 + unseen_m] = np.nan  # the stair stage measures only what the scan saw
     storeys = [Storey(0, 0.0, 2.7, False, 10.0), Storey(1, STOREY_M, STOREY_M + 2.7, False, 10.0)]
-    return build_graph(octree, leaf_class, storeys, [dataclasses.replace(flight, surface_z_m=measured)], cfg=CFG)
+    measured_flight = dataclasses.replace(flight, surface_z_m=measured)
+    return build_graph(octree, leaf_class, storeys, [measured_flight], cfg=CFG)
 
 
 def test_an_unseen_strip_between_a_flight_and_its_wall_is_tread():

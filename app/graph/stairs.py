@@ -192,8 +192,9 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     return layer, ~known & at_end
 
 
-def _unseen_to_the_edge(columns: LeafColumns, window: np.ndarray, ref_z_m: np.ndarray, known: np.ndarray, *,
-                        band_m: float, body_bottom_m: float, body_top_m: float, span_cells: int) -> np.ndarray:
+def _unseen_to_the_edge(columns: LeafColumns, window: np.ndarray, ref_z_m: np.ndarray, known: np.ndarray,
+                        *, band_m: float, body_bottom_m: float, body_top_m: float,
+                        span_cells: int) -> np.ndarray:
     """Unseen cells between a staircase's measured surface and the structure that bounds it: tread.
 
     A hand-held scanner carried up a flight leaves a strip along one side without a single point (the
@@ -249,8 +250,9 @@ def _unseen_to_the_edge(columns: LeafColumns, window: np.ndarray, ref_z_m: np.nd
                             axis=axis)
         ok = empty & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
         li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
-        at = (lambda m, k: np.take_along_axis(m, k, axis=axis))
-        fill |= ok & ((at(known, li) & at(bound, fi)) | (at(bound, li) & at(known, fi)))
+        known_before, known_after = (np.take_along_axis(known, k, axis=axis) for k in (li, fi))
+        bound_before, bound_after = (np.take_along_axis(bound, k, axis=axis) for k in (li, fi))
+        fill |= ok & ((known_before & bound_after) | (bound_before & known_after))
     return fill
 
 
