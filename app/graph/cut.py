@@ -15,7 +15,7 @@ import numpy as np
 
 from app.config import GraphConfig
 from app.graph.types import NODE_FLOOR
-from app.graph.walkable import HoleRule, Layer, LeafColumns, measure_layer
+from app.graph.walkable import ColumnRule, HoleRule, Layer, LeafColumns, measure_layer
 from app.octree.morton import decode
 from app.octree.types import EmptyLeaves, OctreeFrame
 
@@ -153,10 +153,6 @@ def floor_layer(
         ref_z_m=np.full(shape, floor_z_m, dtype=np.float32),
         band_m=cfg.surface_band_m,
         flat=True,
-        body_bottom_m=cfg.body_bottom_m,
-        headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=columns.frame.window_cells(cfg.support_window_m),
-        support_fraction=cfg.support_fraction,
-        blocked_below_m=cfg.min_headroom_m,
+        rule=ColumnRule.from_config(cfg, columns.frame),
         holes=holes,
     )

@@ -25,7 +25,7 @@ from app.config import GraphConfig
 from app.constants import DIRECTIONS
 from app.errors import InvalidConfig
 from app.graph.types import NODE_STAIR
-from app.graph.walkable import Layer, LeafColumns, measure_layer
+from app.graph.walkable import ColumnRule, Layer, LeafColumns, measure_layer
 
 
 class FlightLike(Protocol):
@@ -84,11 +84,7 @@ def _measure_flight(flight: FlightLike, columns: LeafColumns, cfg: GraphConfig, 
         ref_z_m=ref_z_m,
         band_m=abs(flight.riser_m) + cfg.surface_band_m,
         flat=False,
-        body_bottom_m=cfg.body_bottom_m,
-        headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=columns.frame.window_cells(cfg.support_window_m),
-        support_fraction=cfg.support_fraction,
-        blocked_below_m=cfg.min_headroom_m,
+        rule=ColumnRule.from_config(cfg, columns.frame),
         known_surface=known_surface,
     )
 
@@ -407,11 +403,7 @@ def landing_layer(landing: LandingLike, columns: LeafColumns, cfg: GraphConfig) 
         ref_z_m=np.full(shape, landing.z_m, dtype=np.float32),
         band_m=cfg.surface_band_m,
         flat=False,
-        body_bottom_m=cfg.body_bottom_m,
-        headroom_cap_m=cfg.headroom_cap_m,
-        support_window_cells=frame.window_cells(cfg.support_window_m),
-        support_fraction=cfg.support_fraction,
-        blocked_below_m=cfg.min_headroom_m,
+        rule=ColumnRule.from_config(cfg, columns.frame),
         known_surface=footprint,
     )
     return layer, np.ones(shape, dtype=bool)

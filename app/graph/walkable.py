@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from app.config import GraphConfig
 from app.constants import LeafClass
 from app.enrich.columns import VerticalIndex
 from app.frame import cell_centres, cell_corners
@@ -220,6 +221,34 @@ def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     return values[ix, iy]
 
 
+@dataclass(frozen=True)
+class ColumnRule:
+    """How :func:`measure_layer` reads a layer's columns: the body's extent, the support window, the
+    headroom below which a column counts as blocked (every layer of one graph shares it)."""
+
+    body_bottom_m: float
+    """Occupancy lower than this above the surface is ignored [m]."""
+    headroom_cap_m: float
+    """Headroom is capped here [m]."""
+    support_window_cells: int
+    """See :func:`tolerate_holes` [cells]."""
+    support_fraction: float
+    """See :func:`tolerate_holes` [-]."""
+    blocked_below_m: float
+    """Columns with less headroom than this are ``blocked`` for :func:`tolerate_holes` [m]."""
+
+    @classmethod
+    def from_config(cls, cfg: GraphConfig, frame: OctreeFrame) -> ColumnRule:
+        """The rule of ``cfg`` at ``frame``'s leaf size."""
+        return cls(
+            body_bottom_m=cfg.body_bottom_m,
+            headroom_cap_m=cfg.headroom_cap_m,
+            support_window_cells=frame.window_cells(cfg.support_window_m),
+            support_fraction=cfg.support_fraction,
+            blocked_below_m=cfg.min_headroom_m,
+        )
+
+
 def measure_layer(
     columns: LeafColumns,
     *,
@@ -230,11 +259,7 @@ def measure_layer(
     ref_z_m: np.ndarray,
     band_m: float,
     flat: bool,
-    body_bottom_m: float,
-    headroom_cap_m: float,
-    support_window_cells: int,
-    support_fraction: float,
-    blocked_below_m: float = 0.0,
+    rule: ColumnRule,
     known_surface: np.ndarray | None = None,
     holes: HoleRule | None = None,
 ) -> Layer:
@@ -257,12 +282,8 @@ def measure_layer(
         The surface is ``ref_z_m`` itself (storey floors); otherwise the mean height of the highest leaf of
         any class in the band, holes filled from the nearest measured cell (stairs). Support always needs
         floor or stair leaves.
-    body_bottom_m, headroom_cap_m : float
-        Occupancy lower than ``body_bottom_m`` above the surface is ignored; headroom is capped [m].
-    support_window_cells, support_fraction
-        See :func:`tolerate_holes`.
-    blocked_below_m : float
-        Columns with less headroom than this are ``blocked`` for :func:`tolerate_holes` [m].
+    rule : ColumnRule
+        The body's extent, the support window and the headroom of a blocked column.
     known_surface : (nx, ny) bool, optional
         Cells known to be walking surface whatever the scan density (a stair footprint measured by the stair
         stage): supported even where sparse points leave a hole beside a riser, whose window sees the
@@ -281,23 +302,23 @@ def measure_layer(
         origin_cell,
         (nx, ny),
         float(ref.min()) - band_m - leaf,
-        float(ref.max()) + band_m + headroom_cap_m + leaf,
+        float(ref.max()) + band_m + rule.headroom_cap_m + leaf,
     )
     ij = columns.full.ijk[idx, :2]
     cell = (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1])
     z = columns.centre_z_m(idx)
     has_surface, surface = _surface(columns, idx, cell, z, ref, band_m=band_m, flat=flat)
-    headroom, obstacle = _headroom(columns, idx, cell, z, surface, body_bottom_m=body_bottom_m,
-                                   headroom_cap_m=headroom_cap_m)
+    headroom, obstacle = _headroom(columns, idx, cell, z, surface, body_bottom_m=rule.body_bottom_m,
+                                   headroom_cap_m=rule.headroom_cap_m)
     has_surface = has_surface.reshape(nx, ny)
     supported = (
         tolerate_holes(
             has_surface,
-            window_cells=support_window_cells,
-            fraction=support_fraction,
+            window_cells=rule.support_window_cells,
+            fraction=rule.support_fraction,
             # beyond its own cells a stair layer's window sees other surfaces (the flight below a landing),
             # which are not holes in its own scan
-            blocked=(headroom.reshape(nx, ny) < blocked_below_m) | ~own,
+            blocked=(headroom.reshape(nx, ny) < rule.blocked_below_m) | ~own,
         )
         & own
     )
