@@ -134,14 +134,28 @@ def bounded_gaps(surface: np.ndarray, span_cells: int) -> np.ndarray:
     if span_cells <= 0:
         return gaps
     for axis in (0, 1):
-        n = surface.shape[axis]
-        index = np.broadcast_to(np.arange(n).reshape((-1, 1) if axis == 0 else (1, -1)), surface.shape)
-        last = np.maximum.accumulate(np.where(surface, index, -1), axis=axis)
-        following = np.flip(
-            np.minimum.accumulate(np.flip(np.where(surface, index, n), axis=axis), axis=axis), axis=axis
-        )
-        gaps |= ~surface & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
+        last, following = nearest_along(surface, axis)
+        bounded = (last >= 0) & (following < surface.shape[axis])
+        gaps |= ~surface & bounded & (following - last <= span_cells + 1)
     return gaps
+
+
+def nearest_along(marks: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index along ``axis`` of the nearest marked cell at or before each cell and at or after it (-1 and
+    the axis length where there is none).
+
+    Examples
+    --------
+    >>> last, following = nearest_along(np.array([[0, 1, 0, 0, 1]], bool), 1)
+    >>> last.tolist(), following.tolist()
+    ([[-1, 1, 1, 1, 4]], [[1, 1, 4, 4, 4]])
+    """
+    n = marks.shape[axis]
+    index = np.broadcast_to(np.arange(n).reshape((-1, 1) if axis == 0 else (1, -1)), marks.shape)
+    last = np.maximum.accumulate(np.where(marks, index, -1), axis=axis)
+    following = np.flip(np.minimum.accumulate(np.flip(np.where(marks, index, n), axis=axis), axis=axis),
+                        axis=axis)
+    return last, following
 
 
 def drop_specks(

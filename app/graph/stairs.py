@@ -24,6 +24,7 @@ from scipy import ndimage
 from app.config import GraphConfig
 from app.constants import DIRECTIONS
 from app.errors import InvalidConfig
+from app.graph.holes import nearest_along
 from app.graph.types import NODE_STAIR
 from app.graph.walkable import ColumnRule, Layer, LeafColumns, measure_layer
 
@@ -239,11 +240,7 @@ def _unseen_to_the_edge(columns: LeafColumns, window: np.ndarray, ref_z_m: np.nd
         return fill
     for axis in (0, 1):
         n = ref_z_m.shape[axis]
-        index = np.broadcast_to(np.arange(n).reshape((-1, 1) if axis == 0 else (1, -1)), (nx, ny))
-        stop = ~empty
-        last = np.maximum.accumulate(np.where(stop, index, -1), axis=axis)
-        following = np.flip(np.minimum.accumulate(np.flip(np.where(stop, index, n), axis=axis), axis=axis),
-                            axis=axis)
+        last, following = nearest_along(~empty, axis)
         ok = empty & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
         li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
         known_before, known_after = (np.take_along_axis(known, k, axis=axis) for k in (li, fi))
