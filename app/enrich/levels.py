@@ -107,20 +107,18 @@ class LevelJudge:
         z_m = np.average(self.bin_z[lo : hi + 1], weights=weights) if weights.any() else self.bin_z[peak]
         votes = int(self.votes[max(lo - 1, 0) : hi + 2].sum())
         level = Level(peak, lo, hi, float(z_m), walkable_cols.size * self.column_m2, ceiling_m2,
-                      below_only_m2, nothing_below_m2, votes, self._open_top_z(lo, hi, float(z_m)))
+                      below_only_m2, nothing_below_m2, votes, self._open_top_z(leaves, float(z_m)))
         return level, (walkable_cols, unique_ints(self.coarse.col[leaves]))
 
-    def _open_top_z(self, lo: int, hi: int, centroid_m: float) -> float:
-        """Centroid of the band's surface leaves with a body's headroom free above them in their 2 x 2-leaf
-        column, else ``centroid_m``.
+    def _open_top_z(self, surface: np.ndarray, centroid_m: float) -> float:
+        """Centroid of a band's surface leaves (indices ``surface``) with a body's headroom free above them
+        in their 2 x 2-leaf column, else ``centroid_m``.
 
         At a coarse leaf one band may hold both faces of a slab (0.2-0.35 m thick, two leaf rows of
         16 cm): its underside, seen from the storey below, would pull the floor a leaf or two below the top
         one stands on. The underside has the top's leaves straight above it in most 2 x 2 columns, even
         where a sparse scan left its own column without one.
         """
-        band = self.fine.band_leaves(lo, hi)
-        surface = band[self.surface[band]]
         gap = self.coarse.gap_above(self.coarse.col[surface], self.coarse.kb[surface])
         top = surface[gap >= self.headroom_rows]
         if top.size == 0:
