@@ -80,14 +80,10 @@ def test_database_router_routes_like_graph_npz(stored: Stored) -> None:
     for profile in ("person", "wheelchair"):
         from_db = route_query(router, frame, start, goal, profile)
         from_file = route_query(file_router, file_frame, start, goal, profile)
-        # summary.json rounds the rotation to 1e-3 degrees, the buildings row keeps it: millimetres apart
         db_props, file_props = from_db["properties"], from_file["properties"]
         for key in ("length_m", "walking_time_s", "min_clearance_m"):
             if key in file_props:
                 assert db_props.pop(key) == pytest.approx(file_props.pop(key), abs=0.2)
-        # ... and a turn within a hair of the angle between "turn" and "turn slightly" may fall either side
-        for props in (db_props, file_props):
-            props["steps"] = [step.replace(" slightly", "") for step in props.get("steps", [])]
         assert db_props == file_props
         if from_db["geometry"] is None:
             assert profile == "wheelchair" and "stairs" in from_db["properties"]["reason"]

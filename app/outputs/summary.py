@@ -104,7 +104,9 @@ def build_summary(
         "trajectory": str(trajectory_path) if trajectory_path else None,
         "frame": {
             "origin": _round(frame.origin),
-            "rotation_deg": round(math.degrees(frame.rotation_rad), 3),
+            # unrounded: `octonav route DIR` maps points through this frame, which must be the one the
+            # leaves and the graph were built in (the buildings row keeps it the same way)
+            "rotation_deg": math.degrees(frame.rotation_rad),
             "leaf_size_m": octree.frame.leaf_size_m,
             "depth": octree.frame.depth,
             "octree_origin_local": _round(octree.frame.origin, 4),
