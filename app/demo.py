@@ -15,7 +15,7 @@ from app.errors import OctonavError
 from app.graph.types import NODE_FLOOR
 from app.outputs.route_geojson import route_from_dir
 from app.profiles import BUILTIN_PROFILES
-from app.routing.profile_graph import filter_for_profile, with_corner_edges
+from app.routing.profile_graph import profile_components
 
 #: the demo building: two furnished storeys joined by a straight flight, entered from outside at storey 0
 DEMO_SPEC = "simple"
@@ -46,7 +46,7 @@ def route_ends(result: pipeline.ProcessResult) -> tuple[np.ndarray, np.ndarray]:
     goal_nodes, start_nodes = roomiest(highest), roomiest(lowest)
     goal_node = goal_nodes[np.argmax(graph.node_clearance_m[goal_nodes])]
     widest = max((p for p in BUILTIN_PROFILES.values() if p.stairs_allowed), key=lambda p: p.radius_m)
-    component = filter_for_profile(graph, with_corner_edges(graph), widest).component
+    component = profile_components(graph, widest)
     reached = start_nodes[component[start_nodes] == component[goal_node]]
     if component[goal_node] >= 0 and reached.size:
         start_nodes = reached

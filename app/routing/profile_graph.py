@@ -72,16 +72,28 @@ def profile_filter(graph: NavGraph, edges: Edges, profile: ActorProfile) -> tupl
     return allowed, np.flatnonzero(edge_ok)
 
 
+def profile_components(graph: NavGraph, profile: ActorProfile) -> np.ndarray:
+    """(n,) int64 connected component of every node for ``profile`` (corner edges included), -1 where the
+    actor does not fit: which nodes it can walk between, without the landmarks a router needs."""
+    return _allowed_components(graph, with_corner_edges(graph), profile)[2]
+
+
+def _allowed_components(graph: NavGraph, edges: Edges,
+                        profile: ActorProfile) -> tuple[np.ndarray, csr_matrix, np.ndarray]:
+    """The edges ``profile`` may use (indices into ``edges``), their symmetric CSR and the components."""
+    allowed, index = profile_filter(graph, edges, profile)
+    csr = symmetric_csr(edges.src[index], edges.dst[index], edges.length_m[index], graph.n_nodes)
+    _, labels = connected_components(csr, directed=True, connection="weak")
+    return index, csr, np.where(allowed, labels, -1).astype(np.int64)
+
+
 def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> ProfileGraph:
     """The graph as ``profile`` may use it (:func:`profile_filter`), with components and landmarks.
 
     The landmark distances (a few full Dijkstra runs) are paid here once per profile, so queries are cheap.
     """
     g, e = graph, edges
-    allowed, index = profile_filter(g, e, profile)
-    csr = symmetric_csr(e.src[index], e.dst[index], e.length_m[index], g.n_nodes)
-    _, labels = connected_components(csr, directed=True, connection="weak")
-    component = np.where(allowed, labels, -1).astype(np.int64)
+    index, csr, component = _allowed_components(g, e, profile)
     # seed landmarks where layers meet (stair feet and heads): routes between storeys pass there
     crossing = index[g.node_layer[e.src[index]] != g.node_layer[e.dst[index]]]
     pairs = np.column_stack([g.node_layer[e.src[crossing]], g.node_layer[e.dst[crossing]]])
@@ -89,7 +101,7 @@ def filter_for_profile(graph: NavGraph, edges: Edges, profile: ActorProfile) -> 
     seeds = e.src[crossing[np.sort(first)]]
     landmarks = landmark_distances(csr, seeds, max(LANDMARKS, len(seeds)))
     search = SearchGraph.from_csr(csr, g.node_xyz, g.node_layer, landmarks)
-    return ProfileGraph(csr, csr_rows(csr), allowed, component, landmarks, search)
+    return ProfileGraph(csr, csr_rows(csr), component >= 0, component, landmarks, search)
 
 
 @dataclass(frozen=True)
