@@ -96,3 +96,67 @@ def test_an_unseen_strip_between_a_flight_and_its_wall_is_tread():
         bottom, top = nearest_node(graph, 0.4, 1.0, 0), nearest_node(graph, 5.75, 1.0, 1)
         assert (firefighter.has_node(bottom) and firefighter.has_node(top)
                 and nx.has_path(firefighter, bottom, top)) == climbs, f"wall={wall}"
+
+
+def _flight_with_unseen_treads(*, unseen_steps: range, walls: bool, floor_under: bool = True,
+                               obstacle: bool = False):
+    """The straight flight of ``stair_scene("+x")`` with the treads ``unseen_steps`` holding no point and
+    not measured by the stair stage; with ``walls``, walls along both of its sides; without
+    ``floor_under``, no floor is seen under the flight (its treads hide it); with ``obstacle``, a box stands
+    where the unseen treads would be."""
+    from graph_scenes import FLIGHT_ACROSS_M, FLIGHT_START_M, SIDE_M, WIDTH_M, scene
+
+    from app.constants import LeafClass
+
+    y0, y1 = FLIGHT_ACROSS_M
+    run_end = FLIGHT_START_M + (RISERS - 1) * TREAD_M
+    first_x = FLIGHT_START_M + (min(unseen_steps) - 1) * TREAD_M
+    last_x = FLIGHT_START_M + max(unseen_steps) * TREAD_M
+    boxes = [((run_end, 0, STOREY_M - 0.05), (SIDE_M, WIDTH_M, STOREY_M), LeafClass.FLOOR)]
+    if floor_under:
+        boxes.append(((0, 0, -0.05), (SIDE_M, WIDTH_M, 0), LeafClass.FLOOR))
+    else:
+        boxes += [((0, 0, -0.05), (first_x, WIDTH_M, 0), LeafClass.FLOOR),
+                  ((last_x, 0, -0.05), (SIDE_M, WIDTH_M, 0), LeafClass.FLOOR)]
+    for step in range(1, RISERS):
+        if step not in unseen_steps:
+            x = FLIGHT_START_M + (step - 1) * TREAD_M
+            boxes.append(((x, y0, 0), (x + TREAD_M, y1, step * RISER_M), LeafClass.STAIR))
+    if walls:
+        boxes += [((FLIGHT_START_M, y0 - 0.1, 0), (run_end, y0, STOREY_M + 0.5), LeafClass.WALL),
+                  ((FLIGHT_START_M, y1, 0), (run_end, y1 + 0.1, STOREY_M + 0.5), LeafClass.WALL)]
+    if obstacle:
+        boxes.append(((first_x, y0 + 0.3, 0.3), (last_x, y1 - 0.3, 1.5), LeafClass.OBSTACLE))
+    octree, leaf_class = scene(boxes)
+    _, _, storeys, flight = stair_scene("+x")
+    measured = _measured(flight, octree)
+    frame = octree.frame
+    x = frame.origin[0] + (np.arange(measured.shape[0]) + np.ceil((FLIGHT_START_M - frame.origin[0])
+                                                                  / frame.leaf_size_m - 0.5) + 0.5) * frame.leaf_size_m
+    # the stair stage measures only what the scan saw: not the cells wholly within the unseen treads
+    half = frame.leaf_size_m / 2
+    measured[(x - half >= first_x - 1e-9) & (x + half <= last_x + 1e-9), :] = np.nan
+    measured_flight = dataclasses.replace(flight, surface_z_m=measured)
+    return build_graph(octree, leaf_class, storeys, [measured_flight], cfg=CFG)
+
+
+def _person_climbs(graph) -> bool:
+    person = usable(graph, width_m=0.5, height_m=1.8, max_step_m=0.21)
+    bottom, top = nearest_node(graph, 0.4, 1.0, 0), nearest_node(graph, 5.75, 1.0, 1)
+    return person.has_node(bottom) and person.has_node(top) and nx.has_path(person, bottom, top)
+
+
+def test_unseen_treads_across_a_flight_between_its_walls_are_tread():
+    # two treads (0.54 m of the run) without a point across the whole width of a flight: between its walls
+    # and the treads seen below and above they are tread, at heights rising from one to the other; with
+    # both sides open the patch runs out beside the flight and says nothing
+    assert _person_climbs(_flight_with_unseen_treads(unseen_steps=range(6, 8), walls=True))
+    assert not _person_climbs(_flight_with_unseen_treads(unseen_steps=range(6, 8), walls=False))
+
+
+def test_a_flight_measured_short_of_its_floor_is_carried_on_to_it():
+    # the first four treads (0.7 m of rise) unseen and unmeasured: the flight's pitch leads on to the floor
+    # it starts from, so a person climbs from it; a box standing there is no tread
+    assert _person_climbs(_flight_with_unseen_treads(unseen_steps=range(1, 5), walls=False, floor_under=False))
+    assert not _person_climbs(_flight_with_unseen_treads(unseen_steps=range(1, 5), walls=False,
+                                                         floor_under=False, obstacle=True))

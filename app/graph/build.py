@@ -68,7 +68,8 @@ def _layers(
         if layer is not None:
             layers.append(layer)
             joinable.append(np.ones(layer.shape, dtype=bool))
-    for layer, join in [flight_layer(f, columns, cfg) for f in flights] + [
+    level_z = [float(storey.floor_z_m) for storey in storeys]
+    for layer, join in [flight_layer(f, columns, cfg, level_z) for f in flights] + [
         landing_layer(land, columns, cfg) for land in landings
     ]:
         layers.append(layer)

@@ -213,14 +213,6 @@ def _close_seen_free(
     )
 
 
-def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """``values`` with every unknown cell taken from the nearest known one (unchanged if none is known)."""
-    if known.all() or not known.any():
-        return values
-    _, (ix, iy) = ndimage.distance_transform_edt(~known, return_indices=True)
-    return values[ix, iy]
-
-
 @dataclass(frozen=True)
 class ColumnRule:
     """How :func:`measure_layer` reads a layer's columns: the body's extent, the support window, the
@@ -280,7 +272,7 @@ def measure_layer(
         Half-height of the surface band [m].
     flat : bool
         The surface is ``ref_z_m`` itself (storey floors); otherwise the mean height of the highest leaf of
-        any class in the band, holes filled from the nearest measured cell (stairs). Support always needs
+        any class in the band, ``ref_z_m`` where there is none (stairs). Support always needs
         floor or stair leaves.
     rule : ColumnRule
         The body's extent, the support window and the headroom of a blocked column.
@@ -359,12 +351,9 @@ def _surface(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.ndar
     # with a slab edge, which must not turn the step above it into an obstacle.
     highest = np.full(nx * ny, -np.inf)
     np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
-    has_top = np.isfinite(highest).reshape(nx, ny)
-    surface = (
-        _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
-        .ravel()
-        .astype(np.float32)
-    )
+    # a cell without any leaf near the expected surface stands at that expectation (a stair layer's expected
+    # height runs on between the treads measured around a gap)
+    surface = np.where(np.isfinite(highest), highest, ref.ravel()).astype(np.float32)
     return has_surface, surface
 
 
