@@ -422,58 +422,76 @@ def process(
     # the LAZ decoder child keeps the decoded points until labelled.laz is written; the stack ends it on any
     # exit, also on errors
     with ExitStack() as open_input:
-        # Step 1: read and validate everything before any output exists.
-        with ctx.stage("read"):
-            from app.io import las, trajectory
-
-            source = open_input.enter_context(las.open_point_cloud(input_path, config.ingest))
-            cloud = source.cloud
-            traj_path = trajectory_path or trajectory.find_trajectory(input_path)
-            traj_xyz = trajectory.read_trajectory(traj_path, config.ingest) if traj_path else None
-
-        # Step 2: Manhattan alignment into the local frame.
-        with ctx.stage("align"):
-            frame = _local_frame(cloud, config)
-            local = frame.to_local_columns(cloud.xyz)
-            traj_local = frame.to_local(traj_xyz) if traj_xyz is not None else None
-            # the input coordinates are not read again: only the local copy stays for the later stages
-            cloud = source.release_coordinates()
-
-        # Step 3: linear octree of full and empty space, its leaf chosen from the scan's point spacing (every
-        # later stage reads the leaf size from the octree's frame).
-        with ctx.stage("octree"):
-            spacing = octree_spacing.choose_leaf_size(local, config.octree)
-            config = config.with_leaf_size(spacing.leaf_size_m)
-            octree, face = octree_build.build_octree_and_neighbours(local, config.octree)
-        del local
-
-        # Steps 4-8: semantic enrichment.
-        enrichment = enrich(octree, traj_local, config, ctx, face_neighbours=face)
+        scan = _read(input_path, trajectory_path, config, ctx, open_input)
+        aligned, local = _align(scan, config, ctx)
+        indexed, face = _build_octree(local, config, ctx)
+        del local  # the later stages read the points through the octree's leaves only
+        octree, config = indexed.octree, indexed.config
+        enrichment = enrich(octree, aligned.trajectory_local, config, ctx, face_neighbours=face)
         del face
-
-        # the labels are final: the LAZ decoder child encodes labelled.laz on the other core while this
-        # process builds the graph and saves; the stack waits for it (or, on an error, ends it)
-        background = open_input.enter_context(ExitStack())
-        with ctx.stage("labels"):
-            if out_dir is not None:
-                _start_labelled(source, out_dir, octree, enrichment, background)
-
-        # Step 9: the navigation graph on walkable space (profiles filter it at query time).
-        with ctx.stage("graph"):
-            graph = _navigation_graph(octree, enrichment, config)
-
-        # Step 10: outputs, in input coordinates.
-        with ctx.stage("write"):
-            built = _built(
-                _Run(input_path, cloud, traj_path, frame, octree, enrichment, graph),
-                config,
-                ctx,
-                surface_density_per_m2=spacing.density_per_m2,
-            )
-            target = _Target(out_dir, database_url, name or input_path.stem, organisation)
-            result = _save(built, target, cloud, background)
-        _finish_summary(result.summary, ctx, cloud, source.decoder_pid, out_dir)
+        background = _start_labelled(scan.source, out_dir, octree, enrichment, ctx, open_input)
+        graph = _navigation_graph(octree, enrichment, config, ctx)
+        run = _Run(input_path, aligned.cloud, scan.trajectory_path, aligned.frame, octree, enrichment, graph)
+        target = _Target(out_dir, database_url, name or input_path.stem, organisation)
+        result = _write(
+            run, target, config, ctx, background, surface_density_per_m2=indexed.spacing.density_per_m2
+        )
+        _finish_summary(result.summary, ctx, aligned.cloud, scan.source.decoder_pid, out_dir)
         return result
+
+
+@dataclass(frozen=True)
+class _Scan:
+    """Step 1's result: the open input and the scanner's path beside it."""
+
+    source: las.PointCloudReader
+    """The open point cloud (it holds the input coordinates until :func:`_align` releases them)."""
+    trajectory_path: Path | None
+    trajectory_xyz: np.ndarray | None
+    """(t, 3) float64, the scanner's path in input coordinates [m]; None without a trajectory."""
+
+
+def _read(
+    input_path: Path,
+    trajectory_path: Path | None,
+    config: PipelineConfig,
+    ctx: BuildContext,
+    open_input: ExitStack,
+) -> _Scan:
+    """Step 1: read and validate everything before any output exists; ``open_input`` closes the input."""
+    with ctx.stage("read"):
+        from app.io import las, trajectory
+
+        source = open_input.enter_context(las.open_point_cloud(input_path, config.ingest))
+        traj_path = trajectory_path or trajectory.find_trajectory(input_path)
+        traj_xyz = trajectory.read_trajectory(traj_path, config.ingest) if traj_path else None
+    return _Scan(source=source, trajectory_path=traj_path, trajectory_xyz=traj_xyz)
+
+
+@dataclass(frozen=True)
+class _Aligned:
+    """Step 2's result: the local frame, and the cloud and the scanner's path in it."""
+
+    frame: LocalFrame
+    cloud: las.PointCloud
+    """The input cloud without its coordinates (:meth:`app.io.las.PointCloudReader.release_coordinates`)."""
+    trajectory_local: np.ndarray | None
+    """(t, 3) float64, the scanner's path in the local frame [m]; None without a trajectory."""
+
+
+def _align(scan: _Scan, config: PipelineConfig, ctx: BuildContext) -> tuple[_Aligned, np.ndarray]:
+    """Step 2: Manhattan alignment into the local frame.
+
+    Returns the frame's record and, beside it rather than in it, the local copy of the coordinates: the
+    caller holds its only reference and drops it once the octree is built.
+    """
+    with ctx.stage("align"):
+        frame = _local_frame(scan.source.cloud, config)
+        local = frame.to_local_columns(scan.source.cloud.xyz)
+        traj_local = frame.to_local(scan.trajectory_xyz) if scan.trajectory_xyz is not None else None
+        # the input coordinates are not read again: only the local copy stays for the later stages
+        cloud = scan.source.release_coordinates()
+    return _Aligned(frame=frame, cloud=cloud, trajectory_local=traj_local), local
 
 
 def _local_frame(cloud: las.PointCloud, config: PipelineConfig) -> LocalFrame:
@@ -484,19 +502,77 @@ def _local_frame(cloud: las.PointCloud, config: PipelineConfig) -> LocalFrame:
     return LocalFrame(origin=origin, rotation_rad=rotation)
 
 
-def _navigation_graph(octree: Octree, enrichment: Enrichment, config: PipelineConfig) -> NavGraph:
-    """Step 9: the navigation graph on the walkable leaves of ``enrichment``."""
+@dataclass(frozen=True)
+class _Indexed:
+    """Step 3's result: the octree and the configuration at its leaf size."""
+
+    octree: Octree
+    config: PipelineConfig
+    """The run's configuration at the octree's leaf size (``PipelineConfig.with_leaf_size``)."""
+    spacing: octree_spacing.SurfaceSpacing
+    """The scan's surface density the leaf size was chosen from."""
+
+
+def _build_octree(
+    local: np.ndarray, config: PipelineConfig, ctx: BuildContext
+) -> tuple[_Indexed, np.ndarray | None]:
+    """Step 3: linear octree of full and empty space, its leaf chosen from the scan's point spacing (every
+    later stage reads the leaf size from the octree's frame).
+
+    Returns the octree's record and, beside it, the face neighbours of its full leaves
+    (:func:`app.octree.neighbours.full_face_neighbours`), which only the normals need: the caller drops
+    them after the enrichment.
+    """
+    with ctx.stage("octree"):
+        spacing = octree_spacing.choose_leaf_size(local, config.octree)
+        config = config.with_leaf_size(spacing.leaf_size_m)
+        octree, face = octree_build.build_octree_and_neighbours(local, config.octree)
+    return _Indexed(octree=octree, config=config, spacing=spacing), face
+
+
+def _start_labelled(
+    source: las.PointCloudReader,
+    out_dir: Path | None,
+    octree: Octree,
+    enrichment: Enrichment,
+    ctx: BuildContext,
+    open_input: ExitStack,
+) -> ExitStack:
+    """The labels are final: hand the per-point labels to the LAZ decoder child, which encodes
+    ``labelled.laz`` on the other core while this process builds the graph and saves (nothing without
+    ``out_dir``).
+
+    Returns the stack that waits for the child on close; it is entered into ``open_input``, which ends the
+    child on an error.
+    """
+    background = open_input.enter_context(ExitStack())
+    with ctx.stage("labels"):
+        if out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            classification, storey = per_point_labels(octree.point_leaf, enrichment)
+            background.enter_context(
+                source.writing_labelled(out_dir / "labelled.laz", classification, storey)
+            )
+    return background
+
+
+def _navigation_graph(
+    octree: Octree, enrichment: Enrichment, config: PipelineConfig, ctx: BuildContext
+) -> NavGraph:
+    """Step 9: the navigation graph on the walkable leaves of ``enrichment`` (profiles filter it at query
+    time)."""
     from app.graph import build_graph
 
-    return build_graph(
-        octree,
-        enrichment.leaf_class,
-        enrichment.storeys.storeys,
-        enrichment.stairs.flights,
-        enrichment.stairs.landings,
-        cfg=config.graph,
-        transient=enrichment.transient,
-    )
+    with ctx.stage("graph"):
+        return build_graph(
+            octree,
+            enrichment.leaf_class,
+            enrichment.storeys.storeys,
+            enrichment.stairs.flights,
+            enrichment.stairs.landings,
+            cfg=config.graph,
+            transient=enrichment.transient,
+        )
 
 
 @dataclass(frozen=True)
@@ -510,6 +586,22 @@ class _Run:
     octree: Octree
     enrichment: Enrichment
     graph: NavGraph
+
+
+def _write(
+    run: _Run,
+    target: _Target,
+    config: PipelineConfig,
+    ctx: BuildContext,
+    background: ExitStack,
+    *,
+    surface_density_per_m2: float,
+) -> ProcessResult:
+    """Step 10: the outputs of ``run``, in input coordinates, saved to ``target`` (``background`` is the
+    stack of :func:`_start_labelled`)."""
+    with ctx.stage("write"):
+        built = _built(run, config, ctx, surface_density_per_m2=surface_density_per_m2)
+        return _save(built, target, run.cloud, background)
 
 
 def _built(
@@ -549,16 +641,6 @@ class _Target:
     database_url: str | None
     name: str
     organisation: str
-
-
-def _start_labelled(
-    source: las.PointCloudReader, out_dir: Path, octree: Octree, enrichment: Enrichment, background: ExitStack
-) -> None:
-    """Hand the per-point labels to the LAZ decoder child, which writes ``labelled.laz`` in the background
-    (``background`` waits for it on close, or ends it on an error)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    classification, storey = per_point_labels(octree.point_leaf, enrichment)
-    background.enter_context(source.writing_labelled(out_dir / "labelled.laz", classification, storey))
 
 
 def _save(
