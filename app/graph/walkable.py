@@ -184,30 +184,29 @@ def drop_pockets(standable: np.ndarray, *, min_cells: int) -> np.ndarray:
 
 def _close_seen_free(
     columns: LeafColumns,
+    window: _WindowLeaves,
     supported: np.ndarray,
-    has_surface: np.ndarray,
+    surface: _Surface,
     headroom_m: np.ndarray,
-    surface: np.ndarray,
-    origin_cell: tuple[int, int],
-    own: np.ndarray,
     rule: HoleRule,
     band_m: float,
 ) -> np.ndarray:
     """:func:`seen_free_holes` with the columns above and below a flat layer looked up in the leaves'
     column index."""
-    nx, ny = own.shape
-    floor_z = float(surface.reshape(-1)[0])
+    nx, ny = window.shape
+    floor_z = float(surface.z_m.reshape(-1)[0])
     frame, vertical = columns.frame, columns.vertical
     top = float(cell_corners(2**frame.depth + 1, frame.origin[2], frame.leaf_size_m))
-    window = vertical.window_columns(origin_cell, (nx, ny))
-    roofed = vertical.any_from_row(window, frame.rows_centred_in(floor_z + rule.min_headroom_m, top)[0])
+    column_window = vertical.window_columns(window.origin_cell, (nx, ny))
+    roof_row = frame.rows_centred_in(floor_z + rule.min_headroom_m, top)[0]
+    roofed = vertical.any_from_row(column_window, roof_row)
     first, stop = frame.rows_centred_in(frame.origin[2] - frame.leaf_size_m, floor_z - band_m - 1e-6)
     # rows grow with height: the highest leaf below the floor's band tells whether any lies within a slab
-    highest = vertical.highest_below_row(window, stop)
+    highest = vertical.highest_below_row(column_window, stop)
     seen_below = (highest >= 0) & (highest >= first)
     slab = seen_below & (frame.centre_z(highest) >= floor_z - rule.slab_thickness_m)
     return seen_free_holes(
-        has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
+        surface.has_surface, supported, headroom_m >= rule.min_headroom_m, roofed.reshape(nx, ny),
         slab.reshape(nx, ny), seen_below.reshape(nx, ny), window_cells=rule.window_cells,
         min_share=rule.min_share, span_cells=rule.span_cells,
     )
@@ -265,6 +264,10 @@ def measure_layer(
 ) -> Layer:
     """Surface, support and headroom of every cell of one layer's window.
 
+    The leaves of the window's columns near the layer give its surface (:func:`_surface`) and the headroom
+    above it (:func:`_headroom`); the cells with enough surface around are supported (:func:`_supported`),
+    and the headroom of the others is 0.
+
     Parameters
     ----------
     columns : LeafColumns
@@ -279,55 +282,29 @@ def measure_layer(
     band_m : float
         Half-height of the surface band [m].
     flat : bool
-        The surface is ``ref_z_m`` itself (storey floors); otherwise the mean height of the highest leaf of
-        any class in the band, holes filled from the nearest measured cell (stairs). Support always needs
-        floor or stair leaves.
+        The surface is ``ref_z_m`` itself (storey floors); otherwise the leaves' heights (stairs, see
+        :func:`_surface`). Support always needs floor or stair leaves.
     rule : ColumnRule
         The body's extent, the support window and the headroom of a blocked column.
     known_surface : (nx, ny) bool, optional
         Cells known to be walking surface whatever the scan density (a stair footprint measured by the stair
-        stage): supported even where sparse points leave a hole beside a riser, whose window sees the
-        tread below outside the band.
+        stage): supported even where sparse points leave a hole.
     holes : HoleRule, optional
-        Close the floor's holes whose space above is seen free (:func:`seen_free_holes`); flat layers only.
+        Close the floor's holes whose space above is seen free (:func:`seen_free_holes`) and drop its
+        specks (:func:`drop_specks`); flat layers only.
 
     Returns
     -------
     Layer
     """
-    nx, ny = own.shape
     ref = np.asarray(ref_z_m, dtype=np.float32)
-    leaf = columns.frame.leaf_size_m
-    idx = columns.select(
-        origin_cell,
-        (nx, ny),
-        float(ref.min()) - band_m - leaf,
-        float(ref.max()) + band_m + rule.headroom_cap_m + leaf,
+    window = _window_leaves(columns, origin_cell, ref, band_m=band_m, reach_m=rule.headroom_cap_m)
+    surface = _surface(columns, window, ref, band_m=band_m, flat=flat)
+    free = _headroom(
+        columns, window, surface.z_m, body_bottom_m=rule.body_bottom_m, headroom_cap_m=rule.headroom_cap_m
     )
-    ij = columns.full.ijk[idx, :2]
-    cell = (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1])
-    z = columns.centre_z_m(idx)
-    has_surface, surface = _surface(columns, idx, cell, z, ref, band_m=band_m, flat=flat)
-    headroom, obstacle = _headroom(columns, idx, cell, z, surface, body_bottom_m=rule.body_bottom_m,
-                                   headroom_cap_m=rule.headroom_cap_m)
-    has_surface = has_surface.reshape(nx, ny)
-    supported = (
-        tolerate_holes(
-            has_surface,
-            window_cells=rule.support_window_cells,
-            fraction=rule.support_fraction,
-            # beyond its own cells a stair layer's window sees other surfaces (the flight below a landing),
-            # which are not holes in its own scan
-            blocked=(headroom.reshape(nx, ny) < rule.blocked_below_m) | ~own,
-        )
-        & own
-    )
-    if known_surface is not None:
-        supported |= known_surface & own
-    if holes is not None:
-        supported = _close_seen_free(columns, supported, has_surface, headroom.reshape(nx, ny), surface,
-                                     origin_cell, own, holes, band_m) & own
-    headroom = fill_obstacle_holes(np.where(supported, headroom.reshape(nx, ny), 0.0))
+    supported = _supported(columns, window, surface, free.headroom_m, own, rule, band_m, known_surface, holes)
+    headroom = fill_obstacle_holes(np.where(supported, free.headroom_m, 0.0))
     if holes is not None:
         headroom, supported = drop_specks(headroom, supported & own, holes.min_headroom_m)
     return Layer(
@@ -336,50 +313,107 @@ def measure_layer(
         origin_cell=(int(origin_cell[0]), int(origin_cell[1])),
         own=own,
         ref_z_m=ref,
-        surface_z_m=surface.reshape(nx, ny).astype(np.float32),
+        surface_z_m=surface.z_m.astype(np.float32),
         supported=supported,
         headroom_m=headroom,
-        obstacle_offset=obstacle.reshape(nx, ny, 2),
+        obstacle_offset=free.obstacle_offset,
     )
 
 
-def _surface(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.ndarray, ref: np.ndarray, *,
-             band_m: float, flat: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Which window cells hold a surface leaf within ``band_m`` of ``ref`` ((nx * ny,) bool), and the
-    surface height of every cell ((nx * ny,) float32; ``ref`` itself where ``flat``), for the leaves ``idx``
-    in window cells ``cell`` (flat index) with centre heights ``z``."""
+@dataclass(frozen=True)
+class _WindowLeaves:
+    """The full leaves in a layer's window from below its band to the top of its capped headroom."""
+
+    origin_cell: tuple[int, int]
+    """Deepest-level (i, j) of window cell [0, 0]."""
+    shape: tuple[int, int]
+    """(nx, ny) cells of the window."""
+    idx: np.ndarray
+    """(m,) int64, the leaves (indices into the full leaves)."""
+    cell: np.ndarray
+    """(m,) int64, the window cell of each leaf (flat index, ``ix * ny + iy``)."""
+    z_m: np.ndarray
+    """(m,) float64, local-frame height of each leaf's centre [m]."""
+
+
+def _window_leaves(
+    columns: LeafColumns, origin_cell: tuple[int, int], ref: np.ndarray, *, band_m: float, reach_m: float
+) -> _WindowLeaves:
+    """The leaves of the window at ``origin_cell`` (of ``ref``'s shape) whose centre lies from ``band_m`` and
+    a leaf below ``ref`` up to ``band_m + reach_m`` and a leaf above it: the band and the headroom over it."""
     nx, ny = ref.shape
-    near_ref = np.abs(z - ref.ravel()[cell]) <= band_m
+    leaf = columns.frame.leaf_size_m
+    idx = columns.select(
+        origin_cell, (nx, ny), float(ref.min()) - band_m - leaf, float(ref.max()) + band_m + reach_m + leaf
+    )
+    ij = columns.full.ijk[idx, :2]
+    cell = (ij[:, 0] - origin_cell[0]).astype(np.int64) * ny + (ij[:, 1] - origin_cell[1])
+    return _WindowLeaves(origin_cell, (nx, ny), idx, cell, columns.centre_z_m(idx))
+
+
+@dataclass(frozen=True)
+class _Surface:
+    """The walking surface of a layer's window (arrays (nx, ny))."""
+
+    has_surface: np.ndarray
+    """bool, the cell holds a floor or stair leaf within the band."""
+    z_m: np.ndarray
+    """float32, surface height [m]."""
+
+
+def _surface(
+    columns: LeafColumns, window: _WindowLeaves, ref: np.ndarray, *, band_m: float, flat: bool
+) -> _Surface:
+    """Which cells of ``window`` hold a surface leaf within ``band_m`` of ``ref`` ((nx, ny) bool) and the
+    surface height of every cell: ``ref`` itself where ``flat``, otherwise the mean height of the highest leaf
+    of any class in the band, holes filled from the nearest measured cell (support, though, always needs
+    floor or stair leaves)."""
+    nx, ny = window.shape
+    idx, cell = window.idx, window.cell
+    near_ref = np.abs(window.z_m - ref.ravel()[cell]) <= band_m
     in_band = columns.is_surface[idx] & near_ref
     has_surface = np.zeros(nx * ny, dtype=bool)
     has_surface[cell[in_band]] = True
     if flat:
-        return has_surface, ref.ravel().copy()
+        return _Surface(has_surface.reshape(nx, ny), ref)
     # Any leaf near the expected surface can be trodden on: the wall stage may claim a riser that lines up
     # with a slab edge, which must not turn the step above it into an obstacle.
     highest = np.full(nx * ny, -np.inf)
     np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
     has_top = np.isfinite(highest).reshape(nx, ny)
-    surface = (
-        _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
-        .ravel()
-        .astype(np.float32)
-    )
-    return has_surface, surface
+    surface = _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
+    return _Surface(has_surface.reshape(nx, ny), surface.astype(np.float32))
 
 
-def _headroom(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.ndarray, surface: np.ndarray,
-              *, body_bottom_m: float, headroom_cap_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Headroom above ``surface`` of every window cell ((n,) float32, capped) and the xy offset of the
-    leaf that bounds it from its cell's centre ((n, 2) float32 [cells], NaN where none does), for the leaves
-    ``idx`` in window cells ``cell`` (flat index) with centre heights ``z``.
+@dataclass(frozen=True)
+class _Headroom:
+    """The free height above a layer's surface (arrays (nx, ny, ...))."""
+
+    headroom_m: np.ndarray
+    """(nx, ny) float32, capped [m]."""
+    obstacle_offset: np.ndarray
+    """(nx, ny, 2) float32, :attr:`Layer.obstacle_offset` [cells]."""
+
+
+def _headroom(
+    columns: LeafColumns,
+    window: _WindowLeaves,
+    surface_z_m: np.ndarray,
+    *,
+    body_bottom_m: float,
+    headroom_cap_m: float,
+) -> _Headroom:
+    """Headroom above ``surface_z_m`` ((nx, ny)) of every cell of ``window``, capped, and the xy offset of the
+    leaf that bounds it from its cell's centre (NaN where none does).
 
     The lowest occupied leaf clearly above the surface bounds the free column, at the mean height of its
     points: the underside of a lintel or a soffit, seen from below, lies there and not at the leaf's lower
     face, which would cost a door up to a leaf of its height.
     """
+    nx, ny = window.shape
+    idx, cell, surface = window.idx, window.cell, surface_z_m.ravel()
     n = surface.shape[0]
-    above = np.flatnonzero(z > surface[cell] + body_bottom_m)
+    above = np.flatnonzero(window.z_m > surface[cell] + body_bottom_m)
     bottom = columns.mean_m(idx[above], 2)
     lowest = np.full(n, np.inf)
     np.minimum.at(lowest, cell[above], bottom)
@@ -389,4 +423,39 @@ def _headroom(columns: LeafColumns, idx: np.ndarray, cell: np.ndarray, z: np.nda
     frame = columns.frame
     centres = cell_centres(columns.full.ijk[idx[bounding], :2], frame.origin[:2], frame.leaf_size_m)
     obstacle[cell[bounding]] = frame.in_cells(columns.mean_m(idx[bounding], slice(0, 2)) - centres)
-    return headroom, obstacle
+    return _Headroom(headroom.reshape(nx, ny), obstacle.reshape(nx, ny, 2))
+
+
+def _supported(
+    columns: LeafColumns,
+    window: _WindowLeaves,
+    surface: _Surface,
+    headroom_m: np.ndarray,
+    own: np.ndarray,
+    rule: ColumnRule,
+    band_m: float,
+    known_surface: np.ndarray | None,
+    holes: HoleRule | None,
+) -> np.ndarray:
+    """(nx, ny) bool, the cells of ``own`` that enough surface leaves around support (:func:`tolerate_holes`),
+    those of ``known_surface`` and, with ``holes``, the floor's holes seen free (:func:`_close_seen_free`)."""
+    supported = (
+        tolerate_holes(
+            surface.has_surface,
+            window_cells=rule.support_window_cells,
+            fraction=rule.support_fraction,
+            # beyond its own cells a stair layer's window sees other surfaces (the flight below a landing),
+            # which are not holes in its own scan
+            blocked=(headroom_m < rule.blocked_below_m) | ~own,
+        )
+        & own
+    )
+    if known_surface is not None:
+        # a hole beside a riser in a sparse scan, whose window sees the tread below outside the band
+        supported |= known_surface & own
+    if holes is not None:
+        supported = (
+            _close_seen_free(columns, window, supported, surface, headroom_m, holes, band_m) & own
+        )
+    return supported
+
