@@ -102,8 +102,7 @@ def find_exits(
         One entry per exit opening, sorted by storey then x, y.
     """
     blocker_xyz_m = np.asarray(blocker_xyz_m, dtype=np.float64).reshape(-1, 3)
-    found: list[tuple[int, int, float, np.ndarray]] = []
-    floor = graph.node_kind == NODE_FLOOR
+    found: list[_Exit] = []
     for layer, raster in enumerate(graph.clearance_rasters):
         if raster.kind != NODE_FLOOR or not (raster.clearance_m > 0).any():
             continue
@@ -113,44 +112,93 @@ def find_exits(
         walkable, blocked = _grid(raster, pad, blocker_xyz_m, band_m)
         outside = _outside(walkable | blocked, radius)
         free = ~blocked & ~outside
-        openings = free & ndimage.binary_dilation(outside, _CROSS)
-        labels, n_openings = ndimage.label(openings, _SQUARE)
-        layer_nodes = np.flatnonzero(floor & (graph.node_layer == layer))
-        node_ij = length_in_cells(graph.node_xyz[layer_nodes, :2] - raster.origin_xy_m, cell) + pad
-        half = length_in_cells(graph.node_size_m[layer_nodes].astype(np.float64), cell) / 2
+        labels, _ = ndimage.label(free & ndimage.binary_dilation(outside, _CROSS), _SQUARE)
+        nodes = _LayerNodes.of(graph, layer, pad)
         for index, piece in enumerate(ndimage.find_objects(labels), start=1):
-            mask = labels[piece] == index
-            extent = np.array([s.stop - s.start for s in piece])
-            if extent.max() * cell < min_width_m:
+            width_m = float(max(s.stop - s.start for s in piece) * cell)
+            if width_m < min_width_m:
                 continue
-            # grow the opening through free cells only, as deep as a door reveal, within a window around it
-            window = tuple(slice(max(0, s.start - depth), s.stop + depth) for s in piece)
-            seed = labels[window] == index
-            passable = (~blocked[window] & ~outside[window]) | seed
-            reached = (
-                ndimage.binary_dilation(seed, _CROSS, iterations=depth, mask=passable) & walkable[window]
-            )
-            if not reached.any():
-                continue
-            cells = np.argwhere(reached) + [w.start for w in window] + 0.5
-            covering = np.all(np.abs(cells[:, None, :] - node_ij[None, :, :]) <= half[None, :, None], axis=2)
-            touched = layer_nodes[covering.any(axis=0)]
-            if touched.size == 0:
-                continue
-            middle = np.argwhere(mask).mean(axis=0) + [s.start for s in piece] + 0.5
-            nearest = cells[np.argmin(np.linalg.norm(cells - middle, axis=1))]
-            owner = np.all(np.abs(nearest - node_ij) <= half[:, None], axis=1)
-            node = int(layer_nodes[np.flatnonzero(owner)[0]]) if owner.any() else int(touched[0])
-            found.append((int(raster.storey), node, float(extent.max() * cell), touched))
-    found.sort(key=lambda item: (item[0], *graph.node_xyz[item[1], :2]))
-    nodes = np.array([f[1] for f in found], dtype=np.int64)
+            cells = _reached_walkable(labels, index, piece, depth, free, walkable)
+            middle = np.argwhere(labels[piece] == index).mean(axis=0) + [s.start for s in piece] + 0.5
+            exit_ = _exit_of(cells, middle, nodes, storey=int(raster.storey), width_m=width_m)
+            if exit_ is not None:
+                found.append(exit_)
+    found.sort(key=lambda item: (item.storey, *graph.node_xyz[item.node, :2]))
+    node = np.array([f.node for f in found], dtype=np.int64)
     return Exits(
-        node=nodes,
-        storey=np.array([f[0] for f in found], dtype=np.int16),
-        width_m=np.array([f[2] for f in found], dtype=np.float64),
-        xyz_m=graph.node_xyz[nodes].reshape(-1, 3),
-        nodes=tuple(f[3] for f in found),
+        node=node,
+        storey=np.array([f.storey for f in found], dtype=np.int16),
+        width_m=np.array([f.width_m for f in found], dtype=np.float64),
+        xyz_m=graph.node_xyz[node].reshape(-1, 3),
+        nodes=tuple(f.nodes for f in found),
     )
+
+
+@dataclass(frozen=True)
+class _Exit:
+    """One exit opening as :func:`find_exits` finds it (an entry of :class:`Exits`)."""
+
+    storey: int
+    node: int
+    width_m: float
+    nodes: np.ndarray
+
+
+@dataclass(frozen=True)
+class _LayerNodes:
+    """The floor nodes of one graph layer on the layer's padded grid."""
+
+    index: np.ndarray
+    """(k,) int64, the nodes."""
+    ij: np.ndarray
+    """(k, 2) float64, each node's centre [cells]."""
+    half: np.ndarray
+    """(k,) float64, half each node's side [cells]."""
+
+    @classmethod
+    def of(cls, graph: NavGraph, layer: int, pad: int) -> _LayerNodes:
+        """The floor nodes of ``layer`` on its raster padded by ``pad`` cells."""
+        raster = graph.clearance_rasters[layer]
+        index = np.flatnonzero((graph.node_kind == NODE_FLOOR) & (graph.node_layer == layer))
+        ij = length_in_cells(graph.node_xyz[index, :2] - raster.origin_xy_m, raster.cell_m) + pad
+        half = length_in_cells(graph.node_size_m[index].astype(np.float64), raster.cell_m) / 2
+        return cls(index=index, ij=ij, half=half)
+
+
+def _reached_walkable(
+    labels: np.ndarray,
+    index: int,
+    piece: tuple[slice, ...],
+    depth: int,
+    free: np.ndarray,
+    walkable: np.ndarray,
+) -> np.ndarray:
+    """(m, 2) float64, centres [cells] of the walkable cells that opening ``index`` of ``labels`` (in its
+    box ``piece``) reaches through ``free`` cells, as deep as a door reveal (``depth`` cells), within a
+    window around it."""
+    window = tuple(slice(max(0, s.start - depth), s.stop + depth) for s in piece)
+    seed = labels[window] == index
+    passable = free[window] | seed
+    reached = ndimage.binary_dilation(seed, _CROSS, iterations=depth, mask=passable) & walkable[window]
+    if not reached.any():
+        return np.zeros((0, 2))
+    return np.argwhere(reached) + [w.start for w in window] + 0.5
+
+
+def _exit_of(
+    cells: np.ndarray, middle: np.ndarray, nodes: _LayerNodes, *, storey: int, width_m: float
+) -> _Exit | None:
+    """The exit of an opening whose reached walkable ``cells`` (:func:`_reached_walkable`) floor nodes
+    cover: the node holding the cell nearest to the opening's ``middle`` [cells]; None when no node covers
+    any."""
+    covering = np.all(np.abs(cells[:, None, :] - nodes.ij[None, :, :]) <= nodes.half[None, :, None], axis=2)
+    touched = nodes.index[covering.any(axis=0)]
+    if touched.size == 0:
+        return None
+    nearest = cells[np.argmin(np.linalg.norm(cells - middle, axis=1))]
+    owner = np.all(np.abs(nearest - nodes.ij) <= nodes.half[:, None], axis=1)
+    node = int(nodes.index[np.flatnonzero(owner)[0]]) if owner.any() else int(touched[0])
+    return _Exit(storey=storey, node=node, width_m=width_m, nodes=touched)
 
 
 def exits_feature_collection(exits: Exits, xyz_out: np.ndarray, crs: str | None = None) -> dict[str, Any]:

@@ -182,6 +182,78 @@ def indoorgml_chunks(
         Consecutive pieces of the document.
     """
     regions, node_region = cell_regions(graph, min_area_m2)
+    dual = _dual_graph(graph, regions, node_region)
+    pending = _Pending()
+    # each feature is serialised on its own, so it repeats the namespace declarations (valid, a little longer)
+    with etree.xmlfile(pending, encoding="UTF-8") as xf:
+        out = _Stream(xf, pending)
+        xf.write_declaration()
+        with xf.element(_q("IndoorFeatures"), {_GML_ID: "IF1"}, nsmap=_NSMAP):
+            bounded_by = _bounded_by(to_output(np.vstack([dual.centroids, graph.node_xyz])), srs_name)
+            yield out.piece(_gml(None, "name", name), bounded_by)
+            with (
+                xf.element(_q("primalSpaceFeatures")),
+                xf.element(_q("PrimalSpaceFeatures"), {_GML_ID: "PS1"}),
+            ):
+                for index, region in enumerate(regions):
+                    yield out.piece(_cell_space(graph, region, index, to_output, srs_name))
+            with xf.element(_q("MultiLayeredGraph"), {_GML_ID: "MLG1"}):
+                with xf.element(_q("spaceLayers"), {_GML_ID: "SLS1"}):
+                    for storey in np.unique(dual.storey_of).tolist():
+                        yield from _space_layer(out, dual, storey, to_output, srs_name)
+                between = np.flatnonzero(~dual.same_storey)
+                if between.size:
+                    with xf.element(_q("interEdges"), {_GML_ID: "IE1"}):
+                        for t in between.tolist():
+                            yield out.piece(_inter_layer_connection(t, dual.pairs[t], dual.storey_of))
+    yield pending.take()
+
+
+@dataclass(frozen=True)
+class _Stream:
+    """lxml's incremental writer and the file it writes to, handed out a piece at a time."""
+
+    xf: etree._IncrementalFileWriter
+    pending: _Pending
+
+    def piece(self, *elements: etree._Element) -> bytes:
+        """Write ``elements`` and take all that was written since the last piece."""
+        self.xf.write(*elements, pretty_print=True)
+        return self.pending.take()
+
+
+@dataclass(frozen=True)
+class _DualGraph:
+    """The dual space of the regions: a state per region, a transition per pair of regions joined by edges."""
+
+    centroids: np.ndarray
+    """(k, 3) float64, the walkable centroid of each region in the local frame [m]."""
+    storey_of: np.ndarray
+    """(k,) int64, each region's storey."""
+    pairs: np.ndarray
+    """(t, 2) int64, the regions each transition joins, lower index first, in sorted order."""
+    bends: np.ndarray
+    """(t, 3) float64, mean crossing point of each transition's graph edges in the local frame [m]."""
+    same_storey: np.ndarray
+    """(t,) bool, the transition joins two regions of one storey (otherwise an inter-layer connection)."""
+    state_start: np.ndarray
+    """(k + 1,) int64, where each state's transitions start in :attr:`state_transitions` (CSR)."""
+    state_transitions: np.ndarray
+    """The same-storey transitions of each state, in transition order."""
+
+    def transitions_of(self, state: int) -> np.ndarray:
+        """The same-storey transitions of region ``state``."""
+        return self.state_transitions[self.state_start[state] : self.state_start[state + 1]]
+
+    def on_storey(self, storey: int) -> np.ndarray:
+        """(t,) bool, the transitions between two regions of ``storey``."""
+        if not len(self.pairs):
+            return self.same_storey
+        return self.same_storey & (self.storey_of[self.pairs[:, 0]] == storey)
+
+
+def _dual_graph(graph: NavGraph, regions: list[Region], node_region: np.ndarray) -> _DualGraph:
+    """The states and transitions of ``regions`` (:func:`cell_regions`, with each node's region)."""
     centroids = np.zeros((len(regions), 3))
     for index, region in enumerate(regions):
         raster = graph.clearance_rasters[region.layer]
@@ -205,63 +277,48 @@ def indoorgml_chunks(
     ends = pairs[same].ravel()
     transitions = np.repeat(np.flatnonzero(same), 2)
     order = np.argsort(ends, kind="stable")
-    state_start = np.searchsorted(ends[order], np.arange(len(regions) + 1))
-    state_transitions = transitions[order]
+    return _DualGraph(
+        centroids=centroids,
+        storey_of=storey_of,
+        pairs=pairs,
+        bends=bends,
+        same_storey=same,
+        state_start=np.searchsorted(ends[order], np.arange(len(regions) + 1)),
+        state_transitions=transitions[order],
+    )
 
-    pending = _Pending()
-    # each feature is serialised on its own, so it repeats the namespace declarations (valid, a little longer)
-    with etree.xmlfile(pending, encoding="UTF-8") as xf:
-        xf.write_declaration()
-        with xf.element(_q("IndoorFeatures"), {_GML_ID: "IF1"}, nsmap=_NSMAP):
-            all_xyz = to_output(np.vstack([centroids, graph.node_xyz]))
-            envelope = _gml(_gml(None, "boundedBy"), "Envelope", srsName=srs_name, srsDimension="3")
-            _gml(envelope, "lowerCorner", _positions(all_xyz.min(axis=0)))
-            _gml(envelope, "upperCorner", _positions(all_xyz.max(axis=0)))
-            del all_xyz
-            xf.write(_gml(None, "name", name), envelope.getparent(), pretty_print=True)
-            yield pending.take()
 
-            with (
-                xf.element(_q("primalSpaceFeatures")),
-                xf.element(_q("PrimalSpaceFeatures"), {_GML_ID: "PS1"}),
-            ):
-                for index, region in enumerate(regions):
-                    xf.write(_cell_space(graph, region, index, to_output, srs_name), pretty_print=True)
-                    yield pending.take()
+def _bounded_by(xyz: np.ndarray, srs_name: str) -> etree._Element:
+    """The ``gml:boundedBy`` envelope of ``xyz`` ((k, 3), output CRS)."""
+    bounded_by = _gml(None, "boundedBy")
+    envelope = _gml(bounded_by, "Envelope", srsName=srs_name, srsDimension="3")
+    _gml(envelope, "lowerCorner", _positions(xyz.min(axis=0)))
+    _gml(envelope, "upperCorner", _positions(xyz.max(axis=0)))
+    return bounded_by
 
-            with xf.element(_q("MultiLayeredGraph"), {_GML_ID: "MLG1"}):
-                with xf.element(_q("spaceLayers"), {_GML_ID: "SLS1"}):
-                    for storey in np.unique(storey_of).tolist():
-                        with (
-                            xf.element(_q("spaceLayerMember")),
-                            xf.element(_q("SpaceLayer"), {_GML_ID: f"SL{storey}"}),
-                        ):
-                            layer_name = _gml(None, "name", f"storey {storey}")
-                            usage, layer_class = _el(None, "usage"), _el(None, "class")
-                            usage.text, layer_class.text = "walkable space", "TOPOGRAPHIC"
-                            xf.write(layer_name, usage, layer_class, pretty_print=True)
-                            with xf.element(_q("nodes"), {_GML_ID: f"N{storey}"}):
-                                for index in np.flatnonzero(storey_of == storey).tolist():
-                                    connects = state_transitions[state_start[index] : state_start[index + 1]]
-                                    state = _state(
-                                        index, connects, to_output(centroids[index][None]), srs_name
-                                    )
-                                    xf.write(state, pretty_print=True)
-                                    yield pending.take()
-                            with xf.element(_q("edges"), {_GML_ID: f"E{storey}"}):
-                                on_storey = same & (storey_of[pairs[:, 0]] == storey) if len(pairs) else same
-                                for t in np.flatnonzero(on_storey).tolist():
-                                    p, q = pairs[t]
-                                    line = to_output(np.vstack([centroids[p], bends[t], centroids[q]]))
-                                    xf.write(_transition(t, pairs[t], line, srs_name), pretty_print=True)
-                                    yield pending.take()
-                between = np.flatnonzero(~same)
-                if between.size:
-                    with xf.element(_q("interEdges"), {_GML_ID: "IE1"}):
-                        for t in between.tolist():
-                            xf.write(_inter_layer_connection(t, pairs[t], storey_of), pretty_print=True)
-                            yield pending.take()
-    yield pending.take()
+
+def _space_layer(
+    out: _Stream, dual: _DualGraph, storey: int, to_output: ToOutput, srs_name: str
+) -> Iterator[bytes]:
+    """The ``SpaceLayer`` of ``storey``: its states, then its transitions, a piece each."""
+    xf = out.xf
+    with (
+        xf.element(_q("spaceLayerMember")),
+        xf.element(_q("SpaceLayer"), {_GML_ID: f"SL{storey}"}),
+    ):
+        layer_name = _gml(None, "name", f"storey {storey}")
+        usage, layer_class = _el(None, "usage"), _el(None, "class")
+        usage.text, layer_class.text = "walkable space", "TOPOGRAPHIC"
+        xf.write(layer_name, usage, layer_class, pretty_print=True)
+        with xf.element(_q("nodes"), {_GML_ID: f"N{storey}"}):
+            for index in np.flatnonzero(dual.storey_of == storey).tolist():
+                xyz = to_output(dual.centroids[index][None])
+                yield out.piece(_state(index, dual.transitions_of(index), xyz, srs_name))
+        with xf.element(_q("edges"), {_GML_ID: f"E{storey}"}):
+            for t in np.flatnonzero(dual.on_storey(storey)).tolist():
+                p, q = dual.pairs[t]
+                line = to_output(np.vstack([dual.centroids[p], dual.bends[t], dual.centroids[q]]))
+                yield out.piece(_transition(t, dual.pairs[t], line, srs_name))
 
 
 def _cell_space(
