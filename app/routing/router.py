@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -188,56 +189,18 @@ class Router:
         RouteTooCostly
             The query ran past ``deadline``.
         """
-        g, pg = self.graph, self.profile_graph(profile)
+        pg = self.profile_graph(profile)
         targets = np.atleast_2d(np.asarray(targets_xyz, np.float64))
-        closed, target_closed = None, np.zeros(len(targets), bool)
-        if closures:  # closed nodes are left out of the search (and so are their edges)
-            grow_m = float(g.node_size_m.max(initial=0.0)) / 2 + profile.radius_m
-            work = closure_work(g.node_xyz, closures, grow_m=grow_m, height_m=profile.height_m)
-            if work > CLOSURE_BUDGET.max_edge_tests:
-                raise InvalidConfig(
-                    f"the closed polygons would cost {work} edge tests on this building (limit "
-                    f"{CLOSURE_BUDGET.max_edge_tests}): send fewer vertices or smaller polygons"
-                )
-            ends = closed_mask(
-                np.vstack([np.asarray(start_xyz, np.float64)[None], targets]),
-                np.zeros(len(targets) + 1),
-                closures,
-                radius_m=0.0,
-                height_m=profile.height_m,
-            )
-            if ends[0]:
-                raise NoRoute("the start lies inside a closed area: no route leaves it")
-            target_closed = ends[1:]
-            if target_closed.all():
-                raise NoRoute(
-                    "the target lies inside a closed area"
-                    if len(targets) == 1
-                    else f"all {len(targets)} targets lie inside closed areas"
-                )
-            closed = closed_mask(
-                g.node_xyz,
-                g.node_size_m.astype(np.float64) / 2,
-                closures,
-                radius_m=profile.radius_m,
-                height_m=profile.height_m,
-            )
+        closed = self._closed(start_xyz, targets, profile, closures)
         _check_deadline(deadline)
-        start, start_on = self.snap(start_xyz, profile, closed)
-        snapped = self._snap_targets(targets, profile, closed, target_closed)
+        start, start_on = self.snap(start_xyz, profile, closed.nodes)
+        snapped = self._snap_targets(targets, profile, closed.nodes, closed.targets)
         goals = np.array(
             sorted({n for n, _ in snapped if n >= 0 and pg.component[n] == pg.component[start]}), np.int64
         )
         if len(goals) == 0:
             raise NoRoute(self._reason(start, next(n for n, _ in snapped if n >= 0), profile))
-        tables = None if closures else self._tables_for_query(profile)
-        if tables is None:  # closures change distances (rare) or the tables would be too large: search
-            found = pg.search.path(start, goals, blocked=closed)
-            path = None if found is None else found[0]
-        else:
-            path = table_path(tables, pg.search, start, goals)
-        if path is None:
-            raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
+        path = self._path(profile, start, goals, closed.nodes)
         _check_deadline(deadline)
         target_index = next(i for i, (n, _) in enumerate(snapped) if n == int(path[-1]))
         end_on = snapped[target_index][1]
@@ -250,6 +213,75 @@ class Router:
             target_index,
             smooth=smooth,
         )
+
+    def _closed(
+        self, start_xyz: np.ndarray, targets: np.ndarray, profile: ActorProfile, closures: tuple[Closure, ...]
+    ) -> _Closed:
+        """What ``closures`` shut for ``profile`` between ``start_xyz`` (3,) and ``targets`` (t, 3).
+
+        Raises
+        ------
+        NoRoute
+            The start, or every target, lies inside a closed area.
+        InvalidConfig
+            The closures would cost more than :data:`~app.routing.closures.CLOSURE_BUDGET` allows.
+        """
+        if not closures:
+            return _Closed(nodes=None, targets=np.zeros(len(targets), bool))
+        g = self.graph
+        grow_m = float(g.node_size_m.max(initial=0.0)) / 2 + profile.radius_m
+        work = closure_work(g.node_xyz, closures, grow_m=grow_m, height_m=profile.height_m)
+        if work > CLOSURE_BUDGET.max_edge_tests:
+            raise InvalidConfig(
+                f"the closed polygons would cost {work} edge tests on this building (limit "
+                f"{CLOSURE_BUDGET.max_edge_tests}): send fewer vertices or smaller polygons"
+            )
+        ends = closed_mask(
+            np.vstack([np.asarray(start_xyz, np.float64)[None], targets]),
+            np.zeros(len(targets) + 1),
+            closures,
+            radius_m=0.0,
+            height_m=profile.height_m,
+        )
+        if ends[0]:
+            raise NoRoute("the start lies inside a closed area: no route leaves it")
+        if ends[1:].all():
+            raise NoRoute(
+                "the target lies inside a closed area"
+                if len(targets) == 1
+                else f"all {len(targets)} targets lie inside closed areas"
+            )
+        nodes = closed_mask(
+            g.node_xyz,
+            g.node_size_m.astype(np.float64) / 2,
+            closures,
+            radius_m=profile.radius_m,
+            height_m=profile.height_m,
+        )
+        return _Closed(nodes=nodes, targets=ends[1:])
+
+    def _path(
+        self, profile: ActorProfile, start: int, goals: np.ndarray, closed: np.ndarray | None
+    ) -> np.ndarray:
+        """The shortest path of ``profile``'s graph from ``start`` to the nearest of ``goals``, avoiding the
+        ``closed`` nodes: looked up in the portal tables, or searched where none serve (closed nodes change
+        the distances, which is rare; a profile's first query; tables too large).
+
+        Raises
+        ------
+        NoRoute
+            The closed nodes block every path.
+        """
+        pg = self.profile_graph(profile)
+        tables = None if closed is not None else self._tables_for_query(profile)
+        if tables is None:
+            found = pg.search.path(start, goals, blocked=closed)
+            path = None if found is None else found[0]
+        else:
+            path = table_path(tables, pg.search, start, goals)
+        if path is None:
+            raise NoRoute(f"every path for a {profile.name} is blocked by the closed areas")
+        return path
 
     def _snap_targets(
         self, targets: np.ndarray, profile: ActorProfile, closed: np.ndarray | None, skip: np.ndarray
@@ -282,6 +314,16 @@ class Router:
             f"no passage wide and high enough for a {profile.name} (width {profile.width_m} m, height "
             f"{profile.height_m} m, step {profile.max_step_m} m) connects the points"
         )
+
+
+@dataclass(frozen=True)
+class _Closed:
+    """What the closures of one query shut."""
+
+    nodes: np.ndarray | None
+    """(n,) bool, nodes the search leaves out (and so their edges); None without closures."""
+    targets: np.ndarray
+    """(t,) bool, targets inside a closed area."""
 
 
 def _check_deadline(deadline: float | None) -> None:
