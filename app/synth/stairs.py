@@ -6,7 +6,7 @@ left end) and then rotated by a multiple of 90 degrees and shifted so its footpr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -76,96 +76,175 @@ def build_flight(boxes: BoxList, flight_id: int, storey: int, direction: str, z_
                  open_risers: bool, target_min_xy: tuple[float, float]) -> Flight:
     """Add the boxes of one flight (steps, landing, rails) to ``boxes``; return its description.
 
-    ``target_min_xy`` is where the footprint's minimum corner goes in the local frame.
+    The flight is drawn in its canonical frame (:func:`_sketch_straight`, :func:`_sketch_u_turn`), then
+    turned to ``direction`` and shifted so that the footprint's minimum corner lies at ``target_min_xy`` in
+    the local frame (:class:`_Placement`).
     """
     riser = height_m / n_risers
-    # canonical boxes: (u0, v0, u1, v1, z0, z1, kind, front_sign) with front_sign = riser face along u
-    parts: list[tuple[float, float, float, float, float, float, int, int]] = []
-    walk: list[tuple[float, float, float]] = []
     thickness = OPEN_TREAD_THICKNESS_M if open_risers else riser + CLOSED_STEP_WAIST_M
-
-    def run(u_start: float, sign: int, v0: float, n_treads: int, z0: float) -> None:
-        for k in range(n_treads):
-            a, b = u_start + sign * k * tread_m, u_start + sign * (k + 1) * tread_m
-            top = z0 + (k + 1) * riser
-            parts.append((min(a, b), v0, max(a, b), v0 + width_m, top - thickness, top, STEP, -sign))
-            walk.append(((a + b) / 2, v0 + width_m / 2, top))
-            for v_rail in (v0, v0 + width_m - RAIL_SIZE_M):
-                parts.append((min(a, b), v_rail, max(a, b), v_rail + RAIL_SIZE_M,
-                              top + RAIL_HEIGHT_M, top + RAIL_HEIGHT_M + RAIL_SIZE_M, OBSTACLE, 0))
-                if k % 2 == 0:  # baluster under the handrail every other tread
-                    mid = (a + b) / 2
-                    parts.append((mid - RAIL_SIZE_M / 2, v_rail, mid + RAIL_SIZE_M / 2, v_rail + RAIL_SIZE_M,
-                                  top, top + RAIL_HEIGHT_M, OBSTACLE, 0))
-
-    runs_canonical: list[tuple[int, Rect, float, float, int]] = []
-    walk.append((-APPROACH_M, width_m / 2, z_bottom))
-    landing_rect_c: Rect | None = None
-    landing_z = None
-    if not landing:
-        run(0.0, 1, 0.0, n_risers - 1, z_bottom)
-        end_u = (n_risers - 1) * tread_m
-        runs_canonical.append((1, (0.0, 0.0, end_u, width_m), z_bottom, z_bottom + height_m, n_risers - 1))
-        walk.append((end_u + APPROACH_M, width_m / 2, z_bottom + height_m))
+    sketch = _Sketch(riser_m=riser, tread_m=tread_m, width_m=width_m, step_thickness_m=thickness)
+    if landing:
+        _sketch_u_turn(sketch, n_risers, z_bottom, height_m)
     else:
-        n1, n2 = n_risers // 2, n_risers - n_risers // 2
-        run_len = (max(n1, n2) - 1) * tread_m
-        u_land = run_len  # both runs end at the landing's near edge
-        run(u_land - (n1 - 1) * tread_m, 1, 0.0, n1 - 1, z_bottom)
-        landing_z = z_bottom + n1 * riser
-        walk[0] = (u_land - (n1 - 1) * tread_m - APPROACH_M, width_m / 2, z_bottom)
-        landing_rect_c = (u_land, 0.0, u_land + width_m, 2 * width_m + RUN_GAP_M)
-        parts.append((*landing_rect_c[:2], *landing_rect_c[2:], landing_z - LANDING_THICKNESS_M, landing_z,
-                      LANDING, 0))
-        walk.append((u_land + width_m / 2, width_m / 2, landing_z))
-        walk.append((u_land + width_m / 2, 1.5 * width_m + RUN_GAP_M, landing_z))
-        v2 = width_m + RUN_GAP_M
-        run(u_land, -1, v2, n2 - 1, landing_z)
-        # a rail along the landing's far edge stops people walking into the wall or the well
-        parts.append((u_land + width_m - RAIL_SIZE_M, 0.0, u_land + width_m, 2 * width_m + RUN_GAP_M,
-                      landing_z + RAIL_HEIGHT_M, landing_z + RAIL_HEIGHT_M + RAIL_SIZE_M, OBSTACLE, 0))
-        u_end = u_land - (n2 - 1) * tread_m
-        runs_canonical.append((1, (u_land - (n1 - 1) * tread_m, 0.0, u_land, width_m), z_bottom, landing_z,
-                               n1 - 1))
-        runs_canonical.append((-1, (u_end, v2, u_land, v2 + width_m), landing_z, z_bottom + height_m, n2 - 1))
-        walk.append((u_end - APPROACH_M, v2 + width_m / 2, z_bottom + height_m))
+        _sketch_straight(sketch, n_risers, z_bottom, height_m)
+    all_uv = np.array([p.rect[:2] for p in sketch.parts] + [p.rect[2:] for p in sketch.parts])
+    place = _Placement.of(all_uv, direction, target_min_xy)
+    for part in sketch.parts:
+        boxes.add(place.rect(part.rect), part.z0, part.z1, part.kind, storey, flight_id,
+                  _face_mask(part, place.matrix, open_risers))
+    walk_xy = place.points(np.array([w[:2] for w in sketch.walk]))
+    walk_line = np.column_stack([walk_xy, [w[2] for w in sketch.walk]])
+    footprint = place.rect((float(all_uv[:, 0].min()), float(all_uv[:, 1].min()),
+                            float(all_uv[:, 0].max()), float(all_uv[:, 1].max())))
+    runs = tuple(Run(direction if r.sign > 0 else _opposite(direction), place.rect(r.rect), r.z_bottom,
+                     r.z_top, r.n_treads) for r in sketch.runs)
+    landing_footprint = None if sketch.landing_rect is None else place.rect(sketch.landing_rect)
+    return Flight(flight_id, storey, direction, landing, open_risers, riser, tread_m, n_risers, width_m,
+                  footprint, z_bottom, z_bottom + height_m, runs, landing_footprint, sketch.landing_z,
+                  walk_line)
 
-    matrix = _canonical_map(direction)
-    all_uv = np.array([[p[0], p[1]] for p in parts] + [[p[2], p[3]] for p in parts])
-    corners_xy = all_uv @ matrix.T
-    shift = np.asarray(target_min_xy) - corners_xy.min(axis=0)
 
-    def to_local(rect: Rect) -> Rect:
-        xy = np.array([[rect[0], rect[1]], [rect[2], rect[3]]]) @ matrix.T + shift
+@dataclass(frozen=True)
+class _Part:
+    """One box of a flight in its canonical frame."""
+
+    rect: Rect
+    """(u0, v0, u1, v1) [m]."""
+    z0: float
+    z1: float
+    kind: int
+    front_sign: int = 0
+    """The way along u the riser face looks (against the walking direction), -1 or 1; 0 for no step."""
+
+
+@dataclass(frozen=True)
+class _CanonicalRun:
+    """One straight run of treads in the canonical frame."""
+
+    sign: int
+    """1 along the first run, -1 back."""
+    rect: Rect
+    z_bottom: float
+    z_top: float
+    n_treads: int
+
+
+@dataclass
+class _Sketch:
+    """A flight in its canonical frame as it is drawn: boxes, walking line, runs and landing [m]."""
+
+    riser_m: float
+    tread_m: float
+    width_m: float
+    step_thickness_m: float
+    """Depth of a step's box below its tread."""
+    parts: list[_Part] = field(default_factory=list)
+    walk: list[tuple[float, float, float]] = field(default_factory=list)
+    """The walking line (u, v, z = surface): approach, tread centres, exit."""
+    runs: list[_CanonicalRun] = field(default_factory=list)
+    landing_rect: Rect | None = None
+    landing_z: float | None = None
+
+    def add_treads(self, u_start: float, sign: int, v0: float, n_treads: int, z0: float) -> None:
+        """``n_treads`` steps from ``u_start`` going ``sign`` along u, from ``z0`` up, across ``[v0, v0 +
+        width]``, with their centres on the walking line and a handrail on both sides (a baluster under it
+        every other tread)."""
+        tread, width = self.tread_m, self.width_m
+        for k in range(n_treads):
+            a, b = u_start + sign * k * tread, u_start + sign * (k + 1) * tread
+            top = z0 + (k + 1) * self.riser_m
+            self.parts.append(_Part((min(a, b), v0, max(a, b), v0 + width), top - self.step_thickness_m, top,
+                                    STEP, -sign))
+            self.walk.append(((a + b) / 2, v0 + width / 2, top))
+            for v_rail in (v0, v0 + width - RAIL_SIZE_M):
+                self.parts.append(_Part((min(a, b), v_rail, max(a, b), v_rail + RAIL_SIZE_M),
+                                        top + RAIL_HEIGHT_M, top + RAIL_HEIGHT_M + RAIL_SIZE_M, OBSTACLE))
+                if k % 2 == 0:
+                    mid = (a + b) / 2
+                    self.parts.append(_Part((mid - RAIL_SIZE_M / 2, v_rail, mid + RAIL_SIZE_M / 2,
+                                             v_rail + RAIL_SIZE_M), top, top + RAIL_HEIGHT_M, OBSTACLE))
+
+
+def _sketch_straight(sketch: _Sketch, n_risers: int, z_bottom: float, height_m: float) -> None:
+    """One run from the first riser at u = 0."""
+    width, z_top = sketch.width_m, z_bottom + height_m
+    sketch.walk.append((-APPROACH_M, width / 2, z_bottom))
+    sketch.add_treads(0.0, 1, 0.0, n_risers - 1, z_bottom)
+    end_u = (n_risers - 1) * sketch.tread_m
+    sketch.runs.append(_CanonicalRun(1, (0.0, 0.0, end_u, width), z_bottom, z_top, n_risers - 1))
+    sketch.walk.append((end_u + APPROACH_M, width / 2, z_top))
+
+
+def _sketch_u_turn(sketch: _Sketch, n_risers: int, z_bottom: float, height_m: float) -> None:
+    """Two runs, up along u and back beside it across a well, and the half-height landing between them."""
+    tread, width, z_top = sketch.tread_m, sketch.width_m, z_bottom + height_m
+    n1, n2 = n_risers // 2, n_risers - n_risers // 2
+    u_land = (max(n1, n2) - 1) * tread  # both runs end at the landing's near edge
+    u_start = u_land - (n1 - 1) * tread
+    sketch.walk.append((u_start - APPROACH_M, width / 2, z_bottom))
+    sketch.add_treads(u_start, 1, 0.0, n1 - 1, z_bottom)
+    landing_z = z_bottom + n1 * sketch.riser_m
+    sketch.landing_z = landing_z
+    sketch.landing_rect = (u_land, 0.0, u_land + width, 2 * width + RUN_GAP_M)
+    sketch.parts.append(_Part(sketch.landing_rect, landing_z - LANDING_THICKNESS_M, landing_z, LANDING))
+    sketch.walk.append((u_land + width / 2, width / 2, landing_z))
+    sketch.walk.append((u_land + width / 2, 1.5 * width + RUN_GAP_M, landing_z))
+    v2 = width + RUN_GAP_M
+    sketch.add_treads(u_land, -1, v2, n2 - 1, landing_z)
+    # a rail along the landing's far edge stops people walking into the wall or the well
+    sketch.parts.append(_Part((u_land + width - RAIL_SIZE_M, 0.0, u_land + width, 2 * width + RUN_GAP_M),
+                              landing_z + RAIL_HEIGHT_M, landing_z + RAIL_HEIGHT_M + RAIL_SIZE_M, OBSTACLE))
+    u_end = u_land - (n2 - 1) * tread
+    sketch.runs.append(_CanonicalRun(1, (u_start, 0.0, u_land, width), z_bottom, landing_z, n1 - 1))
+    sketch.runs.append(_CanonicalRun(-1, (u_end, v2, u_land, v2 + width), landing_z, z_top, n2 - 1))
+    sketch.walk.append((u_end - APPROACH_M, v2 + width / 2, z_top))
+
+
+@dataclass(frozen=True)
+class _Placement:
+    """The map from a flight's canonical frame to the local frame: a turn to its direction, then a shift."""
+
+    matrix: np.ndarray
+    """(2, 2) float64, canonical (u, v) to local (x, y) (:func:`_canonical_map`)."""
+    shift: np.ndarray
+    """(2,) float64 [m]."""
+
+    @classmethod
+    def of(cls, corners_uv: np.ndarray, direction: str, target_min_xy: tuple[float, float]) -> _Placement:
+        """The placement turned to ``direction`` that takes the minimum corner of ``corners_uv`` ((k, 2)) to
+        ``target_min_xy``."""
+        matrix = _canonical_map(direction)
+        return cls(matrix, np.asarray(target_min_xy) - (corners_uv @ matrix.T).min(axis=0))
+
+    def points(self, uv: np.ndarray) -> np.ndarray:
+        """(k, 2) float64, the local xy of canonical points ``uv`` ((k, 2))."""
+        return uv @ self.matrix.T + self.shift
+
+    def rect(self, rect: Rect) -> Rect:
+        """The local rectangle of canonical ``rect``."""
+        xy = self.points(np.array([[rect[0], rect[1]], [rect[2], rect[3]]]))
         lo, hi = xy.min(axis=0), xy.max(axis=0)
         return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
-    for u0, v0, u1, v1, z0, z1, kind, front_sign in parts:
-        mask = [True] * 6
-        if kind == STEP:
-            # the riser is the face against the walking direction; the back face and underside lie under
-            # the stair (a hand-held scanner does not see them); open risers have no riser face either
-            front = matrix @ np.array([front_sign, 0.0])
-            axis = int(np.argmax(np.abs(front)))
-            front_face = 2 * axis + (1 if front[axis] > 0 else 0)
-            back_face = 2 * axis + (0 if front[axis] > 0 else 1)
-            mask[back_face] = False
-            mask[4] = False
-            if open_risers:
-                mask[front_face] = False
-        if kind == LANDING:
-            mask[4] = False
-        boxes.add(to_local((u0, v0, u1, v1)), z0, z1, kind, storey, flight_id, tuple(mask))
 
-    walk_xy = np.array([[w[0], w[1]] for w in walk]) @ matrix.T + shift
-    walk_line = np.column_stack([walk_xy, [w[2] for w in walk]])
-    footprint = to_local((float(all_uv[:, 0].min()), float(all_uv[:, 1].min()),
-                          float(all_uv[:, 0].max()), float(all_uv[:, 1].max())))
-    runs = tuple(Run(direction if sign > 0 else _opposite(direction), to_local(rect), z0, z1, n)
-                 for sign, rect, z0, z1, n in runs_canonical)
-    return Flight(flight_id, storey, direction, landing, open_risers, riser, tread_m, n_risers, width_m,
-                  footprint, z_bottom, z_bottom + height_m, runs,
-                  None if landing_rect_c is None else to_local(landing_rect_c), landing_z, walk_line)
+def _face_mask(part: _Part, matrix: np.ndarray, open_risers: bool) -> tuple[bool, ...]:
+    """The faces of ``part`` (-x, +x, -y, +y, -z, +z, as :class:`~app.synth.geometry.BoxList`) a scan can
+    see once ``matrix`` turned it."""
+    mask = [True] * 6
+    if part.kind == STEP:
+        # the riser is the face against the walking direction; the back face and underside lie under
+        # the stair (a hand-held scanner does not see them); open risers have no riser face either
+        front = matrix @ np.array([part.front_sign, 0.0])
+        axis = int(np.argmax(np.abs(front)))
+        front_face = 2 * axis + (1 if front[axis] > 0 else 0)
+        back_face = 2 * axis + (0 if front[axis] > 0 else 1)
+        mask[back_face] = False
+        mask[4] = False
+        if open_risers:
+            mask[front_face] = False
+    if part.kind == LANDING:
+        mask[4] = False
+    return tuple(mask)
 
 
 def _opposite(direction: str) -> str:
