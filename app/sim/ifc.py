@@ -26,7 +26,7 @@ every face belongs to the storey whose floor it stands on (by height).
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -87,13 +87,20 @@ _SLAB, _ROOF, _STRUCTURE, _WALL, _GLASS, _STAIR, _LANDING, _COVERING, _OBSTACLE 
 
 
 @dataclass(frozen=True)
-class _Shape:
-    """Triangles (m, 3, 3) float64 world metres of one element, its role and the stair it belongs to."""
+class _Element:
+    """How the faces of one IFC element are labelled."""
 
-    triangles: np.ndarray
     role: int
     stair_id: int  # IFC id of the stair or flight the faces count for, 0 none
     ifc_class: str
+
+
+@dataclass(frozen=True)
+class _Shape:
+    """Triangles (m, 3, 3) float64 world metres of one element, and how they are labelled."""
+
+    triangles: np.ndarray
+    element: _Element
 
 
 def _ancestors(element: Any) -> list[Any]:
@@ -418,7 +425,7 @@ def scene_from_ifc(path: str | Path, *, threads: int = 1) -> Scene:
     -------
     Scene
         ``family`` "ifc"; ``metadata`` holds the source file, schema, unit scale, the storeys' IFC names
-        and elevations and the number of faces per IFC class.
+        and elevations and the number of elements per IFC class.
 
     Raises
     ------
@@ -427,76 +434,141 @@ def scene_from_ifc(path: str | Path, *, threads: int = 1) -> Scene:
     InvalidConfig
         If it is not a readable IFC model or has no geometry to scan.
     """
-    import ifcopenshell
     import ifcopenshell.util.unit as ifc_unit
 
     path = Path(path)
-    if not path.is_file():
-        raise NotFound(f"{path} does not exist")
-    try:
-        model = ifcopenshell.open(str(path))
-    except Exception as error:  # ifcopenshell raises bare errors of several kinds on a non-IFC file
-        raise InvalidConfig(f"{path} is not a readable IFC model: {error}") from error
+    model = _open_model(path)
     unit_scale = float(ifc_unit.calculate_unit_scale(model))
-
-    roles: dict[int, tuple[int, Any]] = {}
-    ifc_class: dict[int, str] = {}
-    for element in model.by_type("IfcElement"):
-        role, stair = _role(element)
-        if role is not None:
-            roles[element.id()] = (role, stair)
-            ifc_class[element.id()] = element.is_a()
+    elements = _element_roles(model)
     doors: list[Any] = list(model.by_type("IfcDoor"))
-    host_wall = {d.id(): d.FillsVoids[0].RelatingOpeningElement.VoidsElements[0].RelatingBuildingElement.id()
-                 for d in doors if d.FillsVoids and d.FillsVoids[0].RelatingOpeningElement.VoidsElements}
-    shapes = _shapes(model, [model.by_id(i) for i in roles] + doors, threads)
-
-    parts = [_Shape(shapes[i], role, stair.id() if stair is not None else 0, ifc_class[i])
-             for i, (role, stair) in roles.items() if i in shapes and len(shapes[i])]
+    shapes = _shapes(model, [model.by_id(i) for i in elements] + doors, threads)
+    parts = [_Shape(shapes[i], element) for i, element in elements.items() if i in shapes and len(shapes[i])]
     if not parts:
         raise InvalidConfig(f"{path} has no element geometry to scan")
-    tris = np.concatenate([p.triangles for p in parts])
-    normal, area = _unit_normals(tris)
-    labels = [_label(p.role, n[:, 2]) for p, n in zip(parts, np.split(normal, np.cumsum(
-        [len(p.triangles) for p in parts])[:-1]), strict=True)]
-    face_class = np.concatenate([lab[0] for lab in labels])
-    walkable = np.concatenate([lab[1] for lab in labels])
-    landing = np.concatenate([lab[2] for lab in labels])
-    transmit = np.concatenate([lab[3] for lab in labels])
-    stair_of_face = np.repeat([p.stair_id for p in parts], [len(p.triangles) for p in parts])
-    keep = area > 1e-10  # degenerate slivers of the tessellation have no normal and no area to scan
-    tris, normal, area, face_class, walkable, landing, transmit, stair_of_face = (
-        a[keep] for a in (tris, normal, area, face_class, walkable, landing, transmit, stair_of_face))
+    faces = _labelled_faces(parts)
 
-    ifc_storeys, elevations, floors = _storey_floors(model, unit_scale, tris, face_class, area, normal[:, 2])
-    ceilings = _ceilings(tris, face_class, area, floors)
+    ifc_storeys, elevations, floors = _storey_floors(model, unit_scale, faces.triangles, faces.face_class,
+                                                     faces.area, faces.normal[:, 2])
+    ceilings = _ceilings(faces.triangles, faces.face_class, faces.area, floors)
     storeys = tuple(StoreyTruth(index=i, floor_z_m=float(floors[i]), ceiling_z_m=float(ceilings[i]),
                                 name=str((s.Name if s is not None else None) or f"storey {i}"))
                     for i, s in enumerate(ifc_storeys))
-    centroid_z = tris[:, :, 2].mean(axis=1)
-    face_storey = _face_storey(centroid_z, floors)
-    # the flat top of a wall at floor height is a threshold: floor, walkable (class rules of app.sim.scene)
-    threshold = ((face_class == WALL) & (normal[:, 2] >= WALKABLE_NZ)
-                 & (np.abs(centroid_z - floors[np.maximum(face_storey, 0)]) <= THRESHOLD_TOLERANCE_M))
-    face_class = np.where(threshold, FLOOR, face_class).astype(np.uint8)
-    walkable = walkable | threshold
-
-    face_flight, flights = _flights(model, stair_of_face, tris, floors)
-
+    face_storey = _face_storey(faces.centroid_z, floors)
+    faces = faces.with_thresholds(floors, face_storey)
+    face_flight, flights = _flights(model, faces.stair_id, faces.triangles, floors)
+    host_wall = _host_walls(doors)
     door_truth = tuple(_door(d, shapes.get(d.id()), shapes.get(host_wall.get(d.id(), -1)), unit_scale, floors)
                        for d in doors)
-    counts = Counter(p.ifc_class for p in parts)
     project: Any = next(iter(model.by_type("IfcProject")), None)
-    metadata = {
+    return Scene(
+        vertices=faces.triangles.reshape(-1, 3),
+        faces=np.arange(3 * len(faces.triangles), dtype=np.int64).reshape(-1, 3),
+        face_class=faces.face_class, face_storey=face_storey, face_flight=face_flight,
+        face_partial=np.zeros(len(faces.triangles), bool), face_landing=faces.landing,
+        face_walkable=faces.walkable, face_transmit=faces.transmit.astype(np.float32), storeys=storeys,
+        flights=flights, doors=door_truth,
+        name=str((project.Name if project is not None else None) or path.stem), family="ifc",
+        metadata=_metadata(path, model, unit_scale, storeys, elevations, parts),
+    )
+
+
+def _open_model(path: Path) -> Any:
+    """The IFC model in ``path``.
+
+    Raises
+    ------
+    NotFound
+        If the file does not exist.
+    InvalidConfig
+        If it is not a readable IFC model.
+    """
+    import ifcopenshell
+
+    if not path.is_file():
+        raise NotFound(f"{path} does not exist")
+    try:
+        return ifcopenshell.open(str(path))
+    except Exception as error:  # ifcopenshell raises bare errors of several kinds on a non-IFC file
+        raise InvalidConfig(f"{path} is not a readable IFC model: {error}") from error
+
+
+def _element_roles(model: Any) -> dict[int, _Element]:
+    """The labelling role of every element the mesh holds (:func:`_role`), by IFC id in the model's order."""
+    elements: dict[int, _Element] = {}
+    for element in model.by_type("IfcElement"):
+        role, stair = _role(element)
+        if role is not None:
+            elements[element.id()] = _Element(role, stair.id() if stair is not None else 0, element.is_a())
+    return elements
+
+
+def _host_walls(doors: list[Any]) -> dict[int, int]:
+    """The IFC id of the wall each door fills an opening of, by the door's id (a door in no opening has
+    none)."""
+    return {d.id(): d.FillsVoids[0].RelatingOpeningElement.VoidsElements[0].RelatingBuildingElement.id()
+            for d in doors if d.FillsVoids and d.FillsVoids[0].RelatingOpeningElement.VoidsElements}
+
+
+@dataclass(frozen=True)
+class _Faces:
+    """The model's triangles and their labels, a row a face (the class rules of the module docstring)."""
+
+    triangles: np.ndarray
+    """(F, 3, 3) float64, world metres."""
+    normal: np.ndarray
+    """(F, 3) float64, unit normals."""
+    area: np.ndarray
+    """(F,) float64 [m²]."""
+    face_class: np.ndarray
+    """(F,) uint8, :mod:`app.sim.scene` class."""
+    walkable: np.ndarray
+    """(F,) bool."""
+    landing: np.ndarray
+    """(F,) bool."""
+    transmit: np.ndarray
+    """(F,) float32, probability that a ray passes the face."""
+    stair_id: np.ndarray
+    """(F,) int64, IFC id of the stair or flight the face counts for, 0 none."""
+
+    @property
+    def centroid_z(self) -> np.ndarray:
+        """(F,) float64, height of each face's centroid [m]."""
+        return self.triangles[:, :, 2].mean(axis=1)
+
+    def with_thresholds(self, floors: np.ndarray, face_storey: np.ndarray) -> _Faces:
+        """The flat top of a wall at the height of its storey's floor (``floors``, each face's storey
+        ``face_storey``) is a threshold: floor, walkable (class rules of :mod:`app.sim.scene`)."""
+        at_floor = np.abs(self.centroid_z - floors[np.maximum(face_storey, 0)]) <= THRESHOLD_TOLERANCE_M
+        threshold = (self.face_class == WALL) & (self.normal[:, 2] >= WALKABLE_NZ) & at_floor
+        return replace(self, face_class=np.where(threshold, FLOOR, self.face_class).astype(np.uint8),
+                       walkable=self.walkable | threshold)
+
+
+def _labelled_faces(parts: list[_Shape]) -> _Faces:
+    """The faces of ``parts`` labelled by their role (:func:`_label`), without degenerate slivers."""
+    tris = np.concatenate([p.triangles for p in parts])
+    normal, area = _unit_normals(tris)
+    labels = [_label(p.element.role, n[:, 2]) for p, n in zip(parts, np.split(normal, np.cumsum(
+        [len(p.triangles) for p in parts])[:-1]), strict=True)]
+    stair_id = np.repeat([p.element.stair_id for p in parts], [len(p.triangles) for p in parts])
+    keep = area > 1e-10  # degenerate slivers of the tessellation have no normal and no area to scan
+    return _Faces(
+        triangles=tris[keep], normal=normal[keep], area=area[keep],
+        face_class=np.concatenate([lab[0] for lab in labels])[keep],
+        walkable=np.concatenate([lab[1] for lab in labels])[keep],
+        landing=np.concatenate([lab[2] for lab in labels])[keep],
+        transmit=np.concatenate([lab[3] for lab in labels])[keep],
+        stair_id=stair_id[keep],
+    )
+
+
+def _metadata(path: Path, model: Any, unit_scale: float, storeys: tuple[StoreyTruth, ...],
+              elevations: np.ndarray, parts: list[_Shape]) -> dict[str, Any]:
+    """:attr:`Scene.metadata` of a scene from ``model``: the source file, schema, unit scale, the storeys'
+    names and IFC elevations [m] and the number of elements per IFC class."""
+    counts = Counter(p.element.ifc_class for p in parts)
+    return {
         "source": path.name, "schema": model.schema, "unit_scale": unit_scale,
         "storey_names": [s.name for s in storeys], "storey_elevations_m": [float(e) for e in elevations],
         "elements_per_class": dict(sorted(counts.items())),
     }
-    return Scene(
-        vertices=tris.reshape(-1, 3), faces=np.arange(3 * len(tris), dtype=np.int64).reshape(-1, 3),
-        face_class=face_class, face_storey=face_storey, face_flight=face_flight,
-        face_partial=np.zeros(len(tris), bool), face_landing=landing, face_walkable=walkable,
-        face_transmit=transmit.astype(np.float32), storeys=storeys, flights=flights, doors=door_truth,
-        name=str((project.Name if project is not None else None) or path.stem), family="ifc",
-        metadata=metadata,
-    )

@@ -157,7 +157,8 @@ class _Poses:
 
 @dataclass(frozen=True)
 class _Returns:
-    """One batch of kept returns before shuffling (same fields as :class:`SimulatedScan` per point)."""
+    """Kept returns, one batch of them or the subsample of all (same fields as :class:`SimulatedScan` per
+    point)."""
 
     xyz: np.ndarray
     gps_time: np.ndarray
@@ -442,7 +443,19 @@ def scan_scene(scene: Scene, trajectory: Trajectory, *, rng: np.random.Generator
         wanted = min(wanted, int(max_points))
     lags = (rng.uniform(*config.ghost_lag_s, config.ghost_people)
             * rng.choice([-1.0, 1.0], config.ghost_people))
+    batches = _cast_returns(caster, trajectory, wanted, lags, rng, config)
+    return _with_truth(scene, _subsample(batches, wanted, rng), seen_area)
 
+
+def _cast_returns(caster: RayCaster, trajectory: Trajectory, wanted: int, lags: np.ndarray,
+                  rng: np.random.Generator, config: ScannerConfig) -> list[_Returns]:
+    """Batches of scan lines cast along the walk until they hold at least ``wanted`` returns.
+
+    Raises
+    ------
+    InvalidConfig
+        Three batches brought no return.
+    """
     batches: list[_Returns] = []
     have = lines_cast = 0
     lines_per_batch = max(1, config.batch_rays // config.beams_per_line)
@@ -459,26 +472,35 @@ def scan_scene(scene: Scene, trajectory: Trajectory, *, rng: np.random.Generator
             raise InvalidConfig("the scanner sees nothing within range from this trajectory")
         per_line = max(have / lines_cast, 1e-3)
         n_lines = int(np.clip(np.ceil(1.1 * (wanted - have) / per_line), 64, lines_per_batch))
+    return batches
 
+
+def _subsample(batches: list[_Returns], wanted: int, rng: np.random.Generator) -> _Returns:
+    """``wanted`` returns of ``batches`` drawn uniformly, which keeps the spatial pattern; their order is
+    the shuffle a real file has."""
     xyz = np.concatenate([b.xyz for b in batches])
-    gps_time = np.concatenate([b.gps_time for b in batches])
-    face = np.concatenate([b.face for b in batches])
-    mixed = np.concatenate([b.mixed_pixel for b in batches])
-    # a uniform subsample keeps the spatial pattern; its order is the shuffle a real file has
     pick = rng.permutation(len(xyz))[:wanted]
-    xyz, gps_time, face, mixed = xyz[pick], gps_time[pick], face[pick], mixed[pick]
+    return _Returns(
+        xyz=xyz[pick],
+        gps_time=np.concatenate([b.gps_time for b in batches])[pick],
+        face=np.concatenate([b.face for b in batches])[pick],
+        mixed_pixel=np.concatenate([b.mixed_pixel for b in batches])[pick],
+    )
 
-    ghost = face < 0
-    safe = np.maximum(face, 0)
+
+def _with_truth(scene: Scene, returns: _Returns, seen_area: float) -> SimulatedScan:
+    """The scan of ``returns`` with the truth of the faces they hit (none for ghosts, face -1)."""
+    ghost = returns.face < 0
+    safe = np.maximum(returns.face, 0)
 
     def truth(per_face: np.ndarray, none: int) -> np.ndarray:
         return np.where(ghost, none, per_face[safe]).astype(per_face.dtype)
 
-    n = len(xyz)
+    n = len(returns.xyz)
     return SimulatedScan(
-        xyz=xyz, gps_time=gps_time, face=face.astype(np.int64),
+        xyz=returns.xyz, gps_time=returns.gps_time, face=returns.face.astype(np.int64),
         truth_class=truth(scene.face_class, UNCLASSIFIED), truth_storey=truth(scene.face_storey, -1),
         truth_flight=truth(scene.face_flight, -1), truth_partial=truth(scene.face_partial, False),
-        truth_landing=truth(scene.face_landing, False), mixed_pixel=mixed,
+        truth_landing=truth(scene.face_landing, False), mixed_pixel=returns.mixed_pixel,
         seen_area_m2=seen_area, density_per_m2=n / seen_area if seen_area > 0 else 0.0,
     )
