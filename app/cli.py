@@ -9,7 +9,7 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -17,6 +17,9 @@ from rich.console import Console
 from app.cli_support import EXIT_NO_ROUTE, require_extra, resolve_db, user_errors
 from app.config import PipelineConfig
 from app.progress import stage_progress
+
+if TYPE_CHECKING:
+    from app.synth.spec import BuildingSpec
 
 app = typer.Typer(
     add_completion=False,
@@ -224,14 +227,7 @@ def synth(
             "seed": seed,
             "offset_m": parse_floats(offset, 3, "--offset") if offset else None,
         }
-        if directions is not None:
-            changes["stair_directions"] = tuple(d.strip() for d in directions.split(",") if d.strip())
-        elif storeys is not None:
-            cycle = spec.stair_directions or ("+x",)
-            changes["stair_directions"] = tuple(cycle[i % len(cycle)] for i in range(storeys - 1))
-        spec = spec.replace(**{k: v for k, v in changes.items() if v is not None})
-        if points is not None:
-            spec = spec.replace(density_per_m2=points / synthetic.visible_area_m2(spec))
+        spec = _with_options(spec, changes, directions=directions, points=points)
         with stage_progress(("generate", "write"), err) as ctx:
             with ctx.stage("generate"):
                 scan = synthetic.generate(spec)
@@ -264,6 +260,27 @@ def _simulate_and_print(build_scene: Callable[[], Any], out_path: Path, points: 
             result = simulate_scene(scene, out_path, points=points, density_per_m2=density, seed=seed)
     for path in result.paths:
         out.print(str(path))
+
+
+def _with_options(
+    spec: BuildingSpec, changes: dict[str, Any], *, directions: str | None, points: int | None
+) -> BuildingSpec:
+    """``spec`` with the options of ``octonav synth`` (``changes``: spec fields, None where not given);
+    without ``--directions`` a new storey count cycles the flights' directions of ``spec``, and ``--points``
+    sets the density that many points need."""
+    from app import synth as synthetic
+
+    storeys = changes["storeys"]
+    if directions is not None:
+        flights = tuple(d.strip() for d in directions.split(",") if d.strip())
+        changes = {**changes, "stair_directions": flights}
+    elif storeys is not None:
+        cycle = spec.stair_directions or ("+x",)
+        changes = {**changes, "stair_directions": tuple(cycle[i % len(cycle)] for i in range(storeys - 1))}
+    spec = spec.replace(**{k: v for k, v in changes.items() if v is not None})
+    if points is not None:
+        spec = spec.replace(density_per_m2=points / synthetic.visible_area_m2(spec))
+    return spec
 
 
 def _synth_random(out_path: Path, seed: int, family: str | None, points: int | None,
