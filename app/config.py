@@ -306,7 +306,9 @@ class GraphConfig:
     above it is seen free: a hand-held scanner sweeps its beam across a floor far from its path in lines
     (the sweeps are 0.5-1 m apart on a floor 5-10 m away at ~100 pts/m^2), and a hole that wide bounded on two
     sides by scanned floor lies inside the floor. Outside a building's wall and beside a dais only one side
-    is floor. [Units: m] [Limit: >= 0]"""
+    is floor. On a staircase it is also the longest unseen strip between its treads and the wall beside them,
+    and the widest unseen patch enclosed by its treads and walls, taken as tread: the same sweep spacing,
+    and a flight's treads reach the walls that enclose it. [Units: m] [Limit: >= 0]"""
     slab_thickness_m: float = 0.6
     """A slab underside at most this far below a floor shows that a hole in the floor lies on the slab; a
     column that sees a surface further down and no slab is a void (stairwell, atrium). [Units: m]
