@@ -131,8 +131,8 @@ def _flight_with_unseen_treads(*, unseen_steps: range, walls: bool, floor_under:
     _, _, storeys, flight = stair_scene("+x")
     measured = _measured(flight, octree)
     frame = octree.frame
-    x = frame.origin[0] + (np.arange(measured.shape[0]) + np.ceil((FLIGHT_START_M - frame.origin[0])
-                                                                  / frame.leaf_size_m - 0.5) + 0.5) * frame.leaf_size_m
+    first_cell = np.ceil((FLIGHT_START_M - frame.origin[0]) / frame.leaf_size_m - 0.5)
+    x = frame.origin[0] + (np.arange(measured.shape[0]) + first_cell + 0.5) * frame.leaf_size_m
     # the stair stage measures only what the scan saw: not the cells wholly within the unseen treads
     half = frame.leaf_size_m / 2
     measured[(x - half >= first_x - 1e-9) & (x + half <= last_x + 1e-9), :] = np.nan
@@ -157,6 +157,7 @@ def test_unseen_treads_across_a_flight_between_its_walls_are_tread():
 def test_a_flight_measured_short_of_its_floor_is_carried_on_to_it():
     # the first four treads (0.7 m of rise) unseen and unmeasured: the flight's pitch leads on to the floor
     # it starts from, so a person climbs from it; a box standing there is no tread
-    assert _person_climbs(_flight_with_unseen_treads(unseen_steps=range(1, 5), walls=False, floor_under=False))
+    assert _person_climbs(_flight_with_unseen_treads(unseen_steps=range(1, 5), walls=False,
+                                                     floor_under=False))
     assert not _person_climbs(_flight_with_unseen_treads(unseen_steps=range(1, 5), walls=False,
                                                          floor_under=False, obstacle=True))

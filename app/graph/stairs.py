@@ -151,9 +151,11 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     """The layer of a staircase of any shape (straight at any heading, turning, winding, spiral) that the
     stair stage measured cell by cell: its nodes lie on the measured treads and landings, the small unseen
     gaps they bridge (:func:`_bridge_gaps`), the unseen strip between them and the wall or railing that
-    bounds them (:func:`_unseen_to_the_edge`, :func:`_enclosed_unseen`), its pitch carried on to the levels
-    it stops short of (:func:`_toward_levels`) and the cells within ``stair_end_tolerance_m`` beyond; each
-    cell expects the height of the nearest measured one. A node stands at the median surface height of the
+    bounds them (:func:`_unseen_to_the_edge`), the unseen patches enclosed by them and those walls
+    (:func:`_enclosed_unseen`), its pitch carried on to the levels it stops short of
+    (:func:`_toward_levels`) and the cells within ``stair_end_tolerance_m`` beyond; each cell expects the
+    height of the nearest measured one, an unseen cell taken as tread the height interpolated between the
+    measured ones around it (:func:`_across_gaps`). A node stands at the median surface height of the
     cells around it (:func:`_walking_surface`). Measured neighbouring cells a join height apart (the two
     sides of a railing, the well of a U-stair) bound each other's clearance (:func:`_height_jumps`). Its
     clearance window reaches ``stair_margin_m`` beyond, and the floors it joins count as open space only
@@ -183,7 +185,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     known = _bridge_gaps(seen, gap_cells=frame.in_cells(cfg.stair_gap_m))
     nearest = ndimage.distance_transform_edt(~seen, return_distances=False, return_indices=True)
     ref = measured[nearest[0], nearest[1]]
-    evidence = _column_evidence(columns, window, ref, band_m=abs(flight.riser_m) + cfg.surface_band_m,
+    evidence = _column_evidence(columns, window, ref, band_m=riser + cfg.surface_band_m,
                                 body_bottom_m=cfg.body_bottom_m, body_top_m=cfg.body_top_m)
     span = frame.cells(cfg.hole_span_m)
     known |= _unseen_to_the_edge(evidence, known, span_cells=span)
@@ -376,7 +378,8 @@ def _across_gaps(measured: np.ndarray, ref_z_m: np.ndarray, gap: np.ndarray) -> 
     --------
     >>> z = np.array([[0.0, np.nan, np.nan, np.nan, 0.7]], np.float32)
     >>> gap = np.isnan(z)
-    >>> _across_gaps(z, np.array([[0.0, 0.0, 0.0, 0.7, 0.7]], np.float32), gap).astype(float).round(3).tolist()
+    >>> nearest = np.array([[0.0, 0.0, 0.0, 0.7, 0.7]], np.float32)
+    >>> _across_gaps(z, nearest, gap).astype(float).round(3).tolist()
     [[0.0, 0.175, 0.35, 0.525, 0.7]]
     """
     seen = np.isfinite(measured)
