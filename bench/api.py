@@ -1,6 +1,9 @@
-"""The REST API under load on loopback: upload -> finished job for a large synthetic building, then the
-route endpoint from one client (service time) and from concurrent clients (throughput, p50/p95 latency;
-target p95 <= 50 ms).
+"""The REST API under load on loopback: upload -> routable for a large synthetic building against
+``octonav process`` of the same file (target <= 1.5 x), then the route endpoint from one client (service time)
+and from concurrent clients (throughput, p50/p95 latency; target p95 <= 50 ms).
+
+Upload -> routable is the upload until its job has finished, plus the first (cold) route of the building;
+``octonav process FILE --out DIR`` (no database) runs before the server and the worker start.
 
 Starts ``octonav serve`` and ``octonav worker`` as subprocesses against ``$DATABASE_URL`` (or the embedded
 cluster) with a temporary data directory and a fresh organisation, and writes ``bench/results/api.json``.
@@ -43,6 +46,8 @@ from app.synth import generate, large_spec, write_scan  # noqa: E402
 RESULTS = Path(__file__).parent / "results"
 WRK_SCRIPT = Path(__file__).parent / "wrk_route.lua"
 TARGET_P95_MS = 50.0
+#: target: upload -> routable within this factor of ``octonav process`` of the same file
+TARGET_ROUTABLE_RATIO = 1.5
 
 
 def free_port() -> int:
@@ -224,6 +229,14 @@ def main() -> int:
         spec = large_spec(args.points, seed=args.seed)
         write_scan(generate(spec), scan_path)
         cli = [sys.executable, "-m", "app.cli"]
+        began = time.perf_counter()
+        subprocess.run(
+            [*cli, "process", str(scan_path), "--out", str(Path(work) / "process")],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            check=True,
+        )
+        process_s = time.perf_counter() - began
         server = subprocess.Popen(
             [
                 *cli,
@@ -248,6 +261,11 @@ def main() -> int:
                 job, upload_s, finished_s = upload_and_process(http, scan_path)
                 building_id = job["building_id"]
                 pairs = route_pairs(http, building_id, args.pairs, args.seed)
+                start, goal = pairs[0]
+                began = time.perf_counter()
+                first = http.get(f"/v1/buildings/{building_id}/route", params={"from": start, "to": goal})
+                first.raise_for_status()
+                routable_s = finished_s + time.perf_counter() - began
             # warm every server process (each loads the router and its portal tables once)
             wrk_load(base_url, key, building_id, pairs, args.clients, 5, Path(work))
             single = load(base_url, key, building_id, pairs[:200], 1)
@@ -264,6 +282,10 @@ def main() -> int:
         "file_mb": file_mb,
         "upload_to_202_s": round(upload_s, 2),
         "upload_to_finished_job_s": round(finished_s, 1),
+        "upload_to_routable_s": round(routable_s, 1),
+        "process_s": round(process_s, 1),
+        "routable_over_process": round(routable_s / process_s, 2),
+        "target_routable_ratio": TARGET_ROUTABLE_RATIO,
         "server_workers": args.server_workers,
         "route_one_client": single,
         "route": routes,
@@ -276,6 +298,11 @@ def main() -> int:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "api.json").write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
+    routable = report["routable_over_process"] <= TARGET_ROUTABLE_RATIO
+    print(
+        f"upload -> routable {routable_s:.1f} s = {report['routable_over_process']} x octonav process "
+        f"{process_s:.1f} s <= {TARGET_ROUTABLE_RATIO:g} x: {'met' if routable else 'MISSED'}"
+    )
     met = report["p95_within_target"]
     print(
         f"route endpoint p95 {routes['p95_ms']} ms at {routes['throughput_rps']} requests/s under "
@@ -290,7 +317,7 @@ def main() -> int:
         f"(with {args.think_s:g} s think time: p95 {paced['p95_ms']} ms at "
         f"{paced['throughput_rps']} requests/s; reported, not judged)"
     )
-    return 0 if met else 1
+    return 0 if met and routable else 1
 
 
 if __name__ == "__main__":

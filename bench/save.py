@@ -1,10 +1,12 @@
 """The database save of a processed building against a plain COPY of the same rows.
 
 The floor is a binary COPY of the building's leaf and graph rows into unindexed temporary tables
-(:func:`app.db.repository.copy_unindexed`); the save is :func:`app.db.repository.save_building` (one
-transaction: the building row, storeys, stairs, the leaves' partition with its key and indexes, the graph).
-Both run ``--repeat`` times alternately on the same rows, in a scratch database of the configured cluster
-that is dropped at the end. Target: save <= 1.5 x floor (median ratio). Writes ``bench/results/save.json``.
+(:func:`app.db.repository.copy_unindexed`); the save is :func:`app.db.repository.save_building` (the leaves'
+and the graph's partitions loaded and indexed, then one transaction for the building row, storeys, stairs and
+rasters that swaps the partitions in, and the old ones dropped). Both run ``--repeat`` times alternately on
+the same rows, in a scratch database of the configured cluster that is dropped at the end: the first save is
+a new building, the others replace it. Target: save <= 1.5 x floor (median ratio). Writes
+``bench/results/save.json``.
 """
 
 from __future__ import annotations

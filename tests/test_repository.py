@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 from sqlalchemy import text
 from sqlalchemy.exc import IntegrityError
 
-from app.db import repository
+from app.db import partitions, repository
 from app.db.connection import transaction
 from app.db.repository import building_info, count_rows, delete_building, save_building
 from app.errors import NotFound
@@ -42,7 +43,7 @@ def _random_octree(seed: int, n_full: int = 300, n_empty: int = 300, depth: int 
     codes = np.unique(rng.integers(0, 8**depth, size=n_full))
     levels = rng.integers(1, depth, size=n_empty).astype(np.int8)
     empty_codes = rng.integers(0, 8 ** levels.astype(np.int64))
-    keys = np.unique(np.stack([levels, empty_codes], axis=1), axis=0)  # primary key is (level, code)
+    keys = np.unique(np.stack([levels, empty_codes], axis=1), axis=0)  # the key is (occupied, level, code)
     frame = OctreeFrame(origin=rng.normal(size=3), leaf_size_m=0.25, depth=depth)
     full = FullLeaves(
         codes=codes,
@@ -248,10 +249,13 @@ def test_a_landing_shares_the_number_of_the_storey_below(clean_db: str, tiny_oct
 
 
 def _staging_tables(url: str) -> list[str]:
+    """Staging and retired tables (none is left once a save has returned)."""
+    marks = (partitions.STAGING_MARK, partitions.RETIRED_MARK)
     with psycopg.connect(url) as conn:
         rows = conn.execute(
-            "SELECT tablename FROM pg_tables WHERE schemaname = 'octonav' AND tablename LIKE %s",
-            (repository.STAGING_PREFIX.replace("_", r"\_") + "%",),
+            "SELECT relname FROM pg_class WHERE relnamespace = 'octonav'::regnamespace "
+            "AND (relname LIKE %s OR relname LIKE %s)",
+            tuple("%" + mark.replace("_", r"\_") + "%" for mark in marks),
         ).fetchall()
     return sorted(row[0] for row in rows)
 
@@ -270,23 +274,32 @@ def test_readers_see_nothing_of_a_building_until_its_transaction_commits(
     clean_db: str, tiny_octree: Octree, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     seen: dict[str, object] = {}
-    swap_in = repository._swap_in_leaves
+    swap_in = repository._swap_in
 
-    def look_then_swap(connection, building_id, staged, ctx):  # type: ignore[no-untyped-def]
+    def look_then_swap(connection, building_id, staged):  # type: ignore[no-untyped-def]
         # the leaves are loaded, committed and indexed on other connections; the rest is written but open
-        for build in staged.indexes:
-            build.result()
         seen["counts"] = count_rows(clean_db)
         seen["staged"] = _staging_tables(clean_db)
-        swap_in(connection, building_id, staged, ctx)
+        return swap_in(connection, building_id, staged)
 
-    monkeypatch.setattr(repository, "_swap_in_leaves", look_then_swap)
+    monkeypatch.setattr(repository, "_swap_in", look_then_swap)
     building_id = _save(clean_db, tiny_octree, stairs=[{"id": 1, "bottom_z": 0.0, "top_z": 3.0}])
     assert seen["counts"] == {"buildings": 0, "leaves": 0, "storeys": 0, "stairs": 0}
     staged = seen["staged"]
-    assert isinstance(staged, list) and len(staged) == 1
-    assert staged[0].startswith(f"{repository.STAGING_PREFIX}{building_id}_")
+    assert isinstance(staged, list) and len(staged) == 2
+    assert [name.split(partitions.STAGING_MARK)[0] for name in staged] == [
+        f"leaves_{building_id}_empty",
+        f"leaves_{building_id}_full",
+    ]
     assert count_rows(clean_db) == {"buildings": 1, "leaves": 22, "storeys": 0, "stairs": 1}
+    assert _staging_tables(clean_db) == []
+    # saving it again: readers see all of the old building until the new one commits
+    fewer = dataclasses.replace(
+        tiny_octree, empty=EmptyLeaves(tiny_octree.empty.codes[:5], tiny_octree.empty.levels[:5])
+    )
+    assert _save(clean_db, fewer) == building_id
+    assert seen["counts"] == {"buildings": 1, "leaves": 22, "storeys": 0, "stairs": 1}
+    assert count_rows(clean_db) == {"buildings": 1, "leaves": 8, "storeys": 0, "stairs": 0}
     assert _staging_tables(clean_db) == []
 
 
@@ -313,12 +326,96 @@ def test_a_save_that_lost_its_reserved_id_saves_again_under_the_existing_one(
 
 
 def test_staged_partitions_of_dead_saves_are_dropped_once_stale(clean_db: str, tiny_octree: Octree) -> None:
-    stale = f"{repository.STAGING_PREFIX}999_{int(time.time()) - repository.STAGING_MAX_AGE_S - 60}_0badc0de"
-    recent = f"{repository.STAGING_PREFIX}998_{int(time.time()) - 60}_0badc0de"
+    old = int(time.time()) - partitions.STAGING_MAX_AGE_S - 60
+    stale = [
+        f"leaves_999_full{partitions.STAGING_MARK}{old}_0badc0de",
+        f"graph_edges_999{partitions.STAGING_MARK}{old}_0badc0de",
+        f"leaves_stage_997_{old}_0badc0de",  # named by saves before the leaves were split
+    ]
+    stale.append(f"graph_nodes_996{partitions.RETIRED_MARK}{int(time.time()) - 60}_0badc0de")  # nobody's
+    recent = f"leaves_998_empty{partitions.STAGING_MARK}{int(time.time()) - 60}_0badc0de"
     with psycopg.connect(clean_db) as conn:
-        for name in (stale, recent):
+        for name in (*stale, recent):
             conn.execute(f"CREATE TABLE octonav.{name} (LIKE octonav.leaves)")
     _save(clean_db, tiny_octree)
     assert _staging_tables(clean_db) == [recent]  # a save may still be loading it
     with psycopg.connect(clean_db) as conn:
         conn.execute(f"DROP TABLE octonav.{recent}")
+
+
+def _attached(url: str, parent: str) -> list[tuple[str, str, list[str]]]:
+    """(name, bound, index names) of the partitions of ``octonav.<parent>``."""
+    with psycopg.connect(url) as conn:
+        rows = conn.execute(
+            "SELECT c.relname, pg_get_expr(c.relpartbound, c.oid), "
+            "array(SELECT x.indexrelid::regclass::text FROM pg_index x WHERE x.indrelid = c.oid ORDER BY 1) "
+            "FROM pg_inherits i JOIN pg_class c ON c.oid = i.inhrelid WHERE i.inhparent = %s::regclass "
+            "ORDER BY 1",
+            (f"octonav.{parent}",),
+        ).fetchall()
+    return [(name, bound, list(indexes)) for name, bound, indexes in rows]
+
+
+def test_a_building_s_leaves_are_its_full_and_empty_partitions_indexed_before_the_swap(
+    clean_db: str, tiny_octree: Octree
+) -> None:
+    for _ in range(2):  # saving again replaces both, and drops the old ones
+        building_id = _save(clean_db, tiny_octree)
+        assert _staging_tables(clean_db) == []
+        parts = _attached(clean_db, f"leaves_{building_id}")
+        assert [(name, bound) for name, bound, _ in parts] == [
+            (f"leaves_{building_id}_empty", "FOR VALUES IN (false)"),
+            (f"leaves_{building_id}_full", "FOR VALUES IN (true)"),
+        ]
+        # the staged indexes (named with the save's token) are the ones attached: none was built in the
+        # building's transaction, which would have named its own
+        for name, _, indexes in parts:
+            assert len(indexes) == 2
+            assert all(re.fullmatch(rf"octonav\.{name}_[0-9a-f]{{8}}_(pkey|geom_idx)", i) for i in indexes)
+    with psycopg.connect(clean_db) as conn:
+        counts = conn.execute(
+            f"SELECT (SELECT count(*) FROM octonav.leaves_{building_id}_full), "
+            f"(SELECT count(*) FROM octonav.leaves_{building_id}_empty)"
+        ).fetchone()
+    assert counts == (3, 19)
+
+
+@pytest.mark.parametrize("occupied", [True, False])
+@pytest.mark.parametrize("with_z", [False, True])
+def test_leaves_in_a_footprint_are_those_whose_box_meets_it(
+    clean_db: str, occupied: bool, with_z: bool
+) -> None:
+    import shapely
+
+    from app.db.feature_repository import leaves_page
+
+    octree = _random_octree(7)
+    building_id = _save(clean_db, octree)
+    if occupied:
+        codes, levels = octree.full.codes, np.full(len(octree.full), octree.frame.depth)
+    else:
+        codes, levels = octree.empty.codes, octree.empty.levels
+    mins, maxs = node_bounds(codes, levels, octree.frame)
+    rng = np.random.default_rng(11)
+    side = octree.frame.root_side_m
+    for _ in range(5):
+        # a turned square inside the root cube's footprint, and a z band a third of a leaf off the grid
+        centre = octree.frame.origin[:2] + rng.uniform(0.3, 0.7, size=2) * side
+        angle, half = rng.uniform(0, np.pi / 2), rng.uniform(0.1, 0.3) * side
+        corners = centre + half * np.array(
+            [[np.cos(angle + k * np.pi / 2), np.sin(angle + k * np.pi / 2)] for k in range(4)]
+        )
+        z0 = octree.frame.origin[2] + (rng.integers(0, 40) + 1 / 3) * octree.frame.leaf_size_m
+        z_range = (z0, z0 + rng.uniform(0.2, side / 3)) if with_z else None
+        page = leaves_page(
+            clean_db, building_id, occupied=occupied, leaf_class=None, storey=None,
+            footprint_xy=corners, z_range=z_range, after=None, limit=100_000,
+        )  # fmt: skip
+        area = shapely.Polygon(corners)
+        meets = shapely.intersects(area, shapely.box(mins[:, 0], mins[:, 1], maxs[:, 0], maxs[:, 1]))
+        if z_range is not None:
+            meets &= (maxs[:, 2] >= z_range[0]) & (mins[:, 2] <= z_range[1])
+        assert set(zip(page["level"].tolist(), page["code"].tolist(), strict=True)) == set(
+            zip(levels[meets].tolist(), codes[meets].tolist(), strict=True)
+        )
+        assert meets.any()

@@ -5,7 +5,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
+from typing import Any
 
+import psycopg
 from sqlalchemy import Connection, Engine, create_engine
 from sqlalchemy.exc import InterfaceError, OperationalError
 
@@ -27,3 +29,11 @@ def transaction(url: str) -> Iterator[Connection]:
             yield connection
     except (OperationalError, InterfaceError) as exc:  # unreachable, or the server went away mid-way
         raise DatabaseUnavailable(f"database unavailable: {exc.orig}") from exc
+
+
+def driver_cursor(connection: Connection) -> psycopg.Cursor[Any]:
+    """A psycopg cursor inside ``connection``'s transaction (for COPY and statements composed with
+    :mod:`psycopg.sql`)."""
+    driver = connection.connection.driver_connection
+    assert driver is not None
+    return driver.cursor()

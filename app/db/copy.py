@@ -131,11 +131,13 @@ def copy_binary(
     *,
     schema: str = "octonav",
     chunk_rows: int = DEFAULT_CHUNK_ROWS,
+    freeze: bool = False,
 ) -> int:
     """COPY every batch (same column names, in the same order) into ``schema.table`` in one statement.
 
-    Returns the number of rows written. Raises ``ValueError`` if the batches' columns differ or a
-    column's length differs from the others'.
+    ``freeze`` writes the rows frozen (COPY FREEZE: the table must have been created or truncated in the
+    same transaction). Returns the number of rows written. Raises ``ValueError`` if the batches' columns
+    differ or a column's length differs from the others'.
     """
     names = [column.name for column in batches[0]]
     n_rows = 0
@@ -146,8 +148,10 @@ def copy_binary(
         if len(set(lengths.values())) > 1:
             raise ValueError(f"COPY columns of {table} differ in length: {lengths}")
         n_rows += next(iter(lengths.values()), 0)
-    statement = sql.SQL("COPY {} ({}) FROM STDIN (FORMAT BINARY)").format(
-        sql.Identifier(schema, table), sql.SQL(", ").join(map(sql.Identifier, names))
+    statement = sql.SQL("COPY {} ({}) FROM STDIN (FORMAT BINARY{})").format(
+        sql.Identifier(schema, table),
+        sql.SQL(", ").join(map(sql.Identifier, names)),
+        sql.SQL(", FREEZE" if freeze else ""),
     )
     with cursor.copy(statement) as copy:
         copy.write(COPY_HEADER)

@@ -112,7 +112,14 @@ def leaves_page(
         query = query.where(leaves.c.storey == storey)
     if footprint_xy is not None:
         area = func.ST_GeomFromText(literal(_polygon_wkt(footprint_xy)), 0)
-        query = query.where(geom.op("&&")(area), func.ST_Intersects(func.ST_Envelope(geom), area))
+        # &&& is the operator of the leaves' 3-D BRIN; it compares a 2-D area on x and y only
+        box = area
+        if z_range is not None:
+            lo, hi = np.min(footprint_xy, axis=0).tolist(), np.max(footprint_xy, axis=0).tolist()
+            box = func.ST_3DMakeBox(
+                func.ST_MakePoint(lo[0], lo[1], z_range[0]), func.ST_MakePoint(hi[0], hi[1], z_range[1])
+            )
+        query = query.where(geom.op("&&&")(box), func.ST_Intersects(func.ST_Envelope(geom), area))
     if z_range is not None:
         query = query.where(func.ST_ZMax(geom) >= z_range[0], func.ST_ZMin(geom) <= z_range[1])
     if after is not None:

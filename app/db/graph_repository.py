@@ -1,9 +1,10 @@
 """Repository functions of the navigation graph: writing and loading graph_nodes, graph_edges and
 graph_layers (the API's GeoJSON of the graph and its counts are read in :mod:`app.db.feature_repository`).
 
-Nodes and edges are bulk-written with binary COPY (:mod:`app.db.copy`); the per-layer clearance rasters the
-router smooths paths on are stored as raw little-endian float32 arrays in ``graph_layers``. All coordinates
-are in the building's local octree frame (SRID 0).
+Nodes and edges are bulk-written with binary COPY (:mod:`app.db.copy`) into per-building partitions that
+:func:`app.db.repository.save_building` swaps in (:mod:`app.db.partitions`); the per-layer clearance rasters
+the router smooths paths on are stored as raw little-endian float32 arrays in ``graph_layers``. All
+coordinates are in the building's local octree frame (SRID 0).
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import psycopg
 from sqlalchemy import Connection
 
 from app.db.connection import transaction
-from app.db.copy import FLOAT4, FLOAT8, INT2, INT4, INT8, CopyColumn, copy_binary, ewkb_diagonals
+from app.db.copy import FLOAT4, FLOAT8, INT2, INT4, INT8, CopyColumn, ewkb_diagonals
+from app.db.partitions import Partition
 from app.errors import NotFound
 from app.graph.types import (
     EDGE_FLOOR,
@@ -105,24 +107,34 @@ def graph_batches(
     return node_batches, edge_batches
 
 
-def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: int, graph: NavGraph) -> int:
-    """Replace the graph rows of ``building_id`` by ``graph``, inside the caller's transaction.
+def graph_partitions(building_id: int, graph: NavGraph) -> list[Partition]:
+    """The partitions ``graph_nodes_<building_id>`` and ``graph_edges_<building_id>`` of ``graph``, for
+    :func:`app.db.partitions.stage`.
 
-    Parameters
-    ----------
-    connection : SQLAlchemy Connection or psycopg Connection
-        An open transaction (e.g. the one that writes the building's leaves), so labels and graph commit
-        together.
-    building_id : int
-    graph : NavGraph
-
-    Returns
-    -------
-    int
-        Rows written (nodes + edges + layers).
+    Their primary keys are their only indexes: nothing queries a graph by its geometry, and a building's
+    graph is in its own local frame, so a spatial query means one building's partition (tens of thousands
+    of rows, read in milliseconds).
     """
-    n = graph.n_nodes
     node_batches, edge_batches = graph_batches(building_id, graph)
+    return [
+        Partition(
+            like=table,
+            parent=table,
+            name=f"{table}_{building_id}",
+            values={"building_id": building_id},
+            batches=batches,
+            primary_key=key,
+        )
+        for table, batches, key in (
+            ("graph_nodes", node_batches, ("building_id", "id")),
+            ("graph_edges", edge_batches, ("building_id", "src", "dst")),
+        )
+    ]
+
+
+def replace_layers(connection: Connection, building_id: int, graph: NavGraph) -> int:
+    """Replace the clearance rasters (``graph_layers`` rows) of ``building_id`` by ``graph``'s, inside the
+    caller's transaction; returns the rows written."""
     layer_rows = [
         (
             building_id,
@@ -142,18 +154,14 @@ def copy_graph(connection: Connection | psycopg.Connection[Any], building_id: in
         for index, raster in enumerate(graph.clearance_rasters)
     ]
     with _cursor(connection) as cursor:
-        for table in ("graph_edges", "graph_nodes", "graph_layers"):
-            cursor.execute(f"DELETE FROM octonav.{table} WHERE building_id = %s", (building_id,))
-        rows = copy_binary(cursor, "graph_nodes", node_batches) if node_batches else 0
-        rows += copy_binary(cursor, "graph_edges", edge_batches) if edge_batches else 0
+        cursor.execute("DELETE FROM octonav.graph_layers WHERE building_id = %s", (building_id,))
         cursor.executemany(
             "INSERT INTO octonav.graph_layers (building_id, layer, storey, kind, origin_x, origin_y, cell_m,"
             " nx, ny,"
             " clearance_m, surface_z_m, headroom_m) VALUES (%s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s)",
             layer_rows,
         )
-    assert rows == n + graph.n_edges
-    return rows + len(layer_rows)
+    return len(layer_rows)
 
 
 def building_frame(url: str, building_id: int) -> tuple[tuple[float, float, float], float, datetime]:
@@ -222,7 +230,7 @@ _EDGE_FIELDS: list[tuple[str, np.dtype]] = [
 
 
 def load_graph(url: str, building_id: int) -> NavGraph:
-    """The stored graph of ``building_id`` (as written by :func:`copy_graph`).
+    """The stored graph of ``building_id`` (as written by :func:`app.db.repository.save_building`).
 
     Nodes and edges are read by binary COPY straight into numpy (a 42 k-node graph in a fraction of a
     second, where row fetching took seconds).

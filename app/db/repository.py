@@ -9,8 +9,7 @@ import json
 import secrets
 import time
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -18,10 +17,11 @@ from psycopg import sql
 from sqlalchemy import Connection, bindparam, delete, func, insert, select, text
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 
-from app.db import tables
-from app.db.connection import transaction
+from app.db import partitions, tables
+from app.db.connection import driver_cursor, transaction
 from app.db.copy import INT8, CopyColumn, copy_binary, leaf_batches
-from app.db.graph_repository import copy_graph, graph_batches
+from app.db.graph_repository import graph_batches, graph_partitions, replace_layers
+from app.db.partitions import Partition, Staged
 from app.errors import NotFound
 from app.frame import OctreeFrame
 from app.graph.types import NavGraph
@@ -67,126 +67,58 @@ def _expect_shape(name: str, array: np.ndarray | None, shape: tuple[int, ...]) -
         raise ValueError(f"{name} must have shape {shape} (one row per full leaf), got {np.shape(array)}")
 
 
-STAGING_PREFIX = "leaves_stage_"
-"""Name prefix of a leaf partition being loaded and indexed before its building's transaction swaps it in:
-``leaves_stage_<building id>_<unix time>_<token>``."""
-STAGING_MAX_AGE_S = 86_400
-"""A staging table older than this is left over from a save that died (a save takes minutes at most) and
-is dropped by the next save. [Units: s]"""
-_INDEX_SESSION = "SET LOCAL maintenance_work_mem = '256MB'"
-"""Each index build has its own connection and memory (the three run side by side)."""
+LEAF_PRIMARY_KEY = ("building_id", "occupied", "level", "code")
+"""The leaves' primary key (migration 0007: a partitioned table's key holds its partition keys)."""
+_LEAF_INDEXES = {
+    "geom_idx": sql.SQL("USING brin (geom brin_geometry_inclusion_ops_3d) WITH (pages_per_range = 32)")
+}
+STAGING_CONNECTIONS = 4
+"""Connections that load and index a building's partitions side by side (besides its own transaction):
+the four tables load at once, and each table's index builds take the connections its load leaves."""
 
 
-@dataclass
-class _StagedLeaves:
-    """A building's new leaf partition, loaded and committed but attached to ``leaves`` by nobody yet."""
+def _leaf_partitions(building_id: int, batches: list[list[CopyColumn]]) -> list[Partition]:
+    """``leaves_<id>_full`` and ``leaves_<id>_empty``, the partitions of ``leaves_<id>`` by ``occupied``.
 
-    table: str
-    token: str
-    indexes: list[Future[None]] = field(default_factory=list)
-
-
-def _execute(url: str, *statements: sql.Composable | str) -> None:
-    """Run ``statements`` in one transaction of their own (a connection of the pool)."""
-    with transaction(url) as connection:
-        psycopg_connection = connection.connection.driver_connection
-        assert psycopg_connection is not None
-        with psycopg_connection.cursor() as cursor:
-            for statement in statements:
-                cursor.execute(statement)
-
-
-def _drop_stale_staging(url: str, now_s: int) -> None:
-    """Drop staging tables of saves that died (older than :data:`STAGING_MAX_AGE_S`)."""
-    with transaction(url) as connection:
-        names = connection.execute(
-            text("SELECT tablename FROM pg_tables WHERE schemaname = 'octonav' AND tablename LIKE :prefix"),
-            {"prefix": STAGING_PREFIX.replace("_", r"\_") + "%"},
-        ).scalars().all()
-    for name in names:
-        parts = name.removeprefix(STAGING_PREFIX).split("_")
-        if len(parts) == 3 and parts[1].isdigit() and now_s - int(parts[1]) > STAGING_MAX_AGE_S:
-            _execute(url, sql.SQL("DROP TABLE IF EXISTS octonav.{}").format(sql.Identifier(name)))
-
-
-def _stage_leaves(
-    url: str, building_id: int, batches: list[list[CopyColumn]], pool: ThreadPoolExecutor, ctx: BuildContext
-) -> _StagedLeaves:
-    """Load the new partition in a transaction of its own, then start its index builds on the ``pool``.
-
-    The table is created and filled in one transaction, so COPY writes no WAL (with ``wal_level=minimal``);
-    nothing reads it until :func:`_swap_in_leaves` attaches it inside the building's transaction, and
-    before its commit nobody sees it at all. Its primary key, BRIN and GiST indexes are then built side by
-    side, each by a ``CREATE INDEX`` on a connection of its own (CREATE INDEX locks allow each other),
-    while the caller writes the rest of the building. Index and constraint names carry the token because
-    the old partition keeps its names until it is dropped.
+    Apart, the two load side by side, the empty leaves are indexed while the full ones still load, and
+    their two primary keys build in half the time of one over both.
     """
-    now_s = int(time.time())
-    _drop_stale_staging(url, now_s)
-    token = secrets.token_hex(4)
-    staged = _StagedLeaves(table=f"{STAGING_PREFIX}{building_id}_{now_s}_{token}", token=token)
-    partition = f"leaves_{building_id}"
-    table = sql.Identifier("octonav", staged.table)
-    with transaction(url) as connection, ctx.stage("db: COPY leaves"):
-        psycopg_connection = connection.connection.driver_connection
-        assert psycopg_connection is not None
-        with psycopg_connection.cursor() as cursor:
-            # the CHECK matches the partition bound, so ATTACH needs no validation scan
-            cursor.execute(
-                sql.SQL(
-                    "CREATE TABLE {} (LIKE octonav.leaves INCLUDING DEFAULTS, CONSTRAINT {} CHECK "
-                    "(building_id = {}))"
-                ).format(table, sql.Identifier(f"{partition}_{token}_check"), sql.Literal(building_id))
-            )
-            copy_binary(cursor, staged.table, batches)
-    builds = (
-        sql.SQL("CREATE UNIQUE INDEX {} ON {} (building_id, level, code)").format(
-            sql.Identifier(f"{partition}_{token}_pkey"), table
-        ),
-        sql.SQL(
-            "CREATE INDEX {} ON {} USING brin (geom brin_geometry_inclusion_ops_3d) "
-            "WITH (pages_per_range = 32)"
-        ).format(sql.Identifier(f"{partition}_{token}_geom_idx"), table),
-        sql.SQL("CREATE INDEX {} ON {} USING gist (geom) WHERE occupied").format(
-            sql.Identifier(f"{partition}_{token}_geom_gist"), table
-        ),
-    )
-    staged.indexes = [pool.submit(_execute, url, _INDEX_SESSION, build) for build in builds]
-    return staged
-
-
-def _swap_in_leaves(
-    connection: Connection, building_id: int, staged: _StagedLeaves, ctx: BuildContext
-) -> None:
-    """Replace ``leaves_<building_id>`` by the staged partition, inside the building's transaction.
-
-    Replacing the old version is a DROP instead of a DELETE of millions of rows. Only the final DROP and
-    ATTACH lock the parent table, and only until the commit right after. ``leaves`` has no foreign key
-    (validating it costs more than the whole COPY); a trigger on ``buildings`` drops the partition instead.
-    """
-    partition = f"leaves_{building_id}"
-    psycopg_connection = connection.connection.driver_connection
-    assert psycopg_connection is not None
-    with ctx.stage("db: index leaves"):
-        for build in staged.indexes:
-            build.result()
-    with psycopg_connection.cursor() as cursor:
-
-        def run(template: str, *names: str) -> None:
-            cursor.execute(sql.SQL(template).format(*(sql.Identifier(name) for name in names)))
-
-        pkey = f"{partition}_{staged.token}_pkey"
-        run("ALTER TABLE octonav.{} ADD CONSTRAINT {} PRIMARY KEY USING INDEX {}", staged.table, pkey, pkey)
-        # building_id statistics tell the planner the partition is all one building, so it picks the box
-        # index for &&& right away instead of waiting for autovacuum (full statistics cost seconds)
-        run("ANALYZE octonav.{} (building_id)", staged.table)
-        run("DROP TABLE IF EXISTS octonav.{}", partition)
-        run("ALTER TABLE octonav.{} RENAME TO {}", staged.table, partition)
-        cursor.execute(
-            sql.SQL("ALTER TABLE octonav.leaves ATTACH PARTITION octonav.{} FOR VALUES IN ({})").format(
-                sql.Identifier(partition), sql.Literal(building_id)
-            )
+    parent = f"leaves_{building_id}"
+    full, empty = batches
+    return [
+        Partition(
+            like="leaves",
+            parent=parent,
+            name=f"{parent}_{kind}",
+            values={"building_id": building_id, "occupied": occupied},
+            batches=[batch],
+            primary_key=LEAF_PRIMARY_KEY,
+            indexes=_LEAF_INDEXES,
+            analyze=("geom",),
         )
+        for kind, occupied, batch in (("full", True, full), ("empty", False, empty))
+    ]
+
+
+def _swap_in(connection: Connection, building_id: int, staged: list[Staged]) -> list[str]:
+    """Replace the building's partitions by the ``staged`` ones, inside the building's transaction; returns
+    the retired tables to drop after the commit.
+
+    ``leaves_<id>`` is a new table partitioned by ``occupied`` that the full and empty leaves attach to.
+    ``leaves`` has no foreign key (validating it costs more than the whole COPY); a trigger on
+    ``buildings`` drops the partitions instead.
+    """
+    leaves = f"leaves_{building_id}"
+    with driver_cursor(connection) as cursor:
+        retired = partitions.retire(cursor, "leaves", leaves, staged[0].stamp)
+        cursor.execute(
+            sql.SQL(
+                "CREATE TABLE {} PARTITION OF octonav.leaves FOR VALUES IN ({}) PARTITION BY LIST (occupied)"
+            ).format(sql.Identifier("octonav", leaves), sql.Literal(building_id))
+        )
+        for table in staged:
+            retired += partitions.swap_in(cursor, table)
+    return retired
 
 
 class _BuildingIdTaken(Exception):
@@ -245,7 +177,8 @@ def save_building(
     """Store one processed building and its leaves, storeys, stairs and graph in ONE transaction.
 
     The building is upserted by ``(organisation, source_sha256)``, so saving the same file again replaces
-    its rows instead of adding a second building. Leaves are bulk-loaded with binary COPY.
+    its rows instead of adding a second building. Leaves and graph are bulk-loaded with binary COPY into
+    partitions of their own and indexed on other connections, then swapped in (:mod:`app.db.partitions`).
 
     Parameters
     ----------
@@ -264,7 +197,10 @@ def save_building(
     graph : NavGraph, optional
         The navigation graph; its nodes, edges and clearance rasters replace the building's old ones.
     ctx : BuildContext, optional
-        Receives the seconds of the leaves' COPY, their index builds and the graph's COPY.
+        Receives the seconds this transaction spends on its own rows (``db: rows``), then waiting for the
+        partitions' COPY (``db: COPY``) and index builds (``db: index``), and swapping them in
+        (``db: swap``), and dropping the old partitions after the commit (``db: drop old``); the COPYs and
+        builds run meanwhile on other connections.
 
     Returns
     -------
@@ -303,8 +239,11 @@ def save_building(
         building_id = _building_id_for(url, organisation, source_sha256)
         for batch in batches:
             batch[0] = CopyColumn("building_id", np.full(batch[0].values.shape[0], building_id, dtype=INT8))
+        parts = _leaf_partitions(building_id, batches)
+        if graph is not None:
+            parts += graph_partitions(building_id, graph)
         try:
-            _save_staged(url, building_id, batches, upsert, storeys, stairs, graph, ctx)
+            _save_staged(url, building_id, parts, upsert, storeys, stairs, graph, ctx)
         except _BuildingIdTaken:
             if attempt:
                 raise
@@ -350,39 +289,45 @@ def _upsert_building(values: dict[str, Any]) -> Any:
 def _save_staged(
     url: str,
     building_id: int,
-    batches: list[list[CopyColumn]],
+    parts: list[Partition],
     upsert: Any,
     storeys: list[dict[str, Any]] | None,
     stairs: list[dict[str, Any]] | None,
     graph: NavGraph | None,
     ctx: BuildContext,
 ) -> None:
-    """Stage the leaves on other connections while one transaction writes the rest, then swap them in."""
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        staging = pool.submit(_stage_leaves, url, building_id, batches, pool, ctx)
+    """Stage the partitions on other connections while one transaction writes the rest, then swap them in."""
+    now_s, token = int(time.time()), secrets.token_hex(4)
+    partitions.drop_stale(url, now_s)
+    with ThreadPoolExecutor(max_workers=STAGING_CONNECTIONS) as pool:
+        stagings = [
+            pool.submit(partitions.stage, url, part, now_s=now_s, token=token, pool=pool) for part in parts
+        ]
         try:
             with transaction(url) as connection:
-                # the reserved id for a new building; an existing one keeps its own
-                saved_id = int(connection.execute(upsert, {"id": building_id}).scalar_one())
-                if saved_id != building_id:
-                    raise _BuildingIdTaken(f"building {saved_id} was saved meanwhile")
-                for child in (tables.storeys, tables.stairs):
-                    connection.execute(delete(child).where(child.c.building_id == building_id))
-                _insert_storeys_and_stairs(connection, building_id, storeys, stairs)
-                if graph is not None:
-                    with ctx.stage("db: COPY graph"):
-                        copy_graph(connection, building_id, graph)
-                staged = staging.result()
-                _swap_in_leaves(connection, building_id, staged, ctx)
+                with ctx.stage("db: rows"):
+                    # the reserved id for a new building; an existing one keeps its own
+                    saved_id = int(connection.execute(upsert, {"id": building_id}).scalar_one())
+                    if saved_id != building_id:
+                        raise _BuildingIdTaken(f"building {saved_id} was saved meanwhile")
+                    for child in (tables.storeys, tables.stairs):
+                        connection.execute(delete(child).where(child.c.building_id == building_id))
+                    _insert_storeys_and_stairs(connection, building_id, storeys, stairs)
+                    if graph is not None:
+                        replace_layers(connection, building_id, graph)
+                with ctx.stage("db: COPY"):
+                    staged = [staging.result() for staging in stagings]
+                with ctx.stage("db: index"):
+                    for table in staged:
+                        table.wait()
+                with ctx.stage("db: swap"):
+                    retired = _swap_in(connection, building_id, staged)
         except BaseException:
-            # the staged table is nobody's: its builds end, then it goes (on success the swap renamed it)
-            if staging.exception() is None:
-                leftover = staging.result()
-                for build in leftover.indexes:
-                    build.exception()
-                drop = sql.SQL("DROP TABLE IF EXISTS octonav.{}").format(sql.Identifier(leftover.table))
-                _execute(url, drop)
+            # the staged tables are nobody's: their builds end, then they go (a swap renamed them)
+            partitions.discard(url, stagings)
             raise
+    with ctx.stage("db: drop old"):
+        partitions.drop(url, retired)
 
 
 def _insert_storeys_and_stairs(

@@ -103,7 +103,7 @@ leaves = Table(
     Column("ny", REAL),
     Column("nz", REAL),
     Column("geom", Geometry("LineStringZ"), nullable=False),
-    PrimaryKeyConstraint("building_id", "level", "code", name="leaves_pkey"),
+    PrimaryKeyConstraint("building_id", "occupied", "level", "code", name="leaves_pkey"),
     Index(
         "leaves_geom_idx",
         "geom",
@@ -111,10 +111,10 @@ leaves = Table(
         postgresql_ops={"geom": "brin_geometry_inclusion_ops_3d"},
         postgresql_with={"pages_per_range": 32},
     ),
-    Index("leaves_geom_gist", "geom", postgresql_using="gist", postgresql_where=text("occupied")),
     postgresql_partition_by="LIST (building_id)",
 )
-"""One partition ``leaves_<building_id>`` per building (see migration 0001 for why BRIN)."""
+"""One partition ``leaves_<building_id>`` per building, itself split by ``occupied`` into
+``leaves_<building_id>_full`` and ``leaves_<building_id>_empty`` (migration 0007; see 0001 for why BRIN)."""
 
 storeys = Table(
     "storeys",
