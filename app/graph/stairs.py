@@ -506,9 +506,10 @@ def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells
     leaves a patch without a single point, often across most of a flight's width, which reaches the wall
     or railing at its side and so is no hole of the measured surface alone. A patch of cells that hold
     nothing (:class:`_ColumnEvidence`), enclosed on every side by measured surface or occupied columns
-    (walls, railings, strings, other treads: never across a wall) and no wider than ``span_cells``
-    (no cell of it farther than half that from its rim) is tread. A patch reaching the window's edge is
-    open space beside the staircase; a wider one is a void (a stairwell).
+    (walls, railings, strings, other treads: never across a wall), with measured surface on both sides of
+    it along x or y (a gap in the staircase, not a hole in a floor beside it) and no wider than
+    ``span_cells`` (no cell of it farther than half that from its rim) is tread. A patch reaching the
+    window's edge is open space beside the staircase; a wider one is a void (a stairwell).
 
     Parameters
     ----------
@@ -531,6 +532,9 @@ def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells
     [0, 1, 1, 1, 0, 0, 0]
     >>> _enclosed_unseen(_ColumnEvidence(occupied, occupied), known, span_cells=1).astype(int)[2].tolist()
     [0, 0, 0, 0, 0, 0, 0]
+    >>> floor = np.ones((5, 5), bool); floor[2, 2] = False                # a hole in a floor beside the flight
+    >>> int(_enclosed_unseen(_ColumnEvidence(floor, floor), np.zeros((5, 5), bool), span_cells=3).sum())
+    0
     """
     empty = ~evidence.occupied & ~known
     if span_cells <= 0 or not empty.any():
@@ -540,10 +544,21 @@ def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells
     depth = ndimage.distance_transform_edt(label > 0)
     widest = np.zeros(count + 1)
     np.maximum.at(widest, label.ravel(), depth.ravel())
-    enclosed = 2.0 * widest - 1.0 <= span_cells
+    # a gap in the staircase: measured surface on both sides of it along x or y (a hole in a floor beside
+    # the staircase, or in a floor above it, has only the floor's occupied cells round it)
+    between = np.zeros(count + 1, dtype=bool)
+    inner = label[1:-1, 1:-1]
+    for axis in (0, 1):
+        n = known.shape[axis]
+        last, following = nearest_along(~empty, axis)
+        li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
+        both = (empty & (last >= 0) & (following < n)
+                & np.take_along_axis(known, li, axis=axis) & np.take_along_axis(known, fi, axis=axis))
+        between[inner[both]] = True
+    enclosed = (2.0 * widest - 1.0 <= span_cells) & between
     enclosed[0] = False
     enclosed[label[0, 0]] = False  # the padding and everything that reaches the window's edge
-    return enclosed[label[1:-1, 1:-1]]
+    return enclosed[inner]
 
 
 def _walking_surface(surface_z_m: np.ndarray, walkable: np.ndarray) -> np.ndarray:
