@@ -532,7 +532,7 @@ def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells
     [0, 1, 1, 1, 0, 0, 0]
     >>> _enclosed_unseen(_ColumnEvidence(occupied, occupied), known, span_cells=1).astype(int)[2].tolist()
     [0, 0, 0, 0, 0, 0, 0]
-    >>> floor = np.ones((5, 5), bool); floor[2, 2] = False                # a hole in a floor beside the flight
+    >>> floor = np.ones((5, 5), bool); floor[2, 2] = False          # a hole in a floor beside the flight
     >>> int(_enclosed_unseen(_ColumnEvidence(floor, floor), np.zeros((5, 5), bool), span_cells=3).sum())
     0
     """
