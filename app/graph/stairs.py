@@ -176,10 +176,12 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     # a cell whose measured surface lies a riser and a band below the tread around it is the floor under
     # the flight seen through an open riser or a gap between treads: a gap in the flight, not a pit in it
     measured[_seen_through(measured, depth_m=riser + cfg.surface_band_m)] = np.nan
+    carried = np.zeros(shape, dtype=bool)
     for end in ends:
         extension = _toward_levels(end, measured, columns, window, margin=margin, riser_m=riser,
                                    surface_band_m=cfg.surface_band_m, body_bottom_m=cfg.body_bottom_m,
                                    body_top_m=cfg.body_top_m)
+        carried |= np.isnan(measured) & np.isfinite(extension)
         measured = np.where(np.isnan(measured), extension, measured).astype(np.float32)
     seen = np.isfinite(measured)
     known = _bridge_gaps(seen, gap_cells=frame.in_cells(cfg.stair_gap_m))
@@ -189,7 +191,10 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
                                 body_bottom_m=cfg.body_bottom_m, body_top_m=cfg.body_top_m)
     span = frame.cells(cfg.hole_span_m)
     known |= _unseen_to_the_edge(evidence, known, span_cells=span)
-    known |= _enclosed_unseen(evidence, known, span_cells=span)
+    # cells holding nothing, taken as tread: they stand at the height interpolated across them
+    unseen_tread = (_enclosed_unseen(evidence, known, span_cells=span)
+                    | ((known & ~seen) | carried) & ~evidence.occupied)
+    known |= unseen_tread
     ref = _across_gaps(measured, ref, known & ~seen)
     own = ndimage.binary_dilation(known, iterations=tolerance)
     layer = _measure_flight(flight, columns, cfg, window, own=own, ref_z_m=ref, known_surface=known)
@@ -199,8 +204,9 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     edge = _height_jumps(ref, layer.own & layer.supported & seen, cfg.join_height_m)
     headroom = np.where(edge, 0.0, layer.headroom_m).astype(np.float32)
     supported = layer.supported
+    surface = np.where(unseen_tread, ref, layer.surface_z_m).astype(np.float32)
     layer = dataclasses.replace(layer, headroom_m=headroom, supported=supported,
-                                surface_z_m=_walking_surface(layer.surface_z_m, supported & own))
+                                surface_z_m=_walking_surface(surface, supported & own))
     # other layers count as open space only where the staircase meets them, about its bottom and top: within
     # a join height, as the clearance's own height test (the stair stage's end heights may lie a riser or two
     # off the floor it reaches, where the last tread found is the first of the next flight)

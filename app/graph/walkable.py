@@ -212,6 +212,14 @@ def _close_seen_free(
     )
 
 
+def _fill_from_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``values`` with every unknown cell taken from the nearest known one (unchanged if none is known)."""
+    if known.all() or not known.any():
+        return values
+    _, (ix, iy) = ndimage.distance_transform_edt(~known, return_indices=True)
+    return values[ix, iy]
+
+
 @dataclass(frozen=True)
 class ColumnRule:
     """How :func:`measure_layer` reads a layer's columns: the body's extent, the support window, the
@@ -274,8 +282,8 @@ def measure_layer(
     band_m : float
         Half-height of the surface band [m].
     flat : bool
-        The surface is ``ref_z_m`` itself (storey floors); otherwise the leaves' heights, ``ref_z_m`` where
-        there are none (stairs, see :func:`_surface`). Support always needs floor or stair leaves.
+        The surface is ``ref_z_m`` itself (storey floors); otherwise the leaves' heights (stairs, see
+        :func:`_surface`). Support always needs floor or stair leaves.
     rule : ColumnRule
         The body's extent, the support window and the headroom of a blocked column.
     known_surface : (nx, ny) bool, optional
@@ -358,8 +366,8 @@ def _surface(
 ) -> _Surface:
     """Which cells of ``window`` hold a surface leaf within ``band_m`` of ``ref`` ((nx, ny) bool) and the
     surface height of every cell: ``ref`` itself where ``flat``, otherwise the mean height of the highest leaf
-    of any class in the band, ``ref`` where there is none (support, though, always needs floor or stair
-    leaves)."""
+    of any class in the band, holes filled from the nearest measured cell (support, though, always needs
+    floor or stair leaves)."""
     nx, ny = window.shape
     idx, cell = window.idx, window.cell
     near_ref = np.abs(window.z_m - ref.ravel()[cell]) <= band_m
@@ -372,10 +380,9 @@ def _surface(
     # with a slab edge, which must not turn the step above it into an obstacle.
     highest = np.full(nx * ny, -np.inf)
     np.maximum.at(highest, cell[near_ref], columns.mean_m(idx[near_ref], 2))
-    # a cell without any leaf near the expected surface stands at that expectation (a stair layer's expected
-    # height runs on between the treads measured around a gap)
-    surface = np.where(np.isfinite(highest), highest, ref.ravel()).astype(np.float32)
-    return _Surface(has_surface.reshape(nx, ny), surface.reshape(nx, ny))
+    has_top = np.isfinite(highest).reshape(nx, ny)
+    surface = _fill_from_nearest(np.where(has_top.ravel(), highest, ref.ravel()).reshape(nx, ny), has_top)
+    return _Surface(has_surface.reshape(nx, ny), surface.astype(np.float32))
 
 
 @dataclass(frozen=True)
