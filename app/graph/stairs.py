@@ -193,7 +193,7 @@ def _surface_layer(flight: FlightLike, surface_z_m: np.ndarray, columns: LeafCol
     known |= _unseen_to_the_edge(evidence, known, span_cells=span)
     # cells holding nothing, taken as tread: they stand at the height interpolated across them
     unseen_tread = (_enclosed_unseen(evidence, known, span_cells=span)
-                    | ((known & ~seen) | carried) & ~evidence.occupied)
+                    | (((known & ~seen) | carried) & ~evidence.occupied))
     known |= unseen_tread
     ref = _across_gaps(measured, ref, known & ~seen)
     own = ndimage.binary_dilation(known, iterations=tolerance)
@@ -242,8 +242,9 @@ def _end_pitches(surface_z_m: np.ndarray, level_z_m: np.ndarray, *, riser_m: flo
     or below the one it reaches, and then joins neither. A flight keeps its pitch to its end (a landing is
     a level of its own), so the plane through the last four risers found leads on to the level. Only so
     far: no further than the staircase's measured rise (less than half of it seen says too little about
-    its pitch), only with a slope between half a riser per metre and a ladder's, and only onto a level the
-    plane reaches going away from the staircase.
+    its pitch), only with a slope of 0.3 to 1.8 rise per metre of plan (a stair's pitch fitted to sparse
+    treads, short of a ramp's and no steeper than a ladder's), and only onto a level the plane reaches
+    going away from the staircase.
 
     Parameters
     ----------
@@ -495,14 +496,40 @@ def _unseen_to_the_edge(evidence: _ColumnEvidence, known: np.ndarray, *, span_ce
     if span_cells <= 0:
         return fill
     for axis in (0, 1):
-        n = known.shape[axis]
-        last, following = nearest_along(~empty, axis)
-        ok = empty & (last >= 0) & (following < n) & (following - last <= span_cells + 1)
-        li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
-        known_before, known_after = (np.take_along_axis(known, k, axis=axis) for k in (li, fi))
-        bound_before, bound_after = (np.take_along_axis(bound, k, axis=axis) for k in (li, fi))
-        fill |= ok & ((known_before & bound_after) | (bound_before & known_after))
+        run = _EmptyRun.along(empty, axis)
+        ok = run.closed & (run.span <= span_cells + 1)
+        fill |= ok & ((run.before(known) & run.after(bound)) | (run.before(bound) & run.after(known)))
     return fill
+
+
+@dataclasses.dataclass(frozen=True)
+class _EmptyRun:
+    """For every cell, the run of empty cells along one axis that it lies in and the cells closing it."""
+
+    axis: int
+    closed: np.ndarray
+    """(nx, ny) bool, empty cells whose run has a non-empty cell at both ends within the window."""
+    span: np.ndarray
+    """(nx, ny) int, distance between the two closing cells [cells]."""
+    first: np.ndarray
+    """(nx, ny) int, index along the axis of the closing cell before (clipped to the window)."""
+    last: np.ndarray
+    """(nx, ny) int, the same after."""
+
+    @classmethod
+    def along(cls, empty: np.ndarray, axis: int) -> _EmptyRun:
+        n = empty.shape[axis]
+        before, after = nearest_along(~empty, axis)
+        return cls(axis=axis, closed=empty & (before >= 0) & (after < n), span=after - before,
+                   first=np.clip(before, 0, n - 1), last=np.clip(after, 0, n - 1))
+
+    def before(self, mask: np.ndarray) -> np.ndarray:
+        """``mask`` at the cell closing each cell's run before it."""
+        return np.take_along_axis(mask, self.first, axis=self.axis)
+
+    def after(self, mask: np.ndarray) -> np.ndarray:
+        """``mask`` at the cell closing each cell's run after it."""
+        return np.take_along_axis(mask, self.last, axis=self.axis)
 
 
 def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells: int) -> np.ndarray:
@@ -555,12 +582,8 @@ def _enclosed_unseen(evidence: _ColumnEvidence, known: np.ndarray, *, span_cells
     between = np.zeros(count + 1, dtype=bool)
     inner = label[1:-1, 1:-1]
     for axis in (0, 1):
-        n = known.shape[axis]
-        last, following = nearest_along(~empty, axis)
-        li, fi = np.clip(last, 0, n - 1), np.clip(following, 0, n - 1)
-        both = (empty & (last >= 0) & (following < n)
-                & np.take_along_axis(known, li, axis=axis) & np.take_along_axis(known, fi, axis=axis))
-        between[inner[both]] = True
+        run = _EmptyRun.along(empty, axis)
+        between[inner[run.closed & run.before(known) & run.after(known)]] = True
     enclosed = (2.0 * widest - 1.0 <= span_cells) & between
     enclosed[0] = False
     enclosed[label[0, 0]] = False  # the padding and everything that reaches the window's edge
